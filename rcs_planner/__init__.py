@@ -1,0 +1,1 @@
+"""Safe open-loop planning among moving obstacles with relevant constraint sensitivity."""

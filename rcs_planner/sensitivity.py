@@ -1,0 +1,123 @@
+"""Sensitivity augmentation: S' = A S + B, S_g = dg/dx S + dg/dp, S_r = diag(rho(g)) S_g.
+
+:class:`SensitivityModel` derives, from a checked problem, the augmented state
+z = [x; vec S] and the penalty integrand of each mode:
+
+======================== ===================================
+``none``                  0
+``doc``                   ||vec S||_Q^2   (desensitized optimal control)
+``constraint_sensitivity`` ||vec S_g||_Q^2
+``rcs``                   ||vec S_r||_Q^2 (relevant constraint sensitivity)
+======================== ===================================
+
+with Q = alpha * diag(q_j) over the entries of column j (parameter j): q = 1 by default,
+or the parameter variances. Only the structurally non-zero entries of S become states:
+a state whose dynamics do not depend on p, directly or through other states, has an
+identically zero sensitivity and costs nothing.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from .ocp import ProblemFunctions
+from .relevance import DEFAULT_RELEVANCE, check_relevance, relevance
+
+PENALTY_MODES = ("none", "rcs", "constraint_sensitivity", "doc")
+
+
+def check_mode(mode: str, field: str = "mode") -> str:
+    """Return ``mode`` if it is a known penalty mode, else raise ValueError."""
+    if mode not in PENALTY_MODES:
+        raise ValueError(f"{field}: unknown penalty mode {mode!r}; expected one of {list(PENALTY_MODES)}")
+    return mode
+
+
+def sensitivity_sparsity(A: ca.Sparsity, B: ca.Sparsity) -> ca.Sparsity:
+    """Structural pattern of S solving S' = A S + B, S(0) = 0: the closure of B under A."""
+    a = np.array(ca.DM(A, 1).full(), dtype=bool)
+    pattern = np.array(ca.DM(B, 1).full(), dtype=bool)
+    while True:
+        grown = pattern | ((a.astype(int) @ pattern.astype(int)) > 0)
+        if np.array_equal(grown, pattern):
+            break
+        pattern = grown
+    rows, cols = np.nonzero(pattern.T)  # column-major order
+    return ca.Sparsity.triplet(pattern.shape[0], pattern.shape[1], cols.tolist(), rows.tolist())
+
+
+@dataclass
+class SensitivityModel:
+    """Augmented dynamics and penalty integrands for one problem, mode and relevance function.
+
+    Functions (all of stacked vectors; ``qw`` holds the per-parameter weights q_j):
+
+    - ``dyn(z, u, p, t, d) -> zdot``
+    - ``integrand(z, u, p, t, d, alpha, qw) -> (L, penalty)``
+    - ``path(z, p, t, d) -> g``
+    - ``histories(z, p, t, d) -> (S, S_g, S_r)`` as dense matrices
+    """
+
+    problem: ProblemFunctions
+    mode: str = "rcs"
+    relevance: str = DEFAULT_RELEVANCE
+
+    def __post_init__(self) -> None:
+        check_mode(self.mode)
+        check_relevance(self.relevance)
+        pf = self.problem
+        x = ca.SX.sym("x", pf.nx)
+        u = ca.SX.sym("u", pf.nu)
+        p = ca.SX.sym("p", pf.np_)
+        t = ca.SX.sym("t")
+        d = ca.SX.sym("d", pf.nd)
+        f = pf.f(x, u, p, t, d)
+        A = ca.jacobian(f, x)
+        B = ca.jacobian(f, p)
+        self.sparsity = sensitivity_sparsity(A.sparsity(), B.sparsity())
+        self.n_sens = self.sparsity.nnz()
+        S = ca.SX.sym("S", self.sparsity)
+        dS = ca.project(A @ S + B, self.sparsity)
+        z = ca.vertcat(x, S.nz[:]) if self.n_sens else x
+        zdot = ca.vertcat(f, dS.nz[:]) if self.n_sens else f
+        g = pf.g(x, p, t, d)
+        Sg = ca.jacobian(g, x) @ S + ca.jacobian(g, p)
+        rho = relevance(self.relevance, g) if pf.ng else ca.SX(0, 1)
+        Sr = ca.diag(rho) @ Sg if pf.ng else ca.SX(0, pf.np_)
+        alpha = ca.SX.sym("alpha")
+        qw = ca.SX.sym("qw", pf.np_)
+        penalty = ca.SX(0)
+        if self.mode != "none" and pf.np_:
+            target = {"doc": S, "constraint_sensitivity": Sg, "rcs": Sr}[self.mode]
+            if target.size1():
+                weights = ca.repmat(qw.T, target.size1(), 1)
+                penalty = alpha * ca.sum1(ca.sum2(weights * target**2))
+        L = pf.L(x, u, p, t, d)
+        self.nz = pf.nx + self.n_sens
+        self.dyn = ca.Function("dyn", [z, u, p, t, d], [zdot], ["z", "u", "p", "t", "d"], ["zdot"])
+        self.integrand = ca.Function(
+            "integrand",
+            [z, u, p, t, d, alpha, qw],
+            [L, penalty],
+            ["z", "u", "p", "t", "d", "alpha", "qw"],
+            ["L", "penalty"],
+        )
+        self.path = ca.Function("path", [z, p, t, d], [g], ["z", "p", "t", "d"], ["g"])
+        self.histories = ca.Function(
+            "histories",
+            [z, p, t, d],
+            [ca.densify(S), ca.densify(Sg), ca.densify(Sr)],
+            ["z", "p", "t", "d"],
+            ["S", "S_g", "S_r"],
+        )
+
+    def augment_initial(self, x0: ca.SX | np.ndarray) -> ca.SX:
+        """Augmented initial state [x0; 0]."""
+        return ca.vertcat(x0, ca.SX.zeros(self.n_sens))
+
+    def split(self, z: np.ndarray) -> np.ndarray:
+        """The x part of an augmented state (last axis)."""
+        return np.asarray(z)[..., : self.problem.nx]

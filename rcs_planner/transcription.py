@@ -1,0 +1,390 @@
+"""Transcriptions of the augmented optimal control problem into an NLP.
+
+Two swappable methods, in the manner of rockit's ``MultipleShooting``/``DirectCollocation``:
+
+- :class:`MultipleShooting`: direct multiple shooting, RK4 with ``substeps`` steps per
+  interval; path constraints at every sub-step, so they hold between knots too.
+- :class:`DirectCollocation`: Legendre-Gauss-Radau collocation of ``degree`` points per
+  interval; path constraints at every collocation point.
+
+Both take the controls piecewise constant on ``intervals`` equal intervals of [0, T],
+with T fixed or a decision variable. Changing data (the problem's data, the nominal
+parameters p0, the weight alpha and the per-parameter weights q) enter as one NLP
+parameter vector P = [d; p0; alpha; q], so the NLP is built once per structure.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import casadi as ca
+import numpy as np
+
+from .ocp import FreeTime, OptimalControlProblem
+from .sensitivity import SensitivityModel
+
+
+@dataclass
+class TranscribedProblem:
+    """An NLP with its bounds, parameter layout and output functions."""
+
+    nlp: dict
+    lbw: np.ndarray
+    ubw: np.ndarray
+    lbg: np.ndarray
+    ubg: np.ndarray
+    intervals: int
+    #: (w, P) -> T, Z (nz x N+1), U (nu x N), nominal cost, penalty cost, t_dense, g_dense
+    outputs: ca.Function
+    #: packs (T, Z (N+1 x nz), U (N x nu)) into a decision vector
+    pack: "callable"
+    #: (z0, u, T, P) -> Z (nz x N+1) integrating the guess controls interval by interval
+    propagate: ca.Function
+    path_index: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))
+
+
+class _Layout:
+    """Allocates blocks of decision variables and remembers their offsets."""
+
+    def __init__(self) -> None:
+        self.blocks: list[ca.SX] = []
+        self.lb: list[np.ndarray] = []
+        self.ub: list[np.ndarray] = []
+        self.offset = 0
+
+    def add(self, name: str, n: int, lb, ub) -> tuple[ca.SX, np.ndarray]:
+        sym = ca.SX.sym(name, n)
+        idx = np.arange(self.offset, self.offset + n)
+        self.offset += n
+        self.blocks.append(sym)
+        self.lb.append(np.broadcast_to(np.asarray(lb, float), (n,)).copy())
+        self.ub.append(np.broadcast_to(np.asarray(ub, float), (n,)).copy())
+        return sym, idx
+
+    def vector(self) -> tuple[ca.SX, np.ndarray, np.ndarray]:
+        return ca.vertcat(*self.blocks), np.concatenate(self.lb), np.concatenate(self.ub)
+
+
+class _Constraints:
+    def __init__(self) -> None:
+        self.exprs: list[ca.SX] = []
+        self.lb: list[np.ndarray] = []
+        self.ub: list[np.ndarray] = []
+        self.count = 0
+
+    def add(self, expr: ca.SX, lb, ub) -> np.ndarray:
+        n = expr.numel()
+        idx = np.arange(self.count, self.count + n)
+        self.count += n
+        self.exprs.append(expr)
+        self.lb.append(np.broadcast_to(np.asarray(lb, float), (n,)).copy())
+        self.ub.append(np.broadcast_to(np.asarray(ub, float), (n,)).copy())
+        return idx
+
+    def vector(self):
+        if not self.exprs:
+            return ca.SX(0, 1), np.zeros(0), np.zeros(0)
+        return ca.vertcat(*self.exprs), np.concatenate(self.lb), np.concatenate(self.ub)
+
+
+class _Base:
+    """Shared skeleton: time variable, knots, controls, initial/terminal conditions, costs."""
+
+    intervals: int
+
+    def _check(self) -> None:
+        if not isinstance(self.intervals, int) or self.intervals < 1:
+            raise ValueError(f"intervals must be a positive integer, got {self.intervals!r}")
+
+    def points_per_interval(self) -> int:
+        """Number of path-constraint points inside each interval."""
+        raise NotImplementedError
+
+    def _interval_function(self, model: SensitivityModel) -> ca.Function:
+        raise NotImplementedError
+
+    def _simulation_step(self, model: SensitivityModel) -> ca.Function:
+        raise NotImplementedError
+
+    def transcribe(self, ocp: OptimalControlProblem, model: SensitivityModel) -> TranscribedProblem:
+        """Build the NLP of ``ocp`` with the sensitivity states and penalty of ``model``."""
+        self._check()
+        pf = model.problem
+        N, nz, nu = self.intervals, model.nz, pf.nu
+        d = ca.SX.sym("d", pf.nd)
+        p0 = ca.SX.sym("p0", pf.np_)
+        alpha = ca.SX.sym("alpha")
+        qw = ca.SX.sym("qw", pf.np_)
+        P = ca.vertcat(d, p0, alpha, qw)
+        xlb, xub = ocp.bounds("state")
+        ulb, uub = ocp.bounds("control")
+        zlb = np.concatenate([xlb, np.full(model.n_sens, -np.inf)])
+        zub = np.concatenate([xub, np.full(model.n_sens, np.inf)])
+        layout, cons = _Layout(), _Constraints()
+        if isinstance(ocp.final_time, FreeTime):
+            T, idx_T = layout.add("T", 1, ocp.final_time.lower, ocp.final_time.upper)
+        else:
+            T, idx_T = ca.SX(ocp.final_time), None
+        h = T / N
+        Z, Zidx, U, Uidx = [], [], [], []
+        z, zi = layout.add("Z_0", nz, zlb, zub)
+        Z.append(z)
+        Zidx.append(zi)
+        cons.add(z - model.augment_initial(pf.x0(d)), 0.0, 0.0)
+        g0 = model.path(z, p0, 0.0, d)
+        path_idx = [cons.add(g0, -np.inf, 0.0)]
+        t_dense = [ca.SX(0)]
+        g_dense = [g0]
+        nominal, penalty = ca.SX(0), ca.SX(0)
+        interval = self._interval_function(model)
+        extra_idx = []
+        for k in range(N):
+            u, ui = layout.add(f"U_{k}", nu, ulb, uub)
+            U.append(u)
+            Uidx.append(ui)
+            inner, inner_idx = self._inner_variables(model, layout, k, zlb, zub)
+            extra_idx.append(inner_idx)
+            z_next, zi_next = layout.add(f"Z_{k + 1}", nz, zlb, zub)
+            out = interval(Z[k], u, inner, k * h, h, p0, d, alpha, qw)
+            z_end, qL, qP, defects, g_pts = out[0], out[1], out[2], out[3], out[4]
+            if defects.numel():
+                cons.add(defects, 0.0, 0.0)
+            cons.add(z_end - z_next, 0.0, 0.0)
+            path_idx.append(cons.add(g_pts, -np.inf, 0.0))
+            t_dense.extend([k * h + tau * h for tau in self.point_times()])
+            g_dense.append(g_pts)
+            nominal += qL
+            penalty += qP
+            Z.append(z_next)
+            Zidx.append(zi_next)
+        xN = Z[N][: pf.nx]
+        psi = pf.psi(xN, T, d)
+        if psi.numel():
+            cons.add(psi, 0.0, 0.0)
+        nominal += pf.phi(xN, T, d)
+        w, lbw, ubw = layout.vector()
+        g, lbg, ubg = cons.vector()
+        nlp = {"x": w, "p": P, "f": ca.cse(nominal + penalty), "g": ca.cse(g)}
+        outputs = ca.Function(
+            "outputs",
+            [w, P],
+            [T, ca.horzcat(*Z), ca.horzcat(*U) if nu else ca.SX(0, N), nominal, penalty,
+             ca.vertcat(*t_dense),
+             ca.horzcat(*[ca.reshape(gd, pf.ng, -1) for gd in g_dense]) if pf.ng else ca.SX(0, len(t_dense))],
+            ["w", "P"],
+            ["T", "Z", "U", "nominal", "penalty", "t_dense", "g_dense"],
+        )
+        # Forward propagation of a guess, used to fill the sensitivity states.
+        z0s = ca.SX.sym("z0", nz)
+        us = ca.SX.sym("u", nu, N)
+        Ts = ca.SX.sym("T")
+        zs = [z0s]
+        step = self._simulation_step(model)
+        for k in range(N):
+            zs.append(step(zs[-1], us[:, k], k * Ts / N, Ts / N, p0, d))
+        propagate = ca.Function("propagate", [z0s, us, Ts, P], [ca.horzcat(*zs)])
+        n_w = w.numel()
+        idx_T_arr = idx_T
+        inner_count = [len(i) for i in extra_idx]
+
+        def pack(T_val: float, Z_val: np.ndarray, U_val: np.ndarray) -> np.ndarray:
+            w0 = np.zeros(n_w)
+            if idx_T_arr is not None:
+                w0[idx_T_arr] = T_val
+            for k in range(N + 1):
+                w0[Zidx[k]] = Z_val[k]
+            for k in range(N):
+                w0[Uidx[k]] = U_val[k]
+                if inner_count[k]:
+                    w0[extra_idx[k]] = self._inner_guess(Z_val[k], Z_val[k + 1])
+            return w0
+
+        return TranscribedProblem(
+            nlp=nlp,
+            lbw=lbw,
+            ubw=ubw,
+            lbg=lbg,
+            ubg=ubg,
+            intervals=N,
+            outputs=outputs,
+            pack=pack,
+            propagate=propagate,
+            path_index=np.concatenate(path_idx) if path_idx else np.zeros(0, dtype=int),
+        )
+
+    # hooks for subclasses
+    def _inner_variables(self, model, layout, k, zlb, zub):
+        return ca.SX(0, 1), np.zeros(0, dtype=int)
+
+    def _inner_guess(self, z_start: np.ndarray, z_end: np.ndarray) -> np.ndarray:
+        return np.zeros(0)
+
+    def point_times(self) -> list[float]:
+        """Normalised times in (0, 1] of the path-constraint points of an interval."""
+        raise NotImplementedError
+
+
+@dataclass
+class MultipleShooting(_Base):
+    """Direct multiple shooting with ``substeps`` RK4 steps per interval.
+
+    The path constraints are imposed at the end of every RK4 sub-step. The cost
+    integrals use the composite Simpson rule on the sub-step points when ``substeps``
+    is even, else they are integrated by RK4 as quadrature states.
+    """
+
+    intervals: int = 40
+    substeps: int = 4
+
+    def _check(self) -> None:
+        super()._check()
+        if not isinstance(self.substeps, int) or self.substeps < 1:
+            raise ValueError(f"substeps must be a positive integer, got {self.substeps!r}")
+
+    def points_per_interval(self) -> int:
+        return self.substeps
+
+    def point_times(self) -> list[float]:
+        return [(j + 1) / self.substeps for j in range(self.substeps)]
+
+    def _rk4(self, model: SensitivityModel, with_quadrature: bool):
+        pf = model.problem
+        z = ca.SX.sym("z", model.nz)
+        u = ca.SX.sym("u", pf.nu)
+        t0 = ca.SX.sym("t0")
+        h = ca.SX.sym("h")
+        p = ca.SX.sym("p", pf.np_)
+        d = ca.SX.sym("d", pf.nd)
+        alpha = ca.SX.sym("alpha")
+        qw = ca.SX.sym("qw", pf.np_)
+        dt = h / self.substeps
+
+        def rhs(zz, tt):
+            zdot = model.dyn(zz, u, p, tt, d)
+            if not with_quadrature or self.substeps % 2 == 0:
+                return zdot, None
+            L, pen = model.integrand(zz, u, p, tt, d, alpha, qw)
+            return zdot, ca.vertcat(L, pen)
+
+        simpson = with_quadrature and self.substeps % 2 == 0
+        zk, q, gpts, nodes = z, ca.SX.zeros(2), [], [(z, t0)]
+        for j in range(self.substeps):
+            tj = t0 + j * dt
+            k1, q1 = rhs(zk, tj)
+            k2, q2 = rhs(zk + dt / 2 * k1, tj + dt / 2)
+            k3, q3 = rhs(zk + dt / 2 * k2, tj + dt / 2)
+            k4, q4 = rhs(zk + dt * k3, tj + dt)
+            zk = zk + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+            if with_quadrature and not simpson:
+                q = q + dt / 6 * (q1 + 2 * q2 + 2 * q3 + q4)
+            nodes.append((zk, tj + dt))
+            gpts.append(model.path(zk, p, tj + dt, d))
+        if simpson:
+            # composite Simpson rule on the sub-step points: fourth order like RK4, with a
+            # quarter of the integrand evaluations
+            for j, (zz, tt) in enumerate(nodes):
+                weight = 1.0 if j in (0, self.substeps) else (4.0 if j % 2 else 2.0)
+                q = q + weight * dt / 3 * ca.vertcat(*model.integrand(zz, u, p, tt, d, alpha, qw))
+        if with_quadrature:
+            return ca.Function(
+                "rk4_interval",
+                [z, u, ca.SX.sym("inner", 0), t0, h, p, d, alpha, qw],
+                [zk, q[0], q[1], ca.SX(0, 1), ca.vertcat(*gpts)],
+                ["z", "u", "inner", "t0", "h", "p", "d", "alpha", "qw"],
+                ["z_end", "L", "penalty", "defects", "g"],
+            )
+        return ca.Function("rk4_step", [z, u, t0, h, p, d], [zk], ["z", "u", "t0", "h", "p", "d"], ["z_end"])
+
+    def _interval_function(self, model: SensitivityModel) -> ca.Function:
+        return self._rk4(model, True)
+
+    def _simulation_step(self, model: SensitivityModel) -> ca.Function:
+        return self._rk4(model, False)
+
+
+@dataclass
+class DirectCollocation(_Base):
+    """Legendre-Gauss-Radau direct collocation with ``degree`` points per interval.
+
+    The path constraints are imposed at every collocation point (the last one is the
+    interval's end).
+    """
+
+    intervals: int = 40
+    degree: int = 3
+
+    def _check(self) -> None:
+        super()._check()
+        if not isinstance(self.degree, int) or not 1 <= self.degree <= 9:
+            raise ValueError(f"degree must be an integer in [1, 9], got {self.degree!r}")
+        self._coefficients()
+
+    def points_per_interval(self) -> int:
+        return self.degree
+
+    def point_times(self) -> list[float]:
+        return list(self._tau[1:])
+
+    def _coefficients(self) -> None:
+        tau = np.append(0.0, ca.collocation_points(self.degree, "radau"))
+        d = self.degree
+        C = np.zeros((d + 1, d + 1))  # C[r, j]: derivative of basis r at point j
+        D = np.zeros(d + 1)  # basis values at tau = 1
+        B = np.zeros(d + 1)  # quadrature weights
+        for r in range(d + 1):
+            poly = np.poly1d([1.0])
+            for s in range(d + 1):
+                if s != r:
+                    poly *= np.poly1d([1.0, -tau[s]]) / (tau[r] - tau[s])
+            D[r] = poly(1.0)
+            dpoly = np.polyder(poly)
+            for j in range(d + 1):
+                C[r, j] = dpoly(tau[j])
+            B[r] = np.polyint(poly)(1.0)
+        self._tau, self._C, self._D, self._B = tau, C, D, B
+
+    def _inner_variables(self, model, layout, k, zlb, zub):
+        syms, idx = [], []
+        for j in range(self.degree):
+            s, i = layout.add(f"Zc_{k}_{j}", model.nz, zlb, zub)
+            syms.append(s)
+            idx.append(i)
+        return ca.vertcat(*syms), np.concatenate(idx)
+
+    def _inner_guess(self, z_start: np.ndarray, z_end: np.ndarray) -> np.ndarray:
+        return np.concatenate([z_start + tau * (z_end - z_start) for tau in self._tau[1:]])
+
+    def _interval_function(self, model: SensitivityModel) -> ca.Function:
+        pf = model.problem
+        nz, dg = model.nz, self.degree
+        z = ca.SX.sym("z", nz)
+        u = ca.SX.sym("u", pf.nu)
+        inner = ca.SX.sym("inner", nz * dg)
+        t0 = ca.SX.sym("t0")
+        h = ca.SX.sym("h")
+        p = ca.SX.sym("p", pf.np_)
+        d = ca.SX.sym("d", pf.nd)
+        alpha = ca.SX.sym("alpha")
+        qw = ca.SX.sym("qw", pf.np_)
+        pts = [z] + [inner[j * nz : (j + 1) * nz] for j in range(dg)]
+        defects, gpts = [], []
+        qL, qP = ca.SX(0), ca.SX(0)
+        for j in range(1, dg + 1):
+            tj = t0 + self._tau[j] * h
+            zp = sum((self._C[r, j] * pts[r] for r in range(dg + 1)), ca.SX.zeros(nz))
+            defects.append(h * model.dyn(pts[j], u, p, tj, d) - zp)
+            L, pen = model.integrand(pts[j], u, p, tj, d, alpha, qw)
+            qL += self._B[j] * h * L
+            qP += self._B[j] * h * pen
+            gpts.append(model.path(pts[j], p, tj, d))
+        z_end = sum((self._D[r] * pts[r] for r in range(dg + 1)), ca.SX.zeros(nz))
+        return ca.Function(
+            "collocation_interval",
+            [z, u, inner, t0, h, p, d, alpha, qw],
+            [z_end, qL, qP, ca.vertcat(*defects), ca.vertcat(*gpts)],
+            ["z", "u", "inner", "t0", "h", "p", "d", "alpha", "qw"],
+            ["z_end", "L", "penalty", "defects", "g"],
+        )
+
+    def _simulation_step(self, model: SensitivityModel) -> ca.Function:
+        return MultipleShooting(self.intervals, 4)._rk4(model, False)

@@ -1,0 +1,67 @@
+"""Problems shared by the core tests, written directly against the core API."""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+
+from rcs_planner.ocp import FreeTime, OptimalControlProblem
+from rcs_planner.solver import Guess
+
+# Values of config/scenarios/single_obstacle.yaml (paper IV-A).
+START = (0.0, 0.0)
+GOAL = (10.0, 0.0)
+OBSTACLE = (5.0, 2.0)
+OBSTACLE_SPEED = 0.25  # moving towards -y
+RADIUS = 0.6
+VARIANCE = 0.1
+
+
+def single_obstacle_problem(obstacle_as_state: bool = False) -> OptimalControlProblem:
+    """The paper's single-obstacle problem: constant-speed agent, heading control, free time.
+
+    With ``obstacle_as_state`` the obstacle's y is a state with y_o' = -v_o, so its
+    sensitivity is propagated by S' = A S + B; otherwise its motion enters g directly.
+    """
+    ocp = OptimalControlProblem(FreeTime(guess=12.0, lower=1.0, upper=100.0), name="single_obstacle")
+    xa = ocp.state("xa")
+    ya = ocp.state("ya")
+    theta = ocp.control("theta", lb=-np.pi, ub=np.pi)
+    vo = ocp.parameter("vo", nominal=OBSTACLE_SPEED, variance=VARIANCE)
+    start = ocp.data("start", 2, default=START)
+    goal = ocp.data("goal", 2, default=GOAL)
+    ocp.set_der(xa, ca.cos(theta))
+    ocp.set_der(ya, ca.sin(theta))
+    ocp.set_initial(xa, start[0])
+    ocp.set_initial(ya, start[1])
+    if obstacle_as_state:
+        yo = ocp.state("yo")
+        ocp.set_der(yo, -vo)
+        ocp.set_initial(yo, OBSTACLE[1])
+    else:
+        yo = OBSTACLE[1] - vo * ocp.t
+    ocp.add_terminal_cost(ocp.T)
+    ocp.add_terminal_constraint(ca.vertcat(xa, ya) - goal)
+    ocp.add_path_constraint(RADIUS - ca.sqrt((xa - OBSTACLE[0]) ** 2 + (ya - yo) ** 2), "obstacle")
+    return ocp
+
+
+def swing_guesses(intervals: int, sides=(0.0, 3.0, -3.0), obstacle_state: bool = False) -> list[Guess]:
+    """Guesses along the straight line swung sideways by ``sides`` metres at mid-path."""
+    tau = np.linspace(0.0, 1.0, intervals + 1)
+    out = []
+    for side in sides:
+        xy = np.column_stack([GOAL[0] * tau, side * np.sin(np.pi * tau)])
+        d = np.diff(xy, axis=0)
+        T = float(np.sum(np.hypot(d[:, 0], d[:, 1])))
+        x = xy
+        if obstacle_state:
+            x = np.column_stack([xy, OBSTACLE[1] - OBSTACLE_SPEED * T * tau])
+        out.append(Guess(T=T, x=x, u=np.arctan2(d[:, 1], d[:, 0])[:, None]))
+    return out
+
+
+def distance_to_obstacle(result) -> np.ndarray:
+    """Distance from the agent to the nominal obstacle at the knots of a result."""
+    yo = OBSTACLE[1] - OBSTACLE_SPEED * result.t
+    return np.hypot(result.state("xa") - OBSTACLE[0], result.state("ya") - yo)
