@@ -248,10 +248,7 @@ class RcsSolver:
         X = np.tile(x0, (N + 1, 1)) if guess.x is None else np.asarray(guess.x, float).reshape(N + 1, nx)
         if guess.u is None:
             lb, ub = self.ocp.bounds("control")
-            mid = np.where(np.isfinite(lb) & np.isfinite(ub), 0.5 * (lb + ub), 0.0)
-            mid = np.where(np.isfinite(lb) & ~np.isfinite(ub), lb, mid)
-            mid = np.where(~np.isfinite(lb) & np.isfinite(ub), ub, mid)
-            Uv = np.tile(mid, (N, 1))
+            Uv = np.tile(np.clip(0.5 * (np.maximum(lb, -1e6) + np.minimum(ub, 1e6)), lb, ub), (N, 1))
         else:
             Uv = np.asarray(guess.u, float).reshape(N, nu)
         if not (np.all(np.isfinite(X)) and np.all(np.isfinite(Uv)) and math.isfinite(T)):

@@ -1,0 +1,203 @@
+"""``rcs-plan``: plan one scenario from the command line.
+
+    rcs-plan --scenario FILE [--weight A] [--mode none|rcs|constraint_sensitivity|doc]
+             [--relevance NAME] [--constraint-power L] [--samples N] [--seed S]
+             [--json OUT] [--plot OUT.png]
+
+Exit status: 0 when solved, 1 when not solved, 2 for a bad scenario or bad arguments.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+
+from .plan import Plan
+from .planner import PlannerSettings, ScenePlanner
+from .relevance import RELEVANCE
+from .scene import Scene, SceneError, load_scene, resolve_scenario
+from .sensitivity import PENALTY_MODES
+from .solver import SolverOptions, Status
+
+EXIT_SOLVED, EXIT_NOT_SOLVED, EXIT_BAD_INPUT = 0, 1, 2
+
+
+def _non_negative_float(text: str) -> float:
+    value = float(text)
+    if not math.isfinite(value) or value < 0.0:
+        raise argparse.ArgumentTypeError(f"must be a finite number >= 0, got {text}")
+    return value
+
+
+def _positive_float(text: str) -> float:
+    value = float(text)
+    if not math.isfinite(value) or value <= 0.0:
+        raise argparse.ArgumentTypeError(f"must be a finite number > 0, got {text}")
+    return value
+
+
+def _positive_int(text: str) -> int:
+    value = int(text)
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be an integer >= 1, got {text}")
+    return value
+
+
+def _non_negative_int(text: str) -> int:
+    value = int(text)
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"must be an integer >= 0, got {text}")
+    return value
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of ``rcs-plan``."""
+    p = argparse.ArgumentParser(prog="rcs-plan", description="Plan a desensitized path for one scenario file.")
+    p.add_argument("--scenario", required=True, help="scenario YAML file, or the name of a reference scenario")
+    p.add_argument("--weight", type=_non_negative_float, help="risk weight alpha (Q = alpha I)")
+    p.add_argument("--mode", choices=PENALTY_MODES, help="penalty mode")
+    p.add_argument("--relevance", choices=sorted(RELEVANCE), help="relevance function")
+    p.add_argument("--constraint-power", type=_positive_float, help="lambda in g = r^lambda - d^lambda")
+    p.add_argument("--samples", type=_positive_int, help="Monte Carlo samples")
+    p.add_argument("--seed", type=_non_negative_int, help="Monte Carlo seed")
+    p.add_argument("--intervals", type=_positive_int, default=40, help="control intervals (default 40)")
+    p.add_argument("--max-starts", type=_positive_int, default=PlannerSettings.max_starts,
+                   help=f"most initial guesses (default {PlannerSettings.max_starts})")
+    p.add_argument("--transcription", choices=("multiple_shooting", "collocation"), default="multiple_shooting")
+    p.add_argument("--max-time", type=_positive_float, help="Ipopt wall-time limit per start, seconds")
+    p.add_argument("--json", type=Path, metavar="OUT", help="write the plan as JSON")
+    p.add_argument("--plot", type=Path, metavar="OUT.png", help="draw the plan and the obstacles' spread")
+    return p
+
+
+def apply_overrides(scene: Scene, args: argparse.Namespace) -> Scene:
+    """The scene with the command-line risk and Monte Carlo settings applied."""
+    risk = scene.risk
+    changes = {k: v for k, v in (("weight", args.weight), ("mode", args.mode), ("relevance", args.relevance),
+                                 ("constraint_power", args.constraint_power)) if v is not None}
+    mc = scene.monte_carlo
+    mc_changes = {k: v for k, v in (("samples", args.samples), ("seed", args.seed)) if v is not None}
+    return scene.with_(risk=replace(risk, **changes), monte_carlo=replace(mc, **mc_changes))
+
+
+def plan_to_dict(scene: Scene, plan: Plan) -> dict:
+    """The JSON object of a plan."""
+    def floats(a) -> list[float]:
+        return [float(v) for v in np.asarray(a, dtype=float)]
+
+    out = {
+        "scenario": scene.name,
+        "status": _status_word(plan.status),
+        "travel_time": float(plan.travel_time),
+        "t": floats(plan.t),
+        "x": floats(plan.x),
+        "y": floats(plan.y),
+    }
+    if plan.heading is not None:
+        out["heading"] = floats(plan.heading)
+    if plan.speed is not None:
+        out["speed"] = floats(plan.speed)
+    out.update(
+        collision_probability=None if plan.collision_probability is None else float(plan.collision_probability),
+        min_clearance=float(plan.min_clearance) if math.isfinite(plan.min_clearance) else None,
+        solve_time_s=float(plan.solve_time),
+        iterations=int(plan.iterations),
+        starts=int(plan.starts),
+        risk_cost=float(plan.risk_cost),
+        nominal_cost=float(plan.nominal_cost),
+        settings=plan.settings,
+    )
+    return out
+
+
+def _status_word(status: Status) -> str:
+    if status is Status.SOLVED:
+        return "solved"
+    if status is Status.INFEASIBLE:
+        return "infeasible"
+    return "failed"
+
+
+def summary(scene: Scene, plan: Plan) -> str:
+    """A short human summary of a plan."""
+    pc = "n/a" if plan.collision_probability is None else f"{plan.collision_probability:.3f}"
+    return (
+        f"{scene.name}: {_status_word(plan.status)} ({plan.status.value})\n"
+        f"  travel time      {plan.travel_time:.3f} s\n"
+        f"  collision prob.  {pc} ({scene.monte_carlo.samples} samples, seed {scene.monte_carlo.seed})\n"
+        f"  min clearance    {plan.min_clearance:.3f} m\n"
+        f"  solve time       {plan.solve_time * 1000:.1f} ms, {plan.iterations} iterations, {plan.starts} starts\n"
+        f"  cost             {plan.nominal_cost:.3f} nominal + {plan.risk_cost:.3f} risk "
+        f"({scene.risk.mode}, alpha = {scene.risk.weight:g})"
+    )
+
+
+def plot_plan(scene: Scene, plan: Plan, path: Path) -> None:
+    """Draw the plan, the obstacles' nominal tracks and their 1- and 2-sigma spread at crossing."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.patches import Circle, Ellipse
+
+    fig, ax = plt.subplots(figsize=(8, 5))
+    ax.plot(plan.x, plan.y, "-o", ms=2.5, color="tab:blue", label=f"plan, t_f = {plan.travel_time:.2f} s")
+    ax.plot(*scene.agent.start, "ks", label="start")
+    ax.plot(*scene.agent.goal, "k*", ms=10, label="goal")
+    t_end = plan.travel_time
+    for i, ob in enumerate(scene.obstacles):
+        track = ob.position_at(np.linspace(0.0, t_end, 50))
+        ax.plot(track[:, 0], track[:, 1], "--", color="gray", lw=0.8, label="obstacle tracks" if i == 0 else None)
+        centres = ob.position_at(plan.t)
+        k = int(np.argmin(np.hypot(plan.x - centres[:, 0], plan.y - centres[:, 1])))
+        tc = float(plan.t[k])
+        c = centres[k]
+        r = scene.safe_distance_of(ob)
+        sx, sy = (math.sqrt(v) * tc for v in ob.velocity_variance)
+        for n_sigma, alpha in ((2, 0.15), (1, 0.3)):
+            ax.add_patch(Ellipse(c, 2 * (r + n_sigma * sx), 2 * (r + n_sigma * sy), color="tab:red", alpha=alpha,
+                                 lw=0, label=f"{n_sigma}-sigma spread at crossing" if i == 0 else None))
+        ax.add_patch(Circle(c, r, fill=False, color="tab:red", lw=1.2))
+        ax.plot(*plan.position_at(tc), "o", color="tab:blue", mfc="white")
+        ax.annotate(ob.id, c, fontsize=8, ha="center", va="center")
+    pc = "" if plan.collision_probability is None else f", P_c = {plan.collision_probability:.3f}"
+    ax.set_title(f"{scene.name}: {scene.risk.mode}, alpha = {scene.risk.weight:g}{pc}")
+    ax.set_aspect("equal")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7, loc="best")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of ``rcs-plan``."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        scene = apply_overrides(load_scene(resolve_scenario(args.scenario)), args)
+        settings = PlannerSettings(intervals=args.intervals, max_starts=args.max_starts,
+                                   transcription=args.transcription,
+                                   solver=SolverOptions(max_time_s=args.max_time))
+    except (SceneError, ValueError) as exc:
+        print(f"rcs-plan: error: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    plan = ScenePlanner(settings).plan(scene)
+    print(summary(scene, plan))
+    if args.json is not None:
+        args.json.write_text(json.dumps(plan_to_dict(scene, plan), indent=2) + "\n")
+    if args.plot is not None:
+        plot_plan(scene, plan, args.plot)
+    return EXIT_SOLVED if plan.solved else EXIT_NOT_SOLVED
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,231 @@
+"""Initial guesses for the scene planner, one per homotopy class that matters.
+
+The problem is non-convex: from a straight line, Ipopt stops at whichever local minimum
+hugs the obstacles that line meets. The planner therefore starts from several guesses
+and keeps the best. They come from two sources:
+
+- a lattice search in space-time: the straight start-goal segment is cut into stages,
+  each with a fan of lateral offsets, and dynamic programming finds the quickest
+  lattice path that keeps clear of every obstacle's nominal disc, inflated by k sigma
+  of its position spread (sigma_v * t). Each k in ``inflations`` gives one guess, so the
+  classes range from "slip through" (k = 0) to "give the uncertain obstacles room";
+- side flips: the straight line bent around the most critical obstacles on either
+  side, near and far.
+
+For speed-controlled line agents (car vs train) the classes are "go now" and "wait for
+the obstacle to pass".
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .scene import Obstacle, Scene
+from .solver import Guess
+
+
+def initial_guesses(scene: Scene, intervals: int, max_starts: int) -> list[Guess]:
+    """Up to ``max_starts`` initial guesses for ``scene``, most promising first."""
+    ag = scene.agent
+    start, goal = np.asarray(ag.start, float), np.asarray(ag.goal, float)
+    length = float(np.hypot(*(goal - start)))
+    straight = _guess_from_offsets(scene, intervals, np.array([0.0, 1.0]), np.zeros(2))
+    if length < 1e-9 or not scene.obstacles:
+        return [straight]
+    critical = _critical_obstacles(scene)
+    if ag.model == "line":
+        guesses = [straight]
+        if critical:
+            guesses.append(_wait_guess(scene, intervals, critical[0]))
+        return guesses[:max_starts]
+    penalised = scene.risk.mode != "none" and scene.risk.weight > 0.0
+    guesses: list[Guess] = []
+    seen: list[np.ndarray] = []
+
+    def add(guess: Guess | None) -> None:
+        if guess is None or len(guesses) >= max_starts:
+            return
+        sig = guess.x[:, :2]
+        if any(np.max(np.abs(sig - s)) < 0.25 for s in seen):
+            return
+        seen.append(sig)
+        guesses.append(guess)
+
+    inflations = (0.25, 0.1, 0.5, 0.0) if penalised else (0.0, 0.1)
+    lattice = [lattice_guess(scene, intervals, k) for k in inflations]
+    add(lattice[0])
+    add(straight)
+    for g in lattice[1:]:
+        add(g)
+    for combo in _side_combinations(critical, penalised):
+        add(_guess_from_sides(scene, intervals, critical, combo))
+    return guesses
+
+
+# ----------------------------------------------------------------------------- geometry
+def _frame(scene: Scene):
+    ag = scene.agent
+    start, goal = np.asarray(ag.start, float), np.asarray(ag.goal, float)
+    delta = goal - start
+    length = float(np.hypot(*delta))
+    e = delta / length if length > 1e-9 else np.array([1.0, 0.0])
+    n = np.array([-e[1], e[0]])
+    return start, goal, length, e, n
+
+
+def _critical_obstacles(scene: Scene) -> list[tuple]:
+    """Obstacles near the straight path: (clearance, along fraction, lateral, radius, obstacle, time)."""
+    start, _goal, length, e, n = _frame(scene)
+    vmax = scene.agent.max_speed
+    out = []
+    for ob in scene.obstacles:
+        p0 = np.asarray(ob.position) - start
+        rel_v = np.asarray(ob.velocity) - e * vmax
+        vv = float(rel_v @ rel_v)
+        t_c = 0.0 if vv < 1e-12 else float(np.clip(-(p0 @ rel_v) / vv, 0.0, length / vmax))
+        pos = np.asarray(ob.position) + t_c * np.asarray(ob.velocity)
+        agent = start + e * vmax * t_c
+        radius = scene.safe_distance_of(ob)
+        clearance = float(np.hypot(*(pos - agent))) - radius
+        spread = 2.0 * math.sqrt(max(ob.velocity_variance)) * t_c
+        if clearance < radius + spread + 1.0:
+            out.append((clearance, float(e @ (pos - start)) / length, float(n @ (pos - start)), radius, ob, t_c))
+    out.sort(key=lambda c: c[0])
+    return out
+
+
+def _side_combinations(critical: list[tuple], penalised: bool) -> list[tuple[list[float], float]]:
+    margins = (0.3, 2.5) if penalised else (0.3,)
+    natural = [(-1.0 if c[2] > 0 else 1.0) for c in critical]
+    combos = [(list(natural), m) for m in margins]
+    for k in range(len(critical)):
+        for m in margins:
+            flipped = list(natural)
+            flipped[k] = -flipped[k]
+            combos.append((flipped, m))
+    if len(critical) > 1:
+        combos.extend(([-s for s in natural], m) for m in margins)
+    return combos
+
+
+def _guess_from_sides(scene: Scene, intervals: int, critical: list[tuple], combo) -> Guess:
+    sides, margin = combo
+    knots = [(0.0, 0.0), (1.0, 0.0)]
+    for side, c in zip(sides, critical):
+        knots.append((min(max(c[1], 0.05), 0.95), c[2] + side * (c[3] + margin)))
+    knots.sort(key=lambda k: k[0])
+    return _guess_from_offsets(scene, intervals, np.array([k[0] for k in knots]), np.array([k[1] for k in knots]))
+
+
+def _guess_from_offsets(scene: Scene, intervals: int, s_knots: np.ndarray, offsets: np.ndarray) -> Guess:
+    """The straight path with lateral offsets interpolated at path fractions, at full speed."""
+    start, _goal, length, e, n = _frame(scene)
+    s_dense = np.linspace(0.0, 1.0, 400)
+    lat = np.interp(s_dense, s_knots, offsets)
+    pts = start + np.outer(s_dense * length, e) + np.outer(lat, n)
+    return _guess_from_polyline(scene, intervals, pts)
+
+
+def _guess_from_polyline(scene: Scene, intervals: int, pts: np.ndarray) -> Guess:
+    """A guess that follows a polyline at the maximum speed, resampled onto the knots."""
+    ag = scene.agent
+    seg = np.hypot(*np.diff(pts, axis=0).T)
+    arc = np.concatenate([[0.0], np.cumsum(seg)])
+    total = max(float(arc[-1]), 1e-6)
+    s_res = np.linspace(0.0, total, intervals + 1)
+    xy = np.column_stack([np.interp(s_res, arc, pts[:, 0]), np.interp(s_res, arc, pts[:, 1])])
+    T = total / ag.max_speed
+    d = np.diff(xy, axis=0)
+    heading = np.unwrap(np.arctan2(d[:, 1], d[:, 0]))
+    if ag.model == "unicycle":
+        return Guess(T=T, x=xy, u=np.column_stack([heading, np.ones(intervals)]))
+    if ag.model == "constant_speed":
+        return Guess(T=T, x=xy, u=heading[:, None])
+    return Guess(T=T, x=xy[:, :1], u=np.ones((intervals, 1)))
+
+
+# ----------------------------------------------------------------------------- lattice search
+def lattice_guess(scene: Scene, intervals: int, inflation: float, stages: int = 24, lanes: int = 41,
+                  margin: float = 0.25) -> Guess | None:
+    """Quickest space-time lattice path clear of the obstacles inflated by ``inflation`` sigma.
+
+    Returns None when no lattice path is clear.
+    """
+    start, _goal, length, e, n = _frame(scene)
+    vmax = scene.agent.max_speed
+    obstacles = list(scene.obstacles)
+    pos0 = np.array([o.position for o in obstacles])  # (N, 2)
+    vel = np.array([o.velocity for o in obstacles])
+    sigma = np.sqrt(np.array([max(o.velocity_variance) for o in obstacles]))
+    radius = np.array([scene.safe_distance_of(o) for o in obstacles])
+    half_width = max(4.0 * float(np.max(radius)) + 2.0, 0.35 * length)
+    lateral = np.linspace(-half_width, half_width, lanes)
+    step = length / stages
+    centre = lanes // 2
+    INF = math.inf
+    cost = np.full(lanes, INF)
+    time_at = np.full(lanes, INF)
+    cost[centre] = 0.0
+    time_at[centre] = 0.0
+    parent = np.zeros((stages, lanes), dtype=int)
+    dl = lateral[None, :] - lateral[:, None]  # (from, to)
+    ds = np.hypot(step, dl)
+    for k in range(stages):
+        last = k == stages - 1
+        t_end = time_at[:, None] + ds / vmax  # (from, to)
+        edge_ok = np.isfinite(t_end)
+        bad = np.zeros_like(edge_ok)
+        extra = np.zeros(t_end.shape)
+        for frac in (0.5, 1.0):
+            a = (k + frac) * step
+            lat = lateral[:, None] + frac * dl
+            tt = time_at[:, None] + frac * ds / vmax
+            tt = np.where(np.isfinite(tt), tt, 0.0)  # unreachable edges are masked by edge_ok
+            pts = start + a * e + lat[..., None] * n  # (from, to, 2)
+            centres = pos0[None, None] + tt[..., None, None] * vel[None, None]  # (from, to, N, 2)
+            dist = np.hypot(*(pts[:, :, None, :] - centres).transpose(3, 0, 1, 2))
+            need = radius + margin + inflation * sigma * tt[..., None]
+            bad |= np.any(dist < need, axis=-1)
+            extra += 0.5 * np.sum(np.exp(-(dist - need)), axis=-1) * 0.1
+        total = np.where(edge_ok & ~bad, cost[:, None] + ds / vmax + extra, INF)
+        if last:
+            total[:, np.arange(lanes) != centre] = INF
+        best_from = np.argmin(total, axis=0)
+        new_cost = total[best_from, np.arange(lanes)]
+        new_time = np.where(np.isfinite(new_cost), t_end[best_from, np.arange(lanes)], INF)
+        parent[k] = best_from
+        cost, time_at = new_cost, new_time
+    if not math.isfinite(cost[centre]):
+        return None
+    path = [centre]
+    for k in range(stages - 1, -1, -1):
+        path.append(parent[k, path[-1]])
+    path = path[::-1]
+    pts = np.array([start + (k * step) * e + lateral[j] * n for k, j in enumerate(path)])
+    return _guess_from_polyline(scene, intervals, pts)
+
+
+def _wait_guess(scene: Scene, intervals: int, critical: tuple) -> Guess:
+    """Line model: reach the crossing just after the critical obstacle has passed."""
+    ag = scene.agent
+    ob: Obstacle = critical[4]
+    radius = critical[3]
+    start, goal = ag.start[0], ag.goal[0]
+    direction = 1.0 if goal >= start else -1.0
+    length = abs(goal - start)
+    vy = ob.velocity[1]
+    if abs(vy) < 1e-9:
+        return _guess_from_offsets(scene, intervals, np.array([0.0, 1.0]), np.zeros(2))
+    t_clear = (-ob.position[1] + math.copysign(radius + 0.5, vy)) / vy
+    w = ob.track_half_width or radius
+    to_track = max(abs(ob.position[0] - start) - w, 0.0)
+    T = max(t_clear + (length - to_track) / ag.max_speed, 1.05 * length / ag.max_speed)
+    t = np.linspace(0.0, T, intervals + 1)
+    t_edge = T - (length - to_track) / ag.max_speed
+    x = np.where(t < t_edge, start + direction * to_track * t / max(t_edge, 1e-6),
+                 start + direction * (to_track + ag.max_speed * (t - t_edge)))
+    x = np.clip(x, min(start, goal), max(start, goal))
+    u = np.clip(np.abs(np.diff(x)) / (T / intervals) / ag.max_speed, 0.0, 1.0)
+    return Guess(T=T, x=x[:, None], u=u[:, None])

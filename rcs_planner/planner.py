@@ -1,0 +1,353 @@
+"""Scene planner: a Scene becomes a desensitized time-optimal control problem.
+
+:class:`ScenePlanner` builds one :class:`~rcs_planner.solver.RcsSolver` per problem
+structure (agent model, number of obstacles, which velocity components are uncertain,
+penalty mode, relevance, constraint form, discretisation) and keeps it, so replanning
+only changes NLP parameters. Positions, velocities, safe distances, start, goal,
+speed limit and weight are data.
+
+The agent is one of
+
+- ``unicycle``: x' = v_max s cos(theta), y' = v_max s sin(theta), controls theta and s in [0, 1];
+- ``constant_speed``: the same with s = 1;
+- ``line``: x' = v_max s on the x-axis (the car of car vs train).
+
+Obstacle i is a disc moving with constant velocity: o_i(t) = o_i(0) + v_i t, where each
+velocity component with non-zero variance is an uncertain parameter. Its constraint is
+``r^lambda - d^lambda <= 0`` (distance power lambda), or for the line model with a track
+the super-Gaussian track indicator ``exp(-((x_a - x_o)/w_o)^gamma) (r^2 - (y_a - y_o)^2) <= 0``.
+
+Every plan is the best of several initial guesses, one per homotopy class that matters
+(which side of each nearby obstacle the agent passes), bounded by ``max_starts``.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import asdict, dataclass, field
+
+import casadi as ca
+import numpy as np
+
+from .guesses import initial_guesses
+from .ocp import FreeTime, OptimalControlProblem
+from .plan import Plan
+from .risk import collision_probability, min_clearance
+from .scene import Scene, validate_scene
+from .solver import Guess, RcsSolver, Result, RiskSettings, SolverOptions, check_weight
+from .transcription import DirectCollocation, MultipleShooting
+
+CONSTRAINT_FORMS = ("auto", "distance", "track")
+
+
+@dataclass
+class PlannerSettings:
+    """Settings of the scene planner that are not part of a scene."""
+
+    #: number of control intervals
+    intervals: int = 40
+    #: RK4 sub-steps per interval; path constraints are imposed at each
+    substeps: int = 4
+    #: ``multiple_shooting`` or ``collocation``
+    transcription: str = "multiple_shooting"
+    #: most initial guesses (homotopy classes) tried per cold plan
+    max_starts: int = 8
+    #: ``identity`` (Q = alpha I) or ``variance`` (Q = alpha diag(variances))
+    q_scaling: str = "identity"
+    #: ``auto`` (track for the line model when obstacles have a track, else distance),
+    #: ``distance`` or ``track``
+    constraint_form: str = "auto"
+    #: compute the Monte Carlo collision probability of each plan
+    monte_carlo: bool = True
+    #: Ipopt settings
+    solver: SolverOptions = field(default_factory=SolverOptions)
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.intervals, int) or self.intervals < 2:
+            raise ValueError(f"intervals: must be an integer >= 2, got {self.intervals!r}")
+        if not isinstance(self.substeps, int) or self.substeps < 1:
+            raise ValueError(f"substeps: must be a positive integer, got {self.substeps!r}")
+        if self.transcription not in ("multiple_shooting", "collocation"):
+            raise ValueError(
+                f"transcription: expected 'multiple_shooting' or 'collocation', got {self.transcription!r}"
+            )
+        if not isinstance(self.max_starts, int) or self.max_starts < 1:
+            raise ValueError(f"max_starts: must be a positive integer, got {self.max_starts!r}")
+        if self.q_scaling not in ("identity", "variance"):
+            raise ValueError(f"q_scaling: expected 'identity' or 'variance', got {self.q_scaling!r}")
+        if self.constraint_form not in CONSTRAINT_FORMS:
+            raise ValueError(f"constraint_form: expected one of {list(CONSTRAINT_FORMS)}, got {self.constraint_form!r}")
+
+
+def constraint_form_of(scene: Scene, requested: str = "auto") -> str:
+    """The constraint form used for ``scene``: ``distance`` or ``track``."""
+    if requested == "track" and scene.agent.model != "line":
+        raise ValueError("constraint_form: 'track' needs the line agent model")
+    if requested != "auto":
+        return requested
+    if scene.agent.model == "line" and scene.obstacles and all(o.track_half_width for o in scene.obstacles):
+        return "track"
+    return "distance"
+
+
+def _structure(scene: Scene, settings: PlannerSettings) -> tuple:
+    masks = tuple(o.uncertain for o in scene.obstacles)
+    r = scene.risk
+    form = constraint_form_of(scene, settings.constraint_form)
+    return (
+        scene.agent.model, masks, r.mode, r.relevance, float(r.constraint_power),
+        float(r.super_gaussian_order) if form == "track" else None, form,
+        settings.intervals, settings.substeps, settings.transcription, settings.q_scaling,
+        settings.solver.max_iter, settings.solver.max_time_s, settings.solver.tol, settings.solver.verbose,
+    )
+
+
+class _SceneProblem:
+    """The core problem of one structure and the mapping from a Scene to its data."""
+
+    def __init__(self, scene: Scene, settings: PlannerSettings) -> None:
+        self.model = scene.agent.model
+        self.masks = [o.uncertain for o in scene.obstacles]
+        self.form = constraint_form_of(scene, settings.constraint_form)
+        self.n_obs = len(scene.obstacles)
+        risk = scene.risk
+        ocp = OptimalControlProblem(FreeTime(guess=10.0, lower=1e-2, upper=1e4), name=f"scene_{self.model}")
+        line = self.model == "line"
+        pos_dim = 1 if line else 2
+        x = ocp.state("x")
+        y = None if line else ocp.state("y")
+        start = ocp.data("start", pos_dim)
+        goal = ocp.data("goal", pos_dim)
+        vmax = ocp.data("vmax")
+        if self.model == "unicycle":
+            th = ocp.control("heading", lb=-2 * math.pi, ub=2 * math.pi)
+            s = ocp.control("speed", lb=0.0, ub=1.0)
+            ocp.set_der(x, vmax * s * ca.cos(th))
+            ocp.set_der(y, vmax * s * ca.sin(th))
+        elif self.model == "constant_speed":
+            th = ocp.control("heading", lb=-2 * math.pi, ub=2 * math.pi)
+            ocp.set_der(x, vmax * ca.cos(th))
+            ocp.set_der(y, vmax * ca.sin(th))
+        else:
+            s = ocp.control("speed", lb=0.0, ub=1.0)
+            ocp.set_der(x, vmax * s)
+        ocp.set_initial(x, start[0])
+        if y is not None:
+            ocp.set_initial(y, start[1])
+        agent = ca.vertcat(x, y) if y is not None else ca.vertcat(x, 0.0)
+        ocp.add_terminal_cost(ocp.T)
+        ocp.add_terminal_constraint((agent if y is not None else x) - goal)
+        lam = float(risk.constraint_power)
+        gamma = float(risk.super_gaussian_order)
+        self.param_names: list[tuple[int, int]] = []
+        for i, (mask, ob) in enumerate(zip(self.masks, scene.obstacles)):
+            pos = ocp.data(f"o{i}_position", 2)
+            vel_data = ocp.data(f"o{i}_velocity", 2)
+            radius = ocp.data(f"o{i}_radius")
+            comps = []
+            for j in range(2):
+                if mask[j]:
+                    comps.append(ocp.parameter(f"o{i}_v{'xy'[j]}", nominal=ob.velocity[j],
+                                               variance=ob.velocity_variance[j]))
+                    self.param_names.append((i, j))
+                else:
+                    comps.append(vel_data[j])
+            centre = pos + ca.vertcat(*comps) * ocp.t
+            if self.form == "track":
+                width = ocp.data(f"o{i}_track_half_width")
+                ratio2 = ((x - centre[0]) / width) ** 2
+                indicator = ca.exp(-(ratio2 ** (gamma / 2.0)))
+                g = indicator * (radius**2 - (agent[1] - centre[1]) ** 2)
+            else:
+                diff = agent - centre
+                dist2 = ca.sumsqr(diff) + 1e-12
+                g = radius**lam - dist2 ** (lam / 2.0)
+            ocp.add_path_constraint(g, name=f"obstacle_{i}")
+        self.ocp = ocp
+        transcription = (
+            MultipleShooting(settings.intervals, settings.substeps)
+            if settings.transcription == "multiple_shooting"
+            else DirectCollocation(settings.intervals, 3)
+        )
+        self.solver = RcsSolver(
+            ocp,
+            RiskSettings(mode=risk.mode, weight=risk.weight, relevance=risk.relevance, q_scaling=settings.q_scaling),
+            transcription,
+            settings.solver,
+        )
+
+    def data(self, scene: Scene) -> tuple[dict, dict, dict]:
+        """Data, nominal parameter values and variances of ``scene`` for the solver."""
+        ag = scene.agent
+        line = self.model == "line"
+        data = {
+            "start": [ag.start[0]] if line else list(ag.start),
+            "goal": [ag.goal[0]] if line else list(ag.goal),
+            "vmax": ag.max_speed,
+        }
+        nominal, variance = {}, {}
+        for i, ob in enumerate(scene.obstacles):
+            data[f"o{i}_position"] = list(ob.position)
+            data[f"o{i}_velocity"] = list(ob.velocity)
+            data[f"o{i}_radius"] = scene.safe_distance_of(ob)
+            if self.form == "track":
+                data[f"o{i}_track_half_width"] = ob.track_half_width
+            for j in range(2):
+                if self.masks[i][j]:
+                    nominal[f"o{i}_v{'xy'[j]}"] = ob.velocity[j]
+                    variance[f"o{i}_v{'xy'[j]}"] = ob.velocity_variance[j]
+        return data, nominal, variance
+
+
+class ScenePlanner:
+    """Plans desensitized paths for scenes, reusing the NLP of each problem structure."""
+
+    def __init__(self, settings: PlannerSettings | None = None) -> None:
+        self.settings = settings or PlannerSettings()
+        self._problems: dict[tuple, _SceneProblem] = {}
+
+    def problem(self, scene: Scene) -> _SceneProblem:
+        """The (cached) core problem for the structure of ``scene``."""
+        key = _structure(scene, self.settings)
+        if key not in self._problems:
+            self._problems[key] = _SceneProblem(scene, self.settings)
+        return self._problems[key]
+
+    def plan(self, scene: Scene, warm_start: Plan | None = None, shift: float = 0.0,
+             guesses: list[Guess] | None = None) -> Plan:
+        """Plan for ``scene``.
+
+        Without ``warm_start`` this is a cold multi-start plan. With it, the previous plan
+        shifted by ``shift`` seconds (the time since it started) seeds a single warm
+        re-solve, primal and dual; if that fails, a cold multi-start follows.
+        """
+        validate_scene(scene)
+        start_clock = time.perf_counter()
+        prob = self.problem(scene)
+        data, nominal, variance = prob.data(scene)
+        weight = check_weight(scene.risk.weight)
+        bounds = self._time_bounds(scene)
+        solver = prob.solver
+        result = None
+        iterations = 0
+        starts = 0
+        if warm_start is not None and isinstance(warm_start.result, Result) and warm_start.solved:
+            guess = shifted_guess(warm_start, shift, solver.tp.intervals, prob.model)
+            prev = warm_start.result if warm_start.result.w.size == solver.tp.lbw.size else None
+            if prev is not None:
+                guess = guess if shift > 0.0 else None
+                result = solver.solve(data, guess=guess, nominal=nominal, variance=variance, weight=weight,
+                                      warm_start=prev, time_bounds=bounds)
+                iterations += result.iterations
+                starts += 1
+        if result is None or not result.success:
+            candidates = guesses or initial_guesses(scene, self.settings.intervals, self.settings.max_starts)
+            cold = solver.solve(data, guess=candidates, nominal=nominal, variance=variance, weight=weight,
+                                time_bounds=bounds)
+            starts += cold.starts
+            iterations += cold.iterations
+            result = cold
+        elapsed = time.perf_counter() - start_clock
+        plan = self._to_plan(scene, prob, result, elapsed, iterations, starts)
+        if self.settings.monte_carlo:
+            plan.collision_probability = plan_risk(scene, plan)
+        return plan
+
+    def _time_bounds(self, scene: Scene) -> tuple[float, float]:
+        ag = scene.agent
+        straight = float(np.hypot(*(np.asarray(ag.goal) - np.asarray(ag.start)))) / ag.max_speed
+        return max(1e-2, 0.999 * straight), max(10.0, 20.0 * straight)
+
+    def _to_plan(self, scene: Scene, prob: _SceneProblem, result: Result, elapsed: float,
+                 iterations: int, starts: int) -> Plan:
+        line = prob.model == "line"
+        x = result.state("x")
+        y = np.zeros_like(x) if line else result.state("y")
+        vmax = scene.agent.max_speed
+        heading = None
+        speed = None
+        if prob.model in ("unicycle", "constant_speed"):
+            h = result.control("heading")
+            heading = np.append(h, h[-1])
+        if prob.model in ("unicycle", "line"):
+            s = result.control("speed") * vmax
+            speed = np.append(s, s[-1])
+        elif prob.model == "constant_speed":
+            speed = np.full(x.size, vmax)
+        sens = np.sqrt(np.sum(result.S_r.reshape(result.S_r.shape[0], -1) ** 2, axis=1))
+        obstacles = list(scene.obstacles)
+        radii = [scene.safe_distance_of(o) for o in obstacles]
+        xy = np.column_stack([x, y])
+        clearance = min_clearance(result.t, xy, obstacles, radii) if obstacles else math.inf
+        return Plan(
+            status=result.status,
+            t=result.t,
+            x=x,
+            y=y,
+            heading=heading,
+            speed=speed,
+            travel_time=result.T,
+            min_clearance=float(clearance),
+            solve_time=elapsed,
+            iterations=iterations,
+            starts=starts,
+            risk_cost=result.penalty_cost,
+            nominal_cost=result.nominal_cost,
+            sensitivity=sens,
+            scene_name=scene.name,
+            settings=self.settings_of(scene),
+            result=result,
+        )
+
+    def settings_of(self, scene: Scene) -> dict:
+        """Every setting a plan of ``scene`` used, with defaults filled in."""
+        s = self.settings
+        return {
+            "risk": asdict(scene.risk),
+            "monte_carlo": asdict(scene.monte_carlo),
+            "agent_model": scene.agent.model,
+            "max_speed": scene.agent.max_speed,
+            "safe_distance": scene.safe_distance,
+            "constraint_form": constraint_form_of(scene, s.constraint_form),
+            "intervals": s.intervals,
+            "substeps": s.substeps,
+            "transcription": s.transcription,
+            "max_starts": s.max_starts,
+            "q_scaling": s.q_scaling,
+            "solver": asdict(s.solver),
+        }
+
+
+def plan_risk(scene: Scene, plan: Plan, samples: int | None = None, seed: int | None = None) -> float:
+    """Monte Carlo collision probability of ``plan`` in ``scene`` (SCENARIOS.md definition)."""
+    if not scene.obstacles:
+        return 0.0
+    mc = scene.monte_carlo
+    return collision_probability(
+        plan.t, plan.positions, list(scene.obstacles), [scene.safe_distance_of(o) for o in scene.obstacles],
+        samples=mc.samples if samples is None else samples, seed=mc.seed if seed is None else seed,
+    )
+
+
+def shifted_guess(plan: Plan, shift: float, intervals: int, model: str) -> Guess:
+    """The previous plan from ``shift`` seconds on, resampled onto a fresh grid."""
+    T_prev = plan.travel_time
+    shift = float(np.clip(shift, 0.0, 0.9 * T_prev))
+    T = T_prev - shift
+    t_new = shift + np.linspace(0.0, T, intervals + 1)
+    x = np.interp(t_new, plan.t, plan.x)
+    y = np.interp(t_new, plan.t, plan.y)
+    tc = shift + np.linspace(0.0, T, intervals + 1)[:-1]
+    idx = np.clip(np.searchsorted(plan.t, tc, side="right") - 1, 0, plan.t.size - 2)
+    if model == "line":
+        s = plan.speed[idx] / max(np.max(plan.speed), 1e-9) if plan.speed is not None else np.ones(intervals)
+        return Guess(T=T, x=x[:, None], u=np.clip(s, 0, 1)[:, None])
+    heading = plan.heading[idx]
+    if model == "constant_speed":
+        return Guess(T=T, x=np.column_stack([x, y]), u=heading[:, None])
+    vmax = plan.settings.get("max_speed", 1.0) if plan.settings else 1.0
+    s = np.clip(plan.speed[idx] / vmax, 0.0, 1.0)
+    return Guess(T=T, x=np.column_stack([x, y]), u=np.column_stack([heading, s]))
+
+

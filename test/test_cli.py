@@ -1,0 +1,93 @@
+"""``rcs-plan`` round trips: JSON keys, exit codes and messages."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+import yaml
+
+from rcs_planner.cli import main
+from rcs_planner.risk import collision_probability
+from rcs_planner.scene import load_scene, scenario_dir
+
+KEYS = {"scenario", "status", "travel_time", "t", "x", "y", "heading", "speed", "collision_probability",
+        "min_clearance", "solve_time_s", "iterations", "starts", "risk_cost", "nominal_cost", "settings"}
+
+
+def test_json_round_trip(tmp_path, capsys):
+    out = tmp_path / "plan.json"
+    png = tmp_path / "plan.png"
+    code = main(["--scenario", str(scenario_dir() / "multi_n2.yaml"), "--weight", "0.5", "--samples", "300",
+                 "--seed", "3", "--json", str(out), "--plot", str(png)])
+    assert code == 0
+    printed = capsys.readouterr().out
+    for word in ("solved", "travel time", "collision prob.", "solve time", "starts"):
+        assert word in printed
+    data = json.loads(out.read_text())
+    assert set(data) == KEYS
+    assert data["scenario"] == "multi_n2" and data["status"] == "solved"
+    assert len(data["t"]) == len(data["x"]) == len(data["y"]) == len(data["heading"]) == len(data["speed"]) == 41
+    assert data["t"][0] == 0.0 and data["t"][-1] == pytest.approx(data["travel_time"])
+    assert data["settings"]["risk"]["weight"] == 0.5
+    assert data["settings"]["monte_carlo"] == {"samples": 300, "seed": 3}
+    assert data["settings"]["intervals"] == 40 and "solver" in data["settings"]
+    assert data["starts"] >= 1 and data["iterations"] >= 1 and data["solve_time_s"] > 0
+    # the reported probability is reproduced from the JSON knots alone
+    scene = load_scene(scenario_dir() / "multi_n2.yaml")
+    again = collision_probability(np.array(data["t"]), np.column_stack([data["x"], data["y"]]),
+                                  list(scene.obstacles), [1.0, 1.0], samples=300, seed=3)
+    assert again == data["collision_probability"]
+    assert png.stat().st_size > 10_000
+
+
+def test_line_model_has_speed_but_no_heading(tmp_path):
+    out = tmp_path / "car.json"
+    assert main(["--scenario", "car_vs_train", "--samples", "100", "--json", str(out)]) == 0
+    data = json.loads(out.read_text())
+    assert "speed" in data and "heading" not in data
+    assert all(abs(v) < 1e-12 for v in data["y"])
+
+
+def test_not_solved_exits_1(tmp_path):
+    # a goal that cannot be reached: a static wall of obstacles around it
+    data = yaml.safe_load((scenario_dir() / "multi_n2.yaml").read_text())
+    data["agent"]["goal"] = [10.0, 0.0]
+    data["obstacles"] = [{"position": [float(10.0 + 1.5 * np.cos(a)), float(1.5 * np.sin(a))], "velocity": [0.0, 0.0]}
+                         for a in np.linspace(0, 2 * np.pi, 12, endpoint=False)]
+    path = tmp_path / "trapped.yaml"
+    path.write_text(yaml.safe_dump(data))
+    assert main(["--scenario", str(path), "--max-starts", "2", "--samples", "10"]) == 1
+
+
+@pytest.mark.parametrize("mutate,key", [
+    (lambda d: d.update(colour="red"), "colour"),
+    (lambda d: d["agent"].update(model="hovercraft"), "agent.model"),
+    (lambda d: d["agent"].update(max_speed="fast"), "agent.max_speed"),
+    (lambda d: d["obstacles"][0].update(velocity_variance=[0.0, -1.0]), "obstacles[0].velocity_variance"),
+    (lambda d: d.update(safe_distance=-2.0), "safe_distance"),
+    (lambda d: d["obstacles"][0].update(position=[float("nan"), 1.0]), "obstacles[0].position"),
+    (lambda d: d["obstacles"][0].update(position=[0.2, 0.2]), "agent.start"),
+])
+def test_bad_scenario_exits_2_naming_the_key(tmp_path, mutate, key):
+    data = yaml.safe_load((scenario_dir() / "multi_n2.yaml").read_text())
+    mutate(data)
+    path = tmp_path / "bad.yaml"
+    path.write_text(yaml.safe_dump(data))
+    proc = subprocess.run([sys.executable, "-m", "rcs_planner.cli", "--scenario", str(path)],
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2
+    assert key in proc.stderr and str(path) in proc.stderr
+    assert "Traceback" not in proc.stderr
+
+
+def test_bad_arguments_exit_2():
+    for args in (["--scenario", "multi_n2", "--weight", "-1"], ["--scenario", "multi_n2", "--mode", "fancy"],
+                 ["--weight", "1"]):
+        proc = subprocess.run([sys.executable, "-m", "rcs_planner.cli", *args], capture_output=True, text=True,
+                              timeout=120)
+        assert proc.returncode == 2, args
+        assert "usage" in proc.stderr or "error" in proc.stderr
