@@ -17,6 +17,7 @@ from typing import Sequence
 import casadi as ca
 import numpy as np
 
+from .codegen import CompiledNlp
 from .ocp import FreeTime, OptimalControlProblem
 from .relevance import DEFAULT_RELEVANCE, check_relevance
 from .sensitivity import SensitivityModel, check_mode
@@ -89,6 +90,10 @@ class SolverOptions:
     verbose: bool = False
     #: extra Ipopt options, passed through as ``{"name": value}``
     ipopt: dict = field(default_factory=dict)
+    #: compile the NLP functions to C (built in the background, cached on disk by structure)
+    codegen: bool = False
+    #: C compiler flags of the compiled functions
+    codegen_flags: tuple[str, ...] = ("-O1",)
 
     def __post_init__(self) -> None:
         if not isinstance(self.max_iter, int) or self.max_iter < 1:
@@ -203,10 +208,35 @@ class RcsSolver:
         N = self.tp.intervals
         self._histories = self.model.histories.map(N + 1)
         self._path_knots = self.model.path.map(N + 1)
+        self._compiled = CompiledNlp(self.tp.nlp, tuple(self.options.codegen_flags)) if self.options.codegen else None
+        self._compiled_active = False
         self._solver(warm=False)
+
+    @property
+    def codegen_status(self) -> str:
+        """``off``, ``building``, ``active`` or ``failed: reason`` for the compiled functions."""
+        if self._compiled is None:
+            return "off"
+        if self._compiled_active:
+            return "active"
+        if self._compiled.ready():
+            return "ready"
+        return f"failed: {self._compiled.error}" if self._compiled.error else "building"
+
+    def wait_for_codegen(self, timeout: float | None = None) -> bool:
+        """Block until the compiled functions are built (or ``timeout``); True when they will be used."""
+        return self._compiled is not None and self._compiled.wait(timeout)
+
+    def close(self) -> None:
+        """Stop a compiled-code build still running in the background."""
+        if self._compiled is not None:
+            self._compiled.close()
 
     # ---------------------------------------------------------------- internals
     def _solver(self, warm: bool) -> ca.Function:
+        if self._compiled is not None and not self._compiled_active and self._compiled.ready():
+            self._solvers.clear()  # swap the interpreted functions for the compiled ones
+            self._compiled_active = True
         if warm not in self._solvers:
             opts = {"expand": True, "ipopt.max_iter": self.options.max_iter, "ipopt.tol": self.options.tol}
             opts["ipopt.acceptable_tol"] = max(1e-6, self.options.tol)
@@ -217,7 +247,12 @@ class RcsSolver:
             if warm:
                 opts.update(_WARM)
             opts.update({f"ipopt.{k}" if not k.startswith("ipopt.") else k: v for k, v in self.options.ipopt.items()})
-            self._solvers[warm] = ca.nlpsol(f"{self.ocp.name}_{'warm' if warm else 'cold'}", "ipopt", self.tp.nlp, opts)
+            name = f"{self.ocp.name}_{'warm' if warm else 'cold'}"
+            if self._compiled_active:
+                opts.pop("expand")
+                self._solvers[warm] = ca.nlpsol(name, "ipopt", str(self._compiled.library), opts)
+            else:
+                self._solvers[warm] = ca.nlpsol(name, "ipopt", self.tp.nlp, opts)
         return self._solvers[warm]
 
     def parameters(self, data=None, nominal=None, variance=None, weight=None) -> np.ndarray:
