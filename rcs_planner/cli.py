@@ -12,6 +12,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import sys
 from dataclasses import replace
 from pathlib import Path
@@ -71,6 +72,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help=f"most initial guesses (default {PlannerSettings.max_starts})")
     p.add_argument("--transcription", choices=("multiple_shooting", "collocation"), default="multiple_shooting")
     p.add_argument("--max-time", type=_positive_float, help="Ipopt wall-time limit per start, seconds")
+    p.add_argument("--workers", type=_positive_int, default=min(2, os.cpu_count() or 1),
+                   help="processes for the starts (default: 2 where there are 2 cores)")
+    p.add_argument("--codegen", action="store_true",
+                   help="use compiled NLP functions (built once per problem structure and cached)")
     p.add_argument("--json", type=Path, metavar="OUT", help="write the plan as JSON")
     p.add_argument("--plot", type=Path, metavar="OUT.png", help="draw the plan and the obstacles' spread")
     return p
@@ -185,12 +190,16 @@ def main(argv: list[str] | None = None) -> int:
     try:
         scene = apply_overrides(load_scene(resolve_scenario(args.scenario)), args)
         settings = PlannerSettings(intervals=args.intervals, max_starts=args.max_starts,
-                                   transcription=args.transcription,
-                                   solver=SolverOptions(max_time_s=args.max_time))
+                                   transcription=args.transcription, workers=args.workers,
+                                   solver=SolverOptions(max_time_s=args.max_time, codegen=args.codegen))
     except (SceneError, ValueError) as exc:
         print(f"rcs-plan: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
-    plan = ScenePlanner(settings).plan(scene)
+    planner = ScenePlanner(settings)
+    if args.codegen:
+        # the first run of a structure builds the library; later runs load it from the cache
+        planner.problem(scene).solver.wait_for_codegen()
+    plan = planner.plan(scene)
     print(summary(scene, plan))
     if args.json is not None:
         args.json.write_text(json.dumps(plan_to_dict(scene, plan), indent=2) + "\n")

@@ -24,6 +24,7 @@ Every plan is the best of several initial guesses, one per homotopy class that m
 from __future__ import annotations
 
 import math
+import multiprocessing
 import time
 from dataclasses import asdict, dataclass, field
 
@@ -35,7 +36,7 @@ from .ocp import FreeTime, OptimalControlProblem
 from .plan import Plan
 from .risk import collision_probability, min_clearance
 from .scene import Scene, validate_scene
-from .solver import Guess, RcsSolver, Result, RiskSettings, SolverOptions, check_weight
+from .solver import Guess, RcsSolver, Result, RiskSettings, SolverOptions, check_weight, pick_best
 from .transcription import DirectCollocation, MultipleShooting
 
 CONSTRAINT_FORMS = ("auto", "distance", "track")
@@ -52,7 +53,7 @@ class PlannerSettings:
     #: ``multiple_shooting`` or ``collocation``
     transcription: str = "multiple_shooting"
     #: most initial guesses (homotopy classes) tried per cold plan
-    max_starts: int = 8
+    max_starts: int = 4
     #: ``identity`` (Q = alpha I) or ``variance`` (Q = alpha diag(variances))
     q_scaling: str = "identity"
     #: ``auto`` (track for the line model when obstacles have a track, else distance),
@@ -62,6 +63,9 @@ class PlannerSettings:
     monte_carlo: bool = True
     #: Ipopt settings
     solver: SolverOptions = field(default_factory=SolverOptions)
+    #: processes for the starts of a cold plan; above 1 the starts are solved in forked
+    #: workers (POSIX only; not for processes with threads, such as a ROS node)
+    workers: int = 1
 
     def __post_init__(self) -> None:
         if not isinstance(self.intervals, int) or self.intervals < 2:
@@ -76,6 +80,8 @@ class PlannerSettings:
             raise ValueError(f"max_starts: must be a positive integer, got {self.max_starts!r}")
         if self.q_scaling not in ("identity", "variance"):
             raise ValueError(f"q_scaling: expected 'identity' or 'variance', got {self.q_scaling!r}")
+        if not isinstance(self.workers, int) or self.workers < 1:
+            raise ValueError(f"workers: must be a positive integer, got {self.workers!r}")
         if self.constraint_form not in CONSTRAINT_FORMS:
             raise ValueError(f"constraint_form: expected one of {list(CONSTRAINT_FORMS)}, got {self.constraint_form!r}")
 
@@ -100,6 +106,7 @@ def _structure(scene: Scene, settings: PlannerSettings) -> tuple:
         float(r.super_gaussian_order) if form == "track" else None, form,
         settings.intervals, settings.substeps, settings.transcription, settings.q_scaling,
         settings.solver.max_iter, settings.solver.max_time_s, settings.solver.tol, settings.solver.verbose,
+        settings.solver.codegen, tuple(settings.solver.codegen_flags), tuple(sorted(settings.solver.ipopt.items())),
     )
 
 
@@ -243,8 +250,9 @@ class ScenePlanner:
                 starts += 1
         if result is None or not result.success:
             candidates = guesses or initial_guesses(scene, self.settings.intervals, self.settings.max_starts)
-            cold = solver.solve(data, guess=candidates, nominal=nominal, variance=variance, weight=weight,
-                                time_bounds=bounds)
+            cold = _solve_starts(solver, candidates, self.settings.workers,
+                                 dict(data=data, nominal=nominal, variance=variance, weight=weight,
+                                      time_bounds=bounds))
             starts += cold.starts
             iterations += cold.iterations
             result = cold
@@ -317,6 +325,34 @@ class ScenePlanner:
             "q_scaling": s.q_scaling,
             "solver": asdict(s.solver),
         }
+
+
+_FORKED: tuple | None = None
+
+
+def _forked_start(index: int) -> Result:
+    solver, guesses, kwargs = _FORKED
+    return solver.solve(guess=guesses[index], **kwargs)
+
+
+def _solve_starts(solver: RcsSolver, guesses: list[Guess], workers: int, kwargs: dict) -> Result:
+    """The best of the starts, solved in ``workers`` forked processes when that is possible.
+
+    CasADi holds the GIL while it solves, so threads do not run starts in parallel; forked
+    workers inherit the built solver instead of rebuilding it.
+    """
+    global _FORKED
+    if workers > 1 and len(guesses) > 1 and "fork" in multiprocessing.get_all_start_methods():
+        _FORKED = (solver, guesses, kwargs)
+        try:
+            with multiprocessing.get_context("fork").Pool(min(workers, len(guesses))) as pool:
+                results = pool.map(_forked_start, range(len(guesses)))
+        finally:
+            _FORKED = None
+        best = pick_best(results)
+        best.starts = len(results)
+        return best
+    return solver.solve(guess=guesses, **kwargs)
 
 
 def plan_risk(scene: Scene, plan: Plan, samples: int | None = None, seed: int | None = None) -> float:
