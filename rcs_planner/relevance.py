@@ -19,12 +19,15 @@ import numpy as np
 
 
 def _logistic(z):
-    return 1.0 / (1.0 + ca.exp(-z))
+    # written with exp(-|z|) <= 1 so that neither the value nor its gradient overflows
+    e = ca.exp(-ca.fabs(z))
+    return ca.if_else(z >= 0, 1.0 / (1.0 + e), e / (1.0 + e))
 
 
 def _logistic_derivative(z):
-    s = _logistic(z)
-    return s * (1.0 - s)
+    # s(z) (1 - s(z)) = e / (1 + e)^2 with e = exp(-|z|), symmetric in z
+    e = ca.exp(-ca.fabs(z))
+    return e / (1.0 + e) ** 2
 
 
 #: Named relevance profiles rho~(z); the piecewise rule is applied by :func:`relevance`.

@@ -1,0 +1,119 @@
+"""Smoke tests of the experiments module: quick runs of the cheap experiments into a tmp folder."""
+
+from __future__ import annotations
+
+import io
+import json
+import math
+import re
+
+import numpy as np
+import pytest
+
+pytest.importorskip("matplotlib")
+
+from rcs_planner import experiments  # noqa: E402
+from rcs_planner.experiments import Progress, best_reduction, main, pareto_front  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def quick_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("experiments")
+    status = main(["--out", str(out), "--quick", "--only", "sensitivity_map", "car_vs_train"])
+    return out, status
+
+
+def _headline(out, name):
+    return json.loads((out / "results" / f"{name}.json").read_text())
+
+
+def test_main_writes_figures_tables_and_results(quick_run):
+    out, status = quick_run
+    assert status == 0
+    for name in ("sensitivity_map.png", "car_vs_train.png"):
+        path = out / "figures" / name
+        assert path.is_file() and path.stat().st_size > 10_000
+        assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    for name in ("sensitivity_map", "car_vs_train"):
+        for ext in ("csv", "md", "json"):
+            assert (out / "results" / f"{name}.{ext}").is_file()
+    text = (out / "RESULTS.md").read_text()
+    assert "](figures/sensitivity_map.png)" in text
+    assert "](figures/car_vs_train.png)" in text
+    assert "Quick run" in text
+    assert not re.search(r"\bnan\b", text, re.IGNORECASE)
+
+
+def test_sensitivity_map_numbers(quick_run):
+    out, _ = quick_run
+    h = _headline(out, "sensitivity_map")
+    assert h["quick"] is True
+    # S_g through the core equals the closed form -(y_a - y_o) t / d
+    assert h["closed_form_error"] < 1e-9
+    assert h["relevance_error"] < 1e-12
+    # the logistic derivative is at most 1/4, so |S_r| <= |S_g| / 4 everywhere
+    assert h["max_ratio_Sr_Sg"] <= 0.25 + 1e-12
+    assert h["max_abs_Sr"] <= 0.25 * h["max_abs_Sg"] + 1e-12
+    # at t = 1 s, |S_g| = t |sin(bearing)| <= 1, reached above and below the obstacle
+    assert 0.95 < h["max_abs_Sg"] <= 1.0 + 1e-12
+    # S_g does not fade with distance, S_r does
+    decay = {row["clearance_at_least"]: row for row in h["decay"]}
+    assert decay[2.0]["max_abs_Sg"] > 0.95
+    assert decay[2.0]["max_abs_Sr"] < 0.5 * h["max_abs_Sr"]
+
+
+def test_car_vs_train_numbers(quick_run):
+    out, _ = quick_run
+    h = _headline(out, "car_vs_train")
+    assert h["gamma"] == 20.0 and h["v_max"] == 1.0
+    rows = h["rows"]
+    assert {(r["mode"], r["constraint"]) for r in rows} == {
+        ("rcs", "track"), ("constraint_sensitivity", "track"), ("rcs", "distance")}
+    for r in rows:
+        assert r["status"] == "solved"
+        assert 0.0 <= r["P_c"] <= 1.0
+        # the car needs at least distance / v_max = 10 s
+        assert r["T"] >= 10.0 - 1e-3
+        assert math.isfinite(r["crossing_distance"])
+        assert r["crossing_distance"] >= 0.6 - 0.05
+    nominal = next(r for r in rows if r["alpha"] == 0.0 and r["constraint"] == "track")
+    assert nominal["T"] == pytest.approx(10.0, abs=1e-3)
+
+
+def test_pareto_front_keeps_non_dominated_points():
+    pts = [(3.0, 0.1), (1.0, 0.5), (2.0, 0.6), (2.5, 0.2), (4.0, 0.1)]
+    assert pareto_front(pts) == [(1.0, 0.5), (2.5, 0.2), (3.0, 0.1)]
+    assert pareto_front([]) == []
+
+
+def test_best_reduction_respects_the_time_budget():
+    nominal = {"T": 10.0, "P_c": 0.4}
+    rows = [
+        {"status": "solved", "T": 10.5, "P_c": 0.2, "param": 1.0},
+        {"status": "solved", "T": 12.0, "P_c": 0.0, "param": 10.0},   # over budget
+        {"status": "failed", "T": 10.1, "P_c": 0.0, "param": 3.0},    # not solved
+    ]
+    best = best_reduction(rows, nominal)
+    assert best["reduction"] == pytest.approx(0.5)
+    assert best["param"] == 1.0
+    worse = best_reduction([{"status": "solved", "T": 10.0, "P_c": 0.5, "param": 1.0}], nominal)
+    assert worse["reduction"] == 0.0
+    assert np.isnan(best_reduction([], nominal)["reduction"])
+
+
+def test_progress_prints_one_line_per_step_off_a_terminal():
+    stream = io.StringIO()
+    bar = Progress("demo", 3, stream=stream, width=6)
+    for i in range(3):
+        bar.step(f"item {i}")
+    lines = stream.getvalue().splitlines()
+    assert len(lines) == 3
+    assert lines[-1].startswith("demo [######] 3/3")
+
+
+def test_unknown_experiment_is_refused(tmp_path, capsys):
+    with pytest.raises(SystemExit) as exc:
+        main(["--out", str(tmp_path), "--only", "no_such_experiment"])
+    assert exc.value.code != 0
+    assert "no_such_experiment" in capsys.readouterr().err
+    assert set(experiments.EXPERIMENTS) >= {"sensitivity_map", "multi_obstacle"}
