@@ -55,8 +55,9 @@ REFERENCE_SCENARIOS = {
     "multi_n10": 10,
 }
 
-# The only modules of rcs_planner/ that may talk to ROS.
-ROS_MODULES = {"node.py", "fake_obstacles.py"}
+# The only modules of rcs_planner/ that may talk to ROS: the two nodes, and the demo and the
+# benchmark, which drive the nodes over DDS from beside them.
+ROS_MODULES = {"node.py", "fake_obstacles.py", "demo.py", "bench.py"}
 
 PURE_CORE = [
     "rcs_planner.ocp",
@@ -66,8 +67,15 @@ PURE_CORE = [
     "rcs_planner.relevance",
     "rcs_planner.scene",
     "rcs_planner.plan",
+    "rcs_planner.planner",
+    "rcs_planner.risk",
+    "rcs_planner.guesses",
+    "rcs_planner.codegen",
+    "rcs_planner.tracks",
+    "rcs_planner.cli",
+    "msg_adapters",
 ]
-OPTIONAL_PURE_CORE = ["rcs_planner.planner", "rcs_planner.risk"]
+OPTIONAL_PURE_CORE: list[str] = []
 
 
 # ---------------------------------------------------------------------------------------------

@@ -1,0 +1,183 @@
+"""``make demo``: the planner node and the fake obstacle publisher over DDS, watched for a while.
+
+Both executables start as separate processes on a private ROS domain. The fake publisher
+plays a scenario (default ``multi_n3.yaml``), publishes the goal and a robot that follows
+the latest plan open loop; the planner replans from the topics. This process listens,
+prints one line per published plan (solve time, t_f, P_c, obstacles), and after about
+``--duration`` seconds of replanning writes the latest plan to ``demo.png``, stops both
+nodes with SIGINT and exits 0 if plans arrived.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from .scene import Obstacle, load_scene, resolve_scenario, scenario_dir
+
+
+def _config_file() -> Path:
+    return scenario_dir().parent / "rcs_planner.yaml"
+
+
+def _environment(home: str) -> dict:
+    env = dict(os.environ)
+    env.setdefault("ROS_DOMAIN_ID", str(1 + os.getpid() % 100))
+    env["ROS_HOME"] = home
+    env["ROS_LOG_DIR"] = str(Path(home) / "log")
+    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    env.setdefault("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp")
+    return env
+
+
+def _stop(procs: list[subprocess.Popen], timeout: float = 20.0) -> list[int]:
+    for p in procs:
+        if p.poll() is None:
+            p.send_signal(signal.SIGINT)
+    codes = []
+    for p in procs:
+        try:
+            codes.append(p.wait(timeout=timeout))
+        except subprocess.TimeoutExpired:
+            p.terminate()
+            try:
+                codes.append(p.wait(timeout=5))
+            except subprocess.TimeoutExpired:
+                p.kill()
+                codes.append(p.wait())
+    return codes
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the demonstration; returns the exit status."""
+    parser = argparse.ArgumentParser(prog="python -m rcs_planner.demo", description=__doc__.splitlines()[0])
+    parser.add_argument("--scenario", default="multi_n3.yaml")
+    parser.add_argument("--duration", type=float, default=10.0, help="seconds of replanning to watch")
+    parser.add_argument("--timeout", type=float, default=120.0, help="longest wait for the first plan, s")
+    parser.add_argument("--out", type=Path, default=Path("demo.png"))
+    args = parser.parse_args(argv)
+    scenario = resolve_scenario(args.scenario)
+    scene = load_scene(scenario)
+    home = tempfile.mkdtemp(prefix="rcs_demo_")
+    env = _environment(home)
+    os.environ.update({k: env[k] for k in ("ROS_DOMAIN_ID", "ROS_HOME", "ROS_LOG_DIR",
+                                           "ROS_AUTOMATIC_DISCOVERY_RANGE", "RMW_IMPLEMENTATION")})
+    # imported here so that the environment above applies to this process too
+    import rclpy
+    from diagnostic_msgs.msg import DiagnosticArray
+    from nav_msgs.msg import Odometry, Path as PathMsg
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+
+    from msg_adapters import obstacle_from_odometry, plan_arrays_from_path, stamp_to_seconds
+
+    safe = scene.safe_distance
+    planner_cmd = [sys.executable, "-m", "rcs_planner.node", "--ros-args", "--params-file", str(_config_file()),
+                   "-p", f"safe_distance:={float(safe)}", "-p", f"max_speed:={float(scene.agent.max_speed)}",
+                   "-p", f"start:=[{scene.agent.start[0]:.6f}, {scene.agent.start[1]:.6f}]",
+                   "-p", f"risk.weight:={float(scene.risk.weight)}"]
+    fake_cmd = [sys.executable, "-m", "rcs_planner.fake_obstacles", "--ros-args", "-p", f"scenario:={scenario}"]
+    print(f"demo: {scene.name} on ROS_DOMAIN_ID {env['ROS_DOMAIN_ID']}, watching {args.duration:g} s of replanning")
+    procs = [subprocess.Popen(cmd, env=env, stdin=subprocess.DEVNULL) for cmd in (planner_cmd, fake_cmd)]
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    node = rclpy.create_node("rcs_demo_probe", context=context)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    state = {"plans": 0, "first": None, "path": None, "obstacles": {}, "last_count": None}
+
+    def on_diagnostics(msg: DiagnosticArray) -> None:
+        for status in msg.status:
+            if status.name != "rcs_planner":
+                continue
+            values = {kv.key: kv.value for kv in status.values}
+            count = values.get("published_plans")
+            if count is None or count == state["last_count"] or values.get("status") is None:
+                continue
+            state["last_count"] = count
+            if values.get("travel_time_s", "nan") == "nan":
+                continue
+            state["plans"] += 1
+            if state["first"] is None:
+                state["first"] = time.monotonic()
+            print(f"plan {state['plans']:3d}: solve {float(values['solve_time_ms']):7.1f} ms, "
+                  f"t_f {float(values['travel_time_s']):6.2f} s, P_c {float(values['collision_probability']):.3f}, "
+                  f"obstacles {values['obstacles']}, {values['status']} ({values.get('trigger', '')})", flush=True)
+
+    def on_path(msg: PathMsg) -> None:
+        if msg.poses:
+            state["path"] = msg
+
+    def on_obstacle(msg: Odometry) -> None:
+        try:
+            ob, stamp = obstacle_from_odometry(msg, 0.1)
+        except ValueError:
+            return
+        state["obstacles"][ob.id] = (ob, stamp)
+
+    node.create_subscription(DiagnosticArray, "/diagnostics", on_diagnostics, 20)
+    node.create_subscription(PathMsg, "plan", on_path, QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                                                                 durability=DurabilityPolicy.TRANSIENT_LOCAL))
+    node.create_subscription(Odometry, "obstacles", on_obstacle,
+                             QoSProfile(depth=20, reliability=ReliabilityPolicy.BEST_EFFORT))
+    start = time.monotonic()
+    try:
+        while True:
+            executor.spin_once(timeout_sec=0.1)
+            now = time.monotonic()
+            if state["first"] is None and now - start > args.timeout:
+                break
+            if state["first"] is not None and now - state["first"] >= args.duration:
+                break
+            if any(p.poll() is not None for p in procs):
+                break
+    except KeyboardInterrupt:
+        pass
+    finally:
+        codes = _stop(procs)
+        path, obstacles = state["path"], dict(state["obstacles"])
+        executor.shutdown()
+        node.destroy_node()
+        rclpy.try_shutdown(context=context)
+    if state["plans"] == 0 or path is None:
+        print(f"demo: no plan arrived (node exit codes {codes})", file=sys.stderr)
+        return 1
+    _draw(scene, path, obstacles, args.out, plan_arrays_from_path, stamp_to_seconds)
+    print(f"demo: {state['plans']} plans; latest plan drawn in {args.out}; nodes exited with {codes}")
+    return 0 if all(c == 0 for c in codes) else 1
+
+
+def _draw(scene, path, obstacles: dict, out: Path, plan_arrays_from_path, stamp_to_seconds) -> None:
+    """Draw the latest plan with the obstacles, as estimated, propagated to the plan start."""
+    from dataclasses import replace
+
+    from .cli import plot_plan
+    from .plan import Plan
+    from .risk import collision_probability, min_clearance
+    from .solver import Status
+
+    t, x, y, yaw = plan_arrays_from_path(path)
+    t0 = stamp_to_seconds(path.header.stamp)
+    obs: list[Obstacle] = [ob.propagated(t0 - stamp) for ob, stamp in obstacles.values()]
+    radii = [scene.safe_distance_of(o) for o in obs]
+    pc = collision_probability(t, np.column_stack([x, y]), obs, radii, samples=1000, seed=0) if obs else 0.0
+    plan = Plan(status=Status.SOLVED, t=t, x=x, y=y, heading=yaw, speed=None, travel_time=float(t[-1]),
+                min_clearance=min_clearance(t, np.column_stack([x, y]), obs, radii) if obs else math.inf,
+                solve_time=0.0, iterations=0, starts=0, risk_cost=0.0, nominal_cost=float(t[-1]),
+                sensitivity=np.zeros_like(t), collision_probability=pc)
+    shown = replace(scene, name=f"{scene.name} (latest plan)", obstacles=tuple(obs),
+                    agent=replace(scene.agent, start=(float(x[0]), float(y[0]))))
+    plot_plan(shown, plan, out)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
