@@ -399,43 +399,39 @@ class OptimalControlProblem:
 
     def data_vector(self, values: dict | None) -> np.ndarray:
         """Stack data values given by name, using defaults; raises ValueError on unknown or missing names."""
-        values = dict(values or {})
-        out = []
-        for v in self._of_kind("data"):
-            if v.name in values:
-                arr = _vector(values.pop(v.name), v.size, f"data {v.name}", broadcast=False)
-                if not np.all(np.isfinite(arr)):
-                    raise ValueError(f"data {v.name}: values must be finite")
-                out.append(arr)
-            elif v.default is not None:
-                out.append(v.default)
-            else:
+        def default(v: Variable) -> np.ndarray:
+            if v.default is None:
                 raise ValueError(f"data {v.name}: no value given and no default")
-        if values:
-            raise ValueError(f"data: unknown name(s) {sorted(values)}; known: {self.names('data')}")
-        return np.concatenate(out) if out else np.zeros(0)
+            return v.default
+
+        return self._stack_values("data", values, "", default, "data: unknown name(s)")
 
     def parameter_vector(self, values: dict | None, attribute: str) -> np.ndarray:
-        """Stack nominal values or variances, overriding entries given by name."""
+        """Stack nominal values or variances (``attribute``), overriding entries given by name."""
+        def default(v: Variable) -> np.ndarray:
+            base = getattr(v, attribute)
+            return np.ones(v.size) if base is None else base
+
+        return self._stack_values("parameter", values, f".{attribute}", default,
+                                  f"{attribute}: unknown parameter name(s)", non_negative=attribute == "variance")
+
+    def _stack_values(self, kind: str, values: dict | None, suffix: str, default, unknown: str,
+                      non_negative: bool = False) -> np.ndarray:
         values = dict(values or {})
         out = []
-        for v in self._of_kind("parameter"):
-            base = getattr(v, attribute)
-            if v.name in values:
-                arr = _vector(values.pop(v.name), v.size, f"parameter {v.name}.{attribute}", broadcast=False)
-                if not np.all(np.isfinite(arr)):
-                    raise ValueError(f"parameter {v.name}.{attribute}: values must be finite")
-                if attribute == "variance" and np.any(arr < 0):
-                    raise ValueError(f"parameter {v.name}.variance must be non-negative")
-                out.append(arr)
-            elif base is not None:
-                out.append(base)
-            else:
-                out.append(np.ones(v.size))
+        for v in self._of_kind(kind):
+            if v.name not in values:
+                out.append(default(v))
+                continue
+            label = f"{kind} {v.name}{suffix}"
+            arr = _vector(values.pop(v.name), v.size, label, broadcast=False)
+            if not np.all(np.isfinite(arr)):
+                raise ValueError(f"{label}: values must be finite")
+            if non_negative and np.any(arr < 0):
+                raise ValueError(f"{label} must be non-negative")
+            out.append(arr)
         if values:
-            raise ValueError(
-                f"{attribute}: unknown parameter name(s) {sorted(values)}; known: {self.names('parameter')}"
-            )
+            raise ValueError(f"{unknown} {sorted(values)}; known: {self.names(kind)}")
         return np.concatenate(out) if out else np.zeros(0)
 
 

@@ -43,29 +43,9 @@ class TranscribedProblem:
     path_index: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))
 
 
-class _Layout:
-    """Allocates blocks of decision variables and remembers their offsets."""
+class _Stack:
+    """Stacks blocks of expressions with their bounds and remembers where each block went."""
 
-    def __init__(self) -> None:
-        self.blocks: list[ca.SX] = []
-        self.lb: list[np.ndarray] = []
-        self.ub: list[np.ndarray] = []
-        self.offset = 0
-
-    def add(self, name: str, n: int, lb, ub) -> tuple[ca.SX, np.ndarray]:
-        sym = ca.SX.sym(name, n)
-        idx = np.arange(self.offset, self.offset + n)
-        self.offset += n
-        self.blocks.append(sym)
-        self.lb.append(np.broadcast_to(np.asarray(lb, float), (n,)).copy())
-        self.ub.append(np.broadcast_to(np.asarray(ub, float), (n,)).copy())
-        return sym, idx
-
-    def vector(self) -> tuple[ca.SX, np.ndarray, np.ndarray]:
-        return ca.vertcat(*self.blocks), np.concatenate(self.lb), np.concatenate(self.ub)
-
-
-class _Constraints:
     def __init__(self) -> None:
         self.exprs: list[ca.SX] = []
         self.lb: list[np.ndarray] = []
@@ -73,6 +53,7 @@ class _Constraints:
         self.count = 0
 
     def add(self, expr: ca.SX, lb, ub) -> np.ndarray:
+        """Append ``expr`` with bounds (broadcast); returns its indices in the stack."""
         n = expr.numel()
         idx = np.arange(self.count, self.count + n)
         self.count += n
@@ -81,7 +62,13 @@ class _Constraints:
         self.ub.append(np.broadcast_to(np.asarray(ub, float), (n,)).copy())
         return idx
 
-    def vector(self):
+    def variable(self, name: str, n: int, lb, ub) -> tuple[ca.SX, np.ndarray]:
+        """Append a new decision variable of ``n`` entries; returns its symbol and indices."""
+        sym = ca.SX.sym(name, n)
+        return sym, self.add(sym, lb, ub)
+
+    def vector(self) -> tuple[ca.SX, np.ndarray, np.ndarray]:
+        """The stacked expressions and bounds."""
         if not self.exprs:
             return ca.SX(0, 1), np.zeros(0), np.zeros(0)
         return ca.vertcat(*self.exprs), np.concatenate(self.lb), np.concatenate(self.ub)
@@ -120,14 +107,14 @@ class _Base:
         ulb, uub = ocp.bounds("control")
         zlb = np.concatenate([xlb, np.full(model.n_sens, -np.inf)])
         zub = np.concatenate([xub, np.full(model.n_sens, np.inf)])
-        layout, cons = _Layout(), _Constraints()
+        layout, cons = _Stack(), _Stack()
         if isinstance(ocp.final_time, FreeTime):
-            T, idx_T = layout.add("T", 1, ocp.final_time.lower, ocp.final_time.upper)
+            T, idx_T = layout.variable("T", 1, ocp.final_time.lower, ocp.final_time.upper)
         else:
             T, idx_T = ca.SX(ocp.final_time), None
         h = T / N
         Z, Zidx, U, Uidx = [], [], [], []
-        z, zi = layout.add("Z_0", nz, zlb, zub)
+        z, zi = layout.variable("Z_0", nz, zlb, zub)
         Z.append(z)
         Zidx.append(zi)
         cons.add(z - model.augment_initial(pf.x0(d)), 0.0, 0.0)
@@ -139,12 +126,12 @@ class _Base:
         interval = self._interval_function(model)
         extra_idx = []
         for k in range(N):
-            u, ui = layout.add(f"U_{k}", nu, ulb, uub)
+            u, ui = layout.variable(f"U_{k}", nu, ulb, uub)
             U.append(u)
             Uidx.append(ui)
             inner, inner_idx = self._inner_variables(model, layout, k, zlb, zub)
             extra_idx.append(inner_idx)
-            z_next, zi_next = layout.add(f"Z_{k + 1}", nz, zlb, zub)
+            z_next, zi_next = layout.variable(f"Z_{k + 1}", nz, zlb, zub)
             out = interval(Z[k], u, inner, k * h, h, p0, d, alpha, qw)
             z_end, qL, qP, defects, g_pts = out[0], out[1], out[2], out[3], out[4]
             if defects.numel():
@@ -346,7 +333,7 @@ class DirectCollocation(_Base):
     def _inner_variables(self, model, layout, k, zlb, zub):
         syms, idx = [], []
         for j in range(self.degree):
-            s, i = layout.add(f"Zc_{k}_{j}", model.nz, zlb, zub)
+            s, i = layout.variable(f"Zc_{k}_{j}", model.nz, zlb, zub)
             syms.append(s)
             idx.append(i)
         return ca.vertcat(*syms), np.concatenate(idx)
