@@ -24,6 +24,9 @@ from rcs_planner.scene import Obstacle
 
 from .stamps import seconds_to_stamp, stamp_to_seconds
 
+#: variances below this fraction of the largest one are round-off of a zero
+ROUND_OFF = 1e-12
+
 #: indices of the (vx, vy) block in the row-major 6x6 twist covariance
 _COV_XX, _COV_XY, _COV_YX, _COV_YY = 0, 1, 6, 7
 
@@ -115,7 +118,9 @@ def obstacle_from_odometry(msg: Odometry, default_velocity_variance: float,
             raise ValueError(f"{who}: twist.covariance (vx, vy) block [0], [1], [6], [7] is not positive "
                              "semidefinite")
         diag = np.diag(rot @ sigma_body @ rot.T)
-        variance = (max(float(diag[0]), 0.0), max(float(diag[1]), 0.0))  # clip rounding below zero
+        # clip rounding below zero, and the round-off that rotating leaves on a zero variance
+        floor = ROUND_OFF * max(float(diag[0]), float(diag[1]))
+        variance = tuple(float(v) if v > floor else 0.0 for v in diag[:2])
     obstacle = Obstacle(position=(px, py), velocity=(float(v[0]), float(v[1])), velocity_variance=variance,
                         id=track)
     return obstacle, stamp_to_seconds(msg.header.stamp)

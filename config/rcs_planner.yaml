@@ -1,0 +1,49 @@
+# Parameters of rcs_planner_node (rcs_planner/node.py), loaded with
+#   --ros-args --params-file config/rcs_planner.yaml
+# The `/**:` key applies them to the node under any name and namespace (a namespace changes the
+# node's fully qualified name, so a plain `rcs_planner:` key would stop matching). Every value has
+# the type of the parameter: write doubles with a decimal point.
+#
+# (ro) read-only: fixes the structure of the optimisation problem, set at start-up only.
+# Everything else can be changed at run time (ros2 param set ...) and the next plan uses it.
+/**:
+  ros__parameters:
+    frame_id: map                 # (ro) planning frame; other frames are rejected (no tf2)
+    agent_model: unicycle         # (ro) unicycle | constant_speed
+    max_speed: 1.0                # m/s, [0.01, 100]
+    safe_distance: 1.0            # m, [0.01, 100]
+    start: [0.0, 0.0]             # m, robot position while no odom has arrived
+    goal_tolerance: 0.2           # m, goal reached (no more plans) within this distance; 0 never
+    risk:
+      weight: 0.33                # penalty weight alpha, [0, 1000]; 0 is time-optimal
+      mode: rcs                   # none | rcs | constraint_sensitivity | doc
+      relevance: logistic_derivative  # logistic_derivative | gaussian | hat | logistic | cauchy | inverse_square
+      constraint_power: 1.0       # (ro) lambda in r^lambda - d^lambda <= 0, [0.1, 10]
+    intervals: 40                 # (ro) control intervals, [2, 400]
+    substeps: 4                   # (ro) RK4 sub-steps per interval, [1, 20]
+    multistart:
+      max_starts: 4               # (ro) initial guesses of a cold plan, [1, 32]
+    solver:
+      max_time_s: 1.0             # (ro) Ipopt wall-time limit per solve, s
+    replan_rate_hz: 2.0           # Hz, highest planning rate, [0.01, 50]
+    replan:
+      drift_tolerance: 0.5        # m, replan when the robot is this far from the plan, [0.001, 1000]
+    obstacle_timeout_s: 2.0       # s, tracks without an update for this long are dropped
+    default_velocity_variance: 0.05  # m^2/s^2, for messages with an all-zero velocity covariance
+    max_obstacles: 10             # most obstacles per plan (the most relevant are kept), [0, 64]
+    monte_carlo:
+      samples: 1000               # samples of the collision probability of each plan; 0 skips it
+      seed: 0
+
+# The fake obstacle publisher (rcs_planner/fake_obstacles.py), for demonstrations and tests.
+/**/fake_obstacle_publisher:
+  ros__parameters:
+    scenario: multi_n3.yaml       # a file, or a reference scenario in config/scenarios
+    mode: odometry                # odometry | pointcloud
+    rate_hz: 10.0
+    seed: 0                       # seed of the true obstacle velocities
+    nominal_only: false           # true: obstacles move with their nominal velocities
+    publish_goal: true
+    goal_period_s: 2.0
+    publish_robot: true
+    robot_frame_id: base_link

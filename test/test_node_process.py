@@ -1,0 +1,100 @@
+"""Cross-process tests: rcs_planner_node and fake_obstacle_publisher as subprocesses over real DDS.
+
+Both executables run as ``python -m ...`` (no entry points needed) on a private domain id with
+discovery limited to this machine; a probe in the test process joins that domain. Every wait is
+bounded; the processes are stopped with SIGINT or SIGTERM and must exit 0 without a traceback.
+"""
+
+from __future__ import annotations
+
+import math
+import signal
+from collections.abc import Iterator
+from pathlib import Path
+
+import numpy as np
+import pytest
+from rclpy.executors import SingleThreadedExecutor
+from ros_helpers import (
+    PARAMS_FILE,
+    Probe,
+    path_xy,
+    private_context,
+    process_stderr,
+    spin_until,
+    start_ros_process,
+    status_values,
+    stop_ros_process,
+)
+
+from msg_adapters import DIAGNOSTIC_KEYS
+
+PLANNER_ARGS = ["--params-file", str(PARAMS_FILE), "-p", "intervals:=20", "-p", "substeps:=8",
+                "-p", "multistart.max_starts:=2", "-p", "monte_carlo.samples:=200", "-p", "replan_rate_hz:=5.0",
+                "-p", "solver.max_time_s:=10.0"]
+FAKE_ARGS = ["-p", "scenario:=multi_n2.yaml", "-p", "seed:=1"]
+FIRST_PLAN_S = 60.0  # process start-up, discovery and the NLP build
+STOP_S = 20.0
+
+
+@pytest.fixture
+def probe_on(ros_env: dict[str, str]) -> Iterator[tuple[SingleThreadedExecutor, Probe]]:
+    """A probe node in the subprocesses' domain, and its executor."""
+    with private_context(domain_id=int(ros_env["ROS_DOMAIN_ID"]), discovery="LOCALHOST") as context:
+        executor = SingleThreadedExecutor(context=context)
+        probe = Probe(context)
+        executor.add_node(probe)
+        try:
+            yield executor, probe
+        finally:
+            executor.shutdown()
+            probe.destroy_node()
+
+
+@pytest.mark.parametrize("planner_signal, fake_signal", [
+    (signal.SIGINT, signal.SIGTERM),
+    (signal.SIGTERM, signal.SIGINT),
+], ids=["planner-SIGINT", "planner-SIGTERM"])
+def test_planner_and_fake_publisher_over_dds(ros_env: dict[str, str], probe_on, tmp_path: Path,
+                                             planner_signal: int, fake_signal: int):
+    executor, probe = probe_on
+    planner = start_ros_process("rcs_planner.node", PLANNER_ARGS, ros_env, tmp_path, "planner")
+    fake = start_ros_process("rcs_planner.fake_obstacles", FAKE_ARGS, ros_env, tmp_path, "fake")
+    codes: dict[str, int | None] = {}
+    try:
+        assert spin_until(executor, lambda: len(probe.plans) >= 2 or planner.poll() is not None
+                          or fake.poll() is not None, FIRST_PLAN_S), "no plan over DDS in time"
+        assert planner.poll() is None and fake.poll() is None, "a process died"
+        assert spin_until(executor, lambda: any(status_values(s).get("status") == "solved"
+                                                for s in probe.statuses("rcs_planner")), 10.0)
+        path = probe.plans[-1]
+        t, xy = path_xy(path)
+        assert path.header.frame_id == "map"
+        assert np.all(np.diff(t) > 0.0)
+        np.testing.assert_allclose(xy[-1], (30.0, 0.0), atol=1e-3)  # the goal of multi_n2
+        assert math.dist(xy[0], (0.0, 0.0)) < 3.0  # the fake robot, near its start
+        values = status_values([s for s in probe.statuses("rcs_planner")
+                                if status_values(s).get("status") == "solved"][-1])
+        assert set(DIAGNOSTIC_KEYS) <= set(values) and values["obstacles"] == "2"
+        assert abs(float(values["travel_time_s"]) - 30.0) < 10.0
+    finally:
+        codes["planner"] = stop_ros_process(planner, planner_signal, STOP_S)
+        codes["fake"] = stop_ros_process(fake, fake_signal, STOP_S)
+    assert codes == {"planner": 0, "fake": 0}, {name: process_stderr(p)[-2000:] for name, p in
+                                                 (("planner", planner), ("fake", fake))}
+    for proc in (planner, fake):
+        assert "Traceback" not in process_stderr(proc)
+    assert "first plan to goal (30.00, 0.00)" in process_stderr(planner)
+
+
+def test_bad_params_file_exits_with_an_error_not_a_traceback(ros_env: dict[str, str], tmp_path: Path):
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("/**:\n  ros__parameters:\n    risk:\n      mode: fast\n")
+    proc = start_ros_process("rcs_planner.node", ["--params-file", str(bad)], ros_env, tmp_path, "bad")
+    try:
+        rc = proc.wait(timeout=STOP_S)
+    finally:
+        stop_ros_process(proc, signal.SIGINT, STOP_S)
+    err = process_stderr(proc)
+    assert rc == 1
+    assert "risk.mode" in err and "Traceback" not in err
