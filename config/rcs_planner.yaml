@@ -27,6 +27,7 @@
       max_time_s: 1.0             # (ro) Ipopt wall-time limit per solve, s
     replan_rate_hz: 2.0           # Hz, highest planning rate, [0.01, 50]
     replan:
+      settle_s: 0.005             # s, after a change, plan when no message came for this long, [0, 1]
       drift_tolerance: 0.5        # m, replan when the robot is this far from the plan, [0.001, 1000]
     obstacle_timeout_s: 2.0       # s, tracks without an update for this long are dropped
     default_velocity_variance: 0.05  # m^2/s^2, for messages with an all-zero velocity covariance

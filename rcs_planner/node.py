@@ -13,17 +13,25 @@ Topics (relative names, so a namespace moves them all; ``/diagnostics`` is absol
 ``/diagnostics``      pub diagnostic_msgs/DiagnosticArray     reliable, volatile, depth 10
 ====================  =====================================  ==============================================
 
-Callbacks only validate, adapt (:mod:`msg_adapters`) and store (:mod:`rcs_planner.tracks`).
-A timer running at ``replan_rate_hz`` plans when something changed since the last plan: a
+Callbacks only validate, adapt (:mod:`msg_adapters`) and store
+(:mod:`rcs_planner.tracks`). The node plans when something changed since the last plan: a
 new goal, new obstacle estimates (or tracks timing out), a parameter that shapes the plan,
-or the robot drifting more than ``replan.drift_tolerance`` from where the current plan puts
-it now. Odometry tracks and the latest cloud snapshot are kept apart and merged at planning
-time, every estimate propagated along its nominal velocity from its stamp to the planning
-time. A track (or the snapshot) is dropped after ``obstacle_timeout_s`` of node-clock time
-without an update; time spent planning does not count, because while a solve blocks the
-executor the fresh messages wait in the subscription queue. The previous plan, shifted to
-now, warm-starts the next solve. The planning runs in the timer callback of this
-(single-threaded) node; subscriptions queue meanwhile.
+or the robot drifting more than ``replan.drift_tolerance`` from where the current plan
+puts it now; and at most ``replan_rate_hz`` times a second. A change starts a short one-shot
+settle timer: a goal or a cloud snapshot is complete and plans with the next executor
+turn; a track waits ``replan.settle_s``, restarted by every track message, so that the
+messages of one tracker update (one Odometry per track) make one plan. When it fires and
+the last plan began at least one period ago, the node plans at once. Otherwise the
+periodic timer, restarted at every plan, plans one period after the last one. The periodic
+timer also checks the drift and the track timeouts. Odometry tracks and the latest cloud
+snapshot are kept apart and merged at planning time, every estimate propagated along its
+nominal velocity from its stamp to the planning time. A track (or the snapshot) is dropped
+after ``obstacle_timeout_s`` of node-clock time without an update; time spent planning
+does not count, because while a solve blocks the executor the fresh messages wait in the
+subscription queue. The previous plan, shifted to now, warm-starts the next solve. The
+path and trajectory are published as soon as the solve ends; the Monte Carlo collision
+probability follows in the markers and diagnostics. The planning runs in the timer
+callback of this (single-threaded) node; subscriptions queue meanwhile.
 
 Without ``odom``, the parameter ``start`` is the robot position; the drift check is then
 off and the previous plan warm-starts the next one unshifted (the robot is not moving).
@@ -118,6 +126,8 @@ REPLAN_PARAMETERS = frozenset({
     "default_velocity_variance", "monte_carlo.samples", "monte_carlo.seed", "goal_tolerance",
 })
 
+#: settle time after a complete input (goal, cloud snapshot): plan with the next executor turn, s
+SNAPSHOT_SETTLE_S = 1e-4
 #: seconds between two warnings of one kind
 WARN_THROTTLE_S = 2.0
 #: the last diagnostic status is republished when nothing was published for this long
@@ -184,6 +194,9 @@ PARAMETERS: tuple[tuple[str, object, ParameterDescriptor], ...] = (
                                            floats=(0.01, 600.0))),
     ("replan_rate_hz", 2.0, _descriptor("Highest planning rate; plans only follow changes, Hz.",
                                         floats=(0.01, 50.0))),
+    ("replan.settle_s", 0.005, _descriptor(
+        "After a change, wait this long without another message before planning, so that one update of "
+        "many tracks makes one plan, s.", floats=(0.0, 1.0))),
     ("replan.drift_tolerance", 0.5, _descriptor(
         "Replan when the robot is farther than this from where the plan puts it now, m.", floats=(0.001, 1000.0))),
     ("obstacle_timeout_s", 2.0, _descriptor(
@@ -301,6 +314,11 @@ class RcsPlannerNode(Node):
         self._markers_pub = self.create_publisher(MarkerArray, "plan_markers", PLAN_QOS)
         self._diagnostics_pub = self.create_publisher(DiagnosticArray, "/diagnostics", DIAGNOSTICS_QOS)
         self._timer = self.create_timer(1.0 / self.get_parameter("replan_rate_hz").value, self._on_timer)
+        #: one-shot: restarted by every change, plans when no message came for replan.settle_s
+        self._settle = self.create_timer(SNAPSHOT_SETTLE_S, self._on_settle, autostart=False)
+        #: node-clock start of the last planning attempt, and of the oldest change not planned for
+        self._last_attempt = -math.inf
+        self._dirty_since = -math.inf
         self._heartbeat = self.create_timer(DIAGNOSTICS_PERIOD_S, self._on_heartbeat)
         self.add_post_set_parameters_callback(self._after_set_parameters)
         self.get_logger().info(
@@ -315,7 +333,7 @@ class RcsPlannerNode(Node):
     def _after_set_parameters(self, parameters: list[Parameter]) -> None:
         for p in parameters:
             if p.name in REPLAN_PARAMETERS:
-                self._dirty.add(f"parameter {p.name}")
+                self._changed(f"parameter {p.name}")
             elif p.name == "replan_rate_hz":
                 self._timer.timer_period_ns = int(1e9 / p.value)
 
@@ -350,7 +368,7 @@ class RcsPlannerNode(Node):
             return
         now = self._now()
         self._tracks.update(obstacle, stamp if stamp > 0.0 else now, now - self._busy)  # unstamped: seen now
-        self._dirty.add("obstacles")
+        self._changed("obstacles")
 
     def _on_cloud(self, msg: PointCloud2) -> None:
         try:
@@ -361,7 +379,7 @@ class RcsPlannerNode(Node):
             return
         now = self._now()
         self._cloud = CloudSnapshot.of(obstacles, stamp if stamp > 0.0 else now, now - self._busy)
-        self._dirty.add("obstacles")
+        self._changed("obstacles", complete=True)
 
     def _on_goal(self, msg: PoseStamped) -> None:
         if msg.header.frame_id != self.frame_id:
@@ -376,7 +394,7 @@ class RcsPlannerNode(Node):
                 return
         if goal != self._goal:
             self._goal = goal
-            self._dirty.add("goal")
+            self._changed("goal", complete=True)
 
     def _on_odom(self, msg: Odometry) -> None:
         try:
@@ -386,7 +404,24 @@ class RcsPlannerNode(Node):
             return
         self._robot = (float(xy[0]), float(xy[1]))
 
+    def _changed(self, reason: str, complete: bool = False) -> None:
+        """Record a change and (re)start the settle timer; at once for a ``complete`` input (a goal, a
+        snapshot), after ``replan.settle_s`` for one that may be part of an update (a track)."""
+        if not self._dirty:
+            self._dirty_since = self._now()
+        self._dirty.add(reason)
+        settle = SNAPSHOT_SETTLE_S if complete else self.get_parameter("replan.settle_s").value
+        self._settle.timer_period_ns = int(1e9 * max(settle, SNAPSHOT_SETTLE_S))
+        self._settle.reset()
+
     # ------------------------------------------------------------------ planning
+    def _on_settle(self) -> None:
+        self._settle.cancel()
+        period = 1.0 / self.get_parameter("replan_rate_hz").value
+        if self._now() - self._last_attempt >= period:
+            self._step()
+        # else: the periodic timer, restarted at the last plan, plans one period after it
+
     def _expire(self, now: float, timeout: float) -> None:
         age_clock = now - self._busy  # receive times are on this clock
         if self._tracks.expire(age_clock, timeout):
@@ -399,6 +434,15 @@ class RcsPlannerNode(Node):
         return self._robot if self._robot is not None else s.start
 
     def _on_timer(self) -> None:
+        # messages of one update are still arriving: the settle timer plans after the last one
+        # (unless they keep coming, then this tick plans with what is there)
+        settle = self.get_parameter("replan.settle_s").value
+        if self._dirty and not self._settle.is_canceled() and self._now() - self._dirty_since < 2.0 * settle:
+            return
+        self._step()
+
+    def _step(self) -> None:
+        """Expire tracks, check the goal and the drift, and plan if something changed."""
         now = self._now()
         s = self._settings()
         self._expire(now, s.timeout)
@@ -419,10 +463,13 @@ class RcsPlannerNode(Node):
             return
         trigger = ", ".join(sorted(self._dirty))
         self._dirty.clear()
+        self._settle.cancel()
+        self._last_attempt = now
         try:
             self._plan(now, s, robot, self._goal, trigger)
         finally:
             self._busy += max(self._now() - now, 0.0)
+            self._timer.reset()  # the next periodic check one period after this plan
 
     def _warm_start(self, now: float) -> tuple[Plan | None, float]:
         plan = self.last_plan
@@ -468,8 +515,6 @@ class RcsPlannerNode(Node):
         try:
             validate_scene(scene)
             plan = self.planner.plan(scene, warm_start=warm, shift=shift)
-            if plan.solved and s.samples > 0:
-                plan.collision_probability = plan_risk(scene, plan)
         except Exception as exc:  # the planner must never take the node down; report and carry on
             self._report_problem(_ERROR, "error", f"planning failed: {type(exc).__name__}: {exc}", now, info)
             return
@@ -481,8 +526,14 @@ class RcsPlannerNode(Node):
                               now, info)
             self._warn("solve_failed", f"solve {plan.status.value} ({trigger}); {keep}")
             return
+        # the path first; its collision probability (for the markers and diagnostics) after it
         self._plan_pub.publish(path_from_plan(plan, self.frame_id, now))
         self._trajectory_pub.publish(trajectory_from_plan(plan, self.frame_id, now))
+        if s.samples > 0:
+            try:
+                plan.collision_probability = plan_risk(scene, plan)
+            except Exception as exc:  # a plan without P_c is still a plan
+                self._warn("risk_failed", f"collision probability failed: {type(exc).__name__}: {exc}")
         self._markers_pub.publish(markers_from_plan(plan, scene.obstacles,
                                                     [scene.safe_distance_of(o) for o in scene.obstacles],
                                                     self.frame_id, now, namespace=self.status_name))

@@ -753,3 +753,33 @@ def test_drift_from_the_plan_triggers_a_replan_from_the_robot(static: Static):
     assert status is not None
     drift_m = float(status_values(status)["trigger"].split("drift ")[1].split(" m")[0])
     assert drift_m > planner.get_parameter("replan.drift_tolerance").value
+
+
+def test_one_update_of_many_tracks_makes_one_plan_and_plans_follow_the_rate_limit(static: Static):
+    planner, probe = static.planners["ns2"], static.probes["ns2"]
+    assert spin_until(static.executor, lambda: static.plans("ns2") > 0, FIRST_PLAN_S)
+    assert planner.set_parameters([Parameter("replan.settle_s", value=0.1)])[0].successful
+    spin_for(static.executor, 0.5)
+    # one tracker update: three tracks, one Odometry each, published back to back
+    tracks = [Obstacle((4.0 + 3.0 * k, 12.0 + k), (0.0, 0.0), (0.05, 0.05), id=f"t{k}") for k in range(3)]
+    count = static.plans("ns2")
+    stamp = probe.now_s()
+    for track in tracks:
+        probe.obstacles_pub.publish(odometry_from_obstacle(track, stamp, "map"))
+    assert static.wait_new_plan("ns2", count) is not None
+    spin_for(static.executor, 1.0)  # five periods at 5 Hz: no second plan for the same update
+    assert static.plans("ns2") == count + 1
+    assert {"t0", "t1", "t2"} <= {o.id for o in planner.last_scene.obstacles}
+    # a stream of changes faster than replan_rate_hz: plans start at least one period apart
+    period = 1.0 / planner.get_parameter("replan_rate_hz").value
+    assert planner.set_parameters([Parameter("replan.settle_s", value=0.0)])[0].successful
+    first = len(planner.history)
+    for k in range(60):
+        moved = dataclasses.replace(tracks[0], position=(4.0 + 0.01 * k, 12.0))
+        probe.obstacles_pub.publish(odometry_from_obstacle(moved, probe.now_s(), "map"))
+        spin_for(static.executor, 0.02, step_s=0.005)
+    spin_until(static.executor, lambda: len(planner.history) > first + 2, WAIT_S)
+    starts = [start for start, _plan, _scene in list(planner.history)[first - 1:]]
+    assert len(starts) >= 3
+    assert min(np.diff(starts)) >= period * (1.0 - 1e-6)
+    assert planner.set_parameters([Parameter("replan.settle_s", value=0.005)])[0].successful

@@ -1,0 +1,193 @@
+"""The benchmark's scenes, the fairness of its peer comparison and its report (no timing assertions)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import yaml
+
+from rcs_planner import bench
+from rcs_planner.guesses import initial_guesses
+from rcs_planner.peers import (
+    _NUMPY_RELEVANCE,
+    CasadiSingleShooting,
+    PeerProblem,
+    SingleShooting,
+    simpson_weights,
+    solve_peer,
+)
+from rcs_planner.planner import PlannerSettings, ScenePlanner
+from rcs_planner.relevance import RELEVANCE, relevance_numpy
+from rcs_planner.scene import load_scene, scenario_dir, validate_scene
+
+
+@pytest.mark.parametrize("n", [2, 3, 5, 10])
+def test_multi_scene_reproduces_the_reference_files(n):
+    generated = bench.multi_scene(n)
+    reference = load_scene(scenario_dir() / f"multi_n{n}.yaml")
+    validate_scene(generated)
+    assert generated.name == reference.name
+    assert generated.agent == reference.agent
+    assert generated.safe_distance == reference.safe_distance
+    assert generated.risk == reference.risk
+    assert generated.monte_carlo == reference.monte_carlo
+    assert len(generated.obstacles) == len(reference.obstacles) == n
+    for g, r in zip(generated.obstacles, reference.obstacles):
+        assert g.id == r.id
+        assert np.allclose(g.position, r.position, atol=1e-4, rtol=0.0)
+        assert g.velocity == r.velocity
+        assert g.velocity_variance == r.velocity_variance
+        assert g.radius == r.radius and g.track_half_width == r.track_half_width
+
+
+@pytest.mark.parametrize("n", [0, 1, 20])
+def test_multi_scene_extends_the_pattern(n):
+    scene = bench.multi_scene(n)
+    validate_scene(scene)
+    assert len(scene.obstacles) == n
+    for i, ob in enumerate(scene.obstacles, start=1):
+        side = 1.0 if i % 2 else -1.0
+        assert ob.position == pytest.approx((30.0 * i / (n + 1), 5.0 * side), abs=1e-4)
+        assert ob.velocity == (0.0, -0.25 * side)
+        assert ob.velocity_variance == (0.0, 0.1)
+    with pytest.raises(ValueError, match="n:"):
+        bench.multi_scene(-1)
+
+
+def test_scene_to_dict_round_trips(tmp_path):
+    scene = bench.multi_scene(3)
+    path = tmp_path / "s.yaml"
+    path.write_text(yaml.safe_dump(bench.scene_to_dict(scene)))
+    assert load_scene(path) == scene
+
+
+def test_statistics_helpers():
+    t = bench.Timing([0.001, 0.003, 0.002])
+    assert t.n == 3 and t.median == pytest.approx(0.002)
+    assert bench.Timing([]).median != bench.Timing([]).median  # nan
+    assert bench.power_law([1, 2, 4, 8], [3.0, 6.0, 12.0, 24.0]) == pytest.approx(1.0)
+    assert bench.power_law([1, 2, 4], [1.0, 4.0, 16.0]) == pytest.approx(2.0)
+    assert np.isnan(bench.power_law([2], [1.0]))
+    assert bench.ms(0.0123) == "12.3" and bench.ms(float("nan")) == "-"
+    assert bench.ratio(3.0, 1.5) == "2.0x"
+    calls = []
+    assert len(bench.repeat(lambda: calls.append(1), 2, 5, 0.0)) == 2
+    assert np.allclose(simpson_weights(4) * 3, [1, 4, 2, 4, 1])
+
+
+@pytest.fixture(scope="module")
+def ours_n2():
+    """Our best single start on multi_n2 and its result (the reference of the peers)."""
+    scene = load_scene(scenario_dir() / "multi_n2.yaml")
+    planner = ScenePlanner(PlannerSettings(intervals=40, substeps=4, monte_carlo=False))
+    prob = planner.problem(scene)
+    data, nominal, variance = prob.data(scene)
+    bounds = bench.time_bounds(scene)
+    guesses = initial_guesses(scene, 40, planner.settings.max_starts)
+    results = [prob.solver.solve(data, guess=g, nominal=nominal, variance=variance, weight=scene.risk.weight,
+                                 time_bounds=bounds) for g in guesses]
+    best = min((i for i, r in enumerate(results) if r.success), key=lambda i: results[i].cost)
+    plan = planner.plan(scene)
+    assert plan.solved and plan.travel_time == pytest.approx(results[best].T, rel=1e-6)
+    return scene, guesses[best], results[best]
+
+
+def test_peer_models_evaluate_our_objective_and_constraints(ours_n2):
+    """At our optimum the peers' own models give our cost and a feasible point: the same NLP."""
+    scene, _guess, result = ours_n2
+    problem = PeerProblem.from_scene(scene, 40, 4)
+    shooting = SingleShooting(problem)
+    z = shooting.pack(result.T, result.u)
+    cost, g, terminal = shooting.evaluate(z)
+    assert cost == pytest.approx(result.cost, rel=1e-8)
+    assert np.max(g) < 1e-6
+    assert np.max(np.abs(terminal)) < 1e-6
+    # the knots of the single-shooting simulation are our multiple-shooting states
+    assert np.allclose(shooting.states(z)[::4], result.x, atol=1e-6)
+    exact = CasadiSingleShooting(problem)
+    assert exact.fun(z) == pytest.approx(cost, rel=1e-10)
+    assert np.allclose(exact.ineq_fun(z), -g.reshape(-1), atol=1e-10)
+    # the exact gradient agrees with a central difference of the numpy model
+    grad = exact.grad(z)
+    for i in (0, 5, 50):
+        step = np.zeros_like(z)
+        step[i] = 1e-6
+        fd = (shooting.evaluate(z + step)[0] - shooting.evaluate(z - step)[0]) / 2e-6
+        assert grad[i] == pytest.approx(fd, rel=1e-4, abs=1e-6)
+
+
+@pytest.mark.parametrize("peer", ["opti", "slsqp_casadi", "slsqp_fd"])
+def test_peers_reach_our_optimum(ours_n2, peer):
+    scene, guess, result = ours_n2
+    problem = PeerProblem.from_scene(scene, 40, 4, bench.time_bounds(scene))
+    res = solve_peer(peer, problem, guess, time_cap=120.0)
+    assert res.success, res.message
+    assert abs(res.T - result.T) / result.T < 1e-3
+    assert res.max_violation < 1e-5
+    assert res.iterations > 0 and res.build_time >= 0.0 and res.solve_time > 0.0
+
+
+def test_peers_report_a_time_cap_instead_of_raising(ours_n2):
+    scene, guess, _result = ours_n2
+    problem = PeerProblem.from_scene(scene, 40, 4)
+    res = solve_peer("slsqp_fd", problem, guess, time_cap=1e-6)
+    assert res.status == "time_limit" and not res.success
+    with pytest.raises(ValueError, match="peer"):
+        solve_peer("nope", problem, guess)
+
+
+@pytest.mark.parametrize("name", sorted(RELEVANCE))
+def test_numpy_relevance_of_the_peers_is_the_planners(name):
+    z = np.array([-800.0, -30.0, -2.0, -0.5, 0.0])
+    assert np.allclose(_NUMPY_RELEVANCE[name](z), relevance_numpy(name, z), rtol=1e-12, atol=1e-300)
+
+
+def test_peer_problem_refuses_what_it_does_not_model():
+    scene = bench.multi_scene(2)
+    with pytest.raises(ValueError, match="substeps"):
+        PeerProblem.from_scene(scene, 40, 3)
+    with pytest.raises(ValueError, match="risk.mode"):
+        PeerProblem.from_scene(scene.with_risk(mode="doc"), 40, 4)
+
+
+EXPECTED_HEADERS = [
+    "# Benchmarks",
+    "## Summary",
+    "## 1. Our planner: NLP build, cold multi-start plan, warm re-solve",
+    "## 2. Peer formulations on the same NLP",
+    "## 3. Scaling",
+    "## 4. Monte Carlo collision probability throughput",
+    "## 5. Node pipeline latency and memory",
+    "## 6. rcs-plan command line",
+    "## 7. Where the time goes",
+]
+
+
+def test_quick_run_writes_the_report(tmp_path, capsys):
+    out = tmp_path / "docs"
+    code = bench.main(["--quick", "--only", "ours", "montecarlo", "--obstacles", "1", "--out", str(out)])
+    assert code == 0
+    text = (out / "BENCHMARKS.md").read_text()
+    lines = text.splitlines()
+    for header in EXPECTED_HEADERS:
+        assert header in lines, header
+    assert "### Interpreted NLP functions (the default)" in lines
+    assert "| N | check times | P_c |" in text
+    assert "Not run yet." in text  # the sections left out
+    printed = capsys.readouterr().out
+    assert printed.splitlines()[0].startswith("quantity")
+    assert "warm re-solve" not in printed  # no N = 2 or 10 in this run: no target rows
+
+    # a later run of another section keeps the earlier ones
+    code = bench.main(["--quick", "--only", "scaling", "--obstacles", "1", "--intervals", "20", "--out", str(out)])
+    assert code == 0
+    merged = (out / "BENCHMARKS.md").read_text()
+    assert "| N | check times | P_c |" in merged
+    assert "### Against the number of intervals K (N = 1, interpreted)" in merged
+    assert merged.count("## 1. Our planner") == 1
+
+
+def test_bad_arguments_exit_2(tmp_path):
+    assert bench.main(["--obstacles", "0", "--out", str(tmp_path)]) == 2
+    with pytest.raises(SystemExit):
+        bench.main(["--only", "nothing"])
