@@ -25,6 +25,7 @@
       max_starts: 4               # (ro) initial guesses of a cold plan, [1, 32]
     solver:
       max_time_s: 1.0             # (ro) Ipopt wall-time limit per solve, s
+      codegen: false              # (ro) compile the NLP functions to C in the background (minutes)
     replan_rate_hz: 2.0           # Hz, highest planning rate, [0.01, 50]
     replan:
       settle_s: 0.005             # s, after a change, plan when no message came for this long, [0, 1]

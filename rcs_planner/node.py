@@ -192,6 +192,10 @@ PARAMETERS: tuple[tuple[str, object, ParameterDescriptor], ...] = (
         "Most initial guesses (homotopy classes) of a cold plan.", read_only=True, ints=(1, 32))),
     ("solver.max_time_s", 1.0, _descriptor("Ipopt wall-time limit per solve, s.", read_only=True,
                                            floats=(0.01, 600.0))),
+    ("solver.codegen", False, _descriptor(
+        "Compile the NLP functions to C with the machine's C compiler, in the background and cached on disk "
+        "by problem structure; plans use the interpreted functions until the compiled ones are ready. "
+        "The build takes minutes, and much memory for many obstacles.", read_only=True)),
     ("replan_rate_hz", 2.0, _descriptor("Highest planning rate; plans only follow changes, Hz.",
                                         floats=(0.01, 50.0))),
     ("replan.settle_s", 0.005, _descriptor(
@@ -270,7 +274,8 @@ class RcsPlannerNode(Node):
             substeps=self.get_parameter("substeps").value,
             max_starts=self.get_parameter("multistart.max_starts").value,
             monte_carlo=False,  # computed here, with the (changeable) sample count
-            solver=SolverOptions(max_time_s=self.get_parameter("solver.max_time_s").value),
+            solver=SolverOptions(max_time_s=self.get_parameter("solver.max_time_s").value,
+                                 codegen=self.get_parameter("solver.codegen").value),
         ))
         self.status_name = self.get_fully_qualified_name().lstrip("/")
 

@@ -511,7 +511,7 @@ def test_params_file_is_loaded_with_descriptors(context: Context):
             assert node.get_parameter(name).value == value, name
         read_only = {d.name for d in node.describe_parameters(list(expected)) if d.read_only}
         assert read_only == {"frame_id", "agent_model", "risk.constraint_power", "intervals", "substeps",
-                             "multistart.max_starts", "solver.max_time_s"}
+                             "multistart.max_starts", "solver.max_time_s", "solver.codegen"}
         for d in node.describe_parameters(list(expected)):
             assert d.description, d.name
         weight = node.describe_parameter("risk.weight").floating_point_range[0]
