@@ -54,7 +54,7 @@ def initial_guesses(scene: Scene, intervals: int, max_starts: int) -> list[Guess
         guesses.append(guess)
 
     inflations = (0.25, 0.1, 0.5, 0.0) if penalised else (0.0, 0.1)
-    lattice = [lattice_guess(scene, intervals, k) for k in inflations]
+    lattice = lattice_guesses(scene, intervals, inflations)
     add(lattice[0])
     add(straight)
     for g in lattice[1:]:
@@ -153,6 +153,12 @@ def lattice_guess(scene: Scene, intervals: int, inflation: float, stages: int = 
 
     Returns None when no lattice path is clear.
     """
+    return lattice_guesses(scene, intervals, (inflation,), stages, lanes, margin)[0]
+
+
+def lattice_guesses(scene: Scene, intervals: int, inflations: tuple[float, ...], stages: int = 24,
+                    lanes: int = 41, margin: float = 0.25) -> list[Guess | None]:
+    """:func:`lattice_guess` for each inflation, the searches run side by side in one array pass."""
     start, _goal, length, e, n = _frame(scene)
     vmax = scene.agent.max_speed
     obstacles = list(scene.obstacles)
@@ -160,51 +166,59 @@ def lattice_guess(scene: Scene, intervals: int, inflation: float, stages: int = 
     vel = np.array([o.velocity for o in obstacles])
     sigma = np.sqrt(np.array([max(o.velocity_variance) for o in obstacles]))
     radius = np.array([scene.safe_distance_of(o) for o in obstacles])
+    infl = np.asarray(inflations, dtype=float)[:, None, None, None]  # (K, 1, 1, 1)
+    K = infl.shape[0]
     half_width = max(4.0 * float(np.max(radius)) + 2.0, 0.35 * length)
     lateral = np.linspace(-half_width, half_width, lanes)
     step = length / stages
     centre = lanes // 2
     INF = math.inf
-    cost = np.full(lanes, INF)
-    time_at = np.full(lanes, INF)
-    cost[centre] = 0.0
-    time_at[centre] = 0.0
-    parent = np.zeros((stages, lanes), dtype=int)
+    cost = np.full((K, lanes), INF)
+    time_at = np.full((K, lanes), INF)
+    cost[:, centre] = 0.0
+    time_at[:, centre] = 0.0
+    parent = np.zeros((stages, K, lanes), dtype=int)
     dl = lateral[None, :] - lateral[:, None]  # (from, to)
     ds = np.hypot(step, dl)
+    to = np.arange(lanes)
     for k in range(stages):
-        last = k == stages - 1
-        t_end = time_at[:, None] + ds / vmax  # (from, to)
+        t_end = time_at[:, :, None] + ds / vmax  # (K, from, to)
         edge_ok = np.isfinite(t_end)
-        bad = np.zeros_like(edge_ok)
+        bad = np.zeros(t_end.shape, dtype=bool)
         extra = np.zeros(t_end.shape)
         for frac in (0.5, 1.0):
             a = (k + frac) * step
-            lat = lateral[:, None] + frac * dl
-            tt = time_at[:, None] + frac * ds / vmax
-            tt = np.where(np.isfinite(tt), tt, 0.0)  # unreachable edges are masked by edge_ok
-            pts = start + a * e + lat[..., None] * n  # (from, to, 2)
-            centres = pos0[None, None] + tt[..., None, None] * vel[None, None]  # (from, to, N, 2)
-            dist = np.hypot(*(pts[:, :, None, :] - centres).transpose(3, 0, 1, 2))
-            need = radius + margin + inflation * sigma * tt[..., None]
+            # positions along the edges (from, to), the same for every inflation
+            px = start[0] + a * e[0] + (lateral[:, None] + frac * dl) * n[0]
+            py = start[1] + a * e[1] + (lateral[:, None] + frac * dl) * n[1]
+            tt = time_at[:, :, None] + frac * ds / vmax
+            tt = np.where(np.isfinite(tt), tt, 0.0)[..., None]  # (K, from, to, 1); unreachable: masked
+            dist = np.hypot(px[None, :, :, None] - (pos0[:, 0] + tt * vel[:, 0]),
+                            py[None, :, :, None] - (pos0[:, 1] + tt * vel[:, 1]))  # (K, from, to, N)
+            need = radius + margin + infl * sigma * tt
             bad |= np.any(dist < need, axis=-1)
-            extra += 0.5 * np.sum(np.exp(-(dist - need)), axis=-1) * 0.1
-        total = np.where(edge_ok & ~bad, cost[:, None] + ds / vmax + extra, INF)
-        if last:
-            total[:, np.arange(lanes) != centre] = INF
-        best_from = np.argmin(total, axis=0)
-        new_cost = total[best_from, np.arange(lanes)]
-        new_time = np.where(np.isfinite(new_cost), t_end[best_from, np.arange(lanes)], INF)
+            extra += 0.05 * np.sum(np.exp(-(dist - need)), axis=-1)
+        total = np.where(edge_ok & ~bad, cost[:, :, None] + ds / vmax + extra, INF)
+        if k == stages - 1:
+            total[:, :, to != centre] = INF
+        best_from = np.argmin(total, axis=1)  # (K, to)
+        new_cost = np.take_along_axis(total, best_from[:, None, :], axis=1)[:, 0, :]
+        new_time = np.where(np.isfinite(new_cost),
+                            np.take_along_axis(t_end, best_from[:, None, :], axis=1)[:, 0, :], INF)
         parent[k] = best_from
         cost, time_at = new_cost, new_time
-    if not math.isfinite(cost[centre]):
-        return None
-    path = [centre]
-    for k in range(stages - 1, -1, -1):
-        path.append(parent[k, path[-1]])
-    path = path[::-1]
-    pts = np.array([start + (k * step) * e + lateral[j] * n for k, j in enumerate(path)])
-    return _guess_from_polyline(scene, intervals, pts)
+    out: list[Guess | None] = []
+    for i in range(K):
+        if not math.isfinite(cost[i, centre]):
+            out.append(None)
+            continue
+        path = [centre]
+        for k in range(stages - 1, -1, -1):
+            path.append(parent[k, i, path[-1]])
+        path = path[::-1]
+        pts = np.array([start + (k * step) * e + lateral[j] * n for k, j in enumerate(path)])
+        out.append(_guess_from_polyline(scene, intervals, pts))
+    return out
 
 
 def _wait_guess(scene: Scene, intervals: int, critical: tuple) -> Guess:
