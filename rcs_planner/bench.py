@@ -1305,12 +1305,14 @@ def section_node(bench: Bench) -> SectionOutput:
         "ending when no plan came for a while.",
         "",
         "*Next plan*: publishing the set to receiving the next plan. *Wait*: that plan's header stamp (the "
-        "node's clock when it starts planning) minus the publish time: DDS delivery plus the wait for the "
-        f"planning timer, which alone is uniform on [0, {period * 1e3:.0f}] ms at {rate:g} Hz (median "
-        f"{period * 500:.0f} ms, p95 {period * 950:.0f} ms). *Planning*: the solve time the node reports for it on "
-        "`/diagnostics`; *rest*: the remainder (P_c, building and publishing the messages, DDS). *Whole set*: "
-        "to the last plan the set causes: when a timer tick falls between two messages of the set, the node "
-        "plans with part of it and again after the rest (*plans per update*, median / largest). Times in ms.",
+        "node's clock when it starts planning) minus the publish time: DDS delivery, the node taking the "
+        "messages, and the settle time: a cloud snapshot plans with the next executor turn, track messages "
+        f"wait `replan.settle_s` = {default('replan.settle_s', '?')} s after the last one for the rest of the "
+        f"update (the rate limit, one plan per {period * 1e3:.0f} ms at {rate:g} Hz, does not bind here: a round "
+        "starts after the previous plan). *Planning*: the solve time the node reports for it on `/diagnostics`; "
+        "*rest*: the remainder (building and publishing the path and trajectory, DDS; the P_c follows with the "
+        "markers and diagnostics). *Whole set*: to the last plan the set causes, in case the node planned with "
+        "part of an update and again after the rest (*plans per update*, median / largest). Times in ms.",
         "",
         *table(["N", "input", "next plan p50", "p95", "rounds", "wait p50", "wait p95", "planning p50",
                 "rest p50", "whole set p50", "whole set p95", "plans per update", "lost", "first plan (cold)"],
@@ -1334,17 +1336,19 @@ def _rcs_plan_command() -> list[str]:
     return [sys.executable, "-m", "rcs_planner.cli"]
 
 
-def _run_cli(path: Path, out: Path, extra: list[str]) -> tuple[float, float | None, str]:
-    """(process wall time, reported solve_time_s or None, status text) of one rcs-plan run."""
+def _run_cli(path: Path, out: Path, extra: list[str]) -> tuple[float, float | None, str, float | None]:
+    """(process wall time, reported solve_time_s or None, status text, reported build_time_s or None) of one
+    rcs-plan run."""
     clock = time.perf_counter()
     proc = subprocess.run(_rcs_plan_command() + ["--scenario", str(path), "--json", str(out), *extra],
                           capture_output=True, text=True, timeout=1800, stdin=subprocess.DEVNULL)
     wall = time.perf_counter() - clock
     if proc.returncode not in (0, 1) or not out.exists():
-        return wall, None, f"exit {proc.returncode}: {proc.stderr.strip()[-120:]}"
+        return wall, None, f"exit {proc.returncode}: {proc.stderr.strip()[-120:]}", None
     data = json.loads(out.read_text())
     out.unlink()
-    return wall, float(data["solve_time_s"]), str(data["status"])
+    build = data.get("build_time_s")
+    return wall, float(data["solve_time_s"]), str(data["status"]), None if build is None else float(build)
 
 
 def section_cli(bench: Bench) -> SectionOutput:
@@ -1366,18 +1370,20 @@ def section_cli(bench: Bench) -> SectionOutput:
                 log(f"cli: N = {n}, {label}")
                 first = ""
                 if extra:  # the first run compiles the functions into the cache
-                    wall, _solve, status = _run_cli(path, Path(tmp) / "first.json", extra)
+                    wall, _solve, status, _build = _run_cli(path, Path(tmp) / "first.json", extra)
                     first = f"first run {ms(wall, 0)} ms (compiles)"
-                walls, solves, status = [], [], ""
+                walls, solves, builds, status = [], [], [], ""
                 for _ in range(cfg.cli_repeats):
-                    wall, solve, status = _run_cli(path, Path(tmp) / "plan.json", extra)
+                    wall, solve, status, build = _run_cli(path, Path(tmp) / "plan.json", extra)
                     walls.append(wall)
                     if solve is None:
                         break
                     solves.append(solve)
-                wall_t, solve_t = Timing(walls), Timing(solves)
+                    if build is not None:
+                        builds.append(build)
+                wall_t, solve_t, build_t = Timing(walls), Timing(solves), Timing(builds)
                 rows.append([n, label, status, len(walls), ms(wall_t.median, 0), ms(wall_t.p95, 0),
-                             ms(solve_t.median, 0), ms(solve_t.p95, 0), first])
+                             ms(solve_t.median, 0), ms(solve_t.p95, 0), ms(build_t.median, 0), first])
                 if n in (2, 10):
                     limit = LIMITS[f"cold_{n}"]
                     summary.append(target_row(f"rcs-plan solve_time_s, N = {n}, median ({label})", solve_t.median,
@@ -1391,11 +1397,12 @@ def section_cli(bench: Bench) -> SectionOutput:
         f"{bench.cli['intervals']} intervals, up to {bench.cli['max_starts']} starts"
         + (f", {workers} worker processes" if workers else "") + "): the process wall time (interpreter start, "
         "imports, NLP build, cold multi-start plan, 1000-sample P_c, JSON) and the planning time the command "
-        "reports (`solve_time_s`: the planner's `plan` call, which in a fresh process includes building the "
-        "NLP). With `--codegen` the compiled functions come from the cache filled by a first run. Times in ms.",
+        "reports (`solve_time_s`: building the NLP in this fresh process, and the cold multi-start plan; "
+        "`build_time_s` of it is the build). With `--codegen` the compiled functions come from the cache filled "
+        "by a first run (its compile is not counted). Times in ms.",
         "",
         *table(["N", "options", "status", "runs", "wall median", "wall p95", "solve_time_s median",
-                "solve_time_s p95", "note"], rows),
+                "solve_time_s p95", "of which build_time_s, median", "note"], rows),
     ]
     return SectionOutput(lines, summary)
 

@@ -14,6 +14,7 @@ import json
 import math
 import os
 import sys
+import time
 from dataclasses import replace
 from pathlib import Path
 
@@ -91,8 +92,8 @@ def apply_overrides(scene: Scene, args: argparse.Namespace) -> Scene:
     return scene.with_(risk=replace(risk, **changes), monte_carlo=replace(mc, **mc_changes))
 
 
-def plan_to_dict(scene: Scene, plan: Plan) -> dict:
-    """The JSON object of a plan."""
+def plan_to_dict(scene: Scene, plan: Plan, build_time: float | None = None) -> dict:
+    """The JSON object of a plan; ``build_time``: the part of its solve time spent building the NLP."""
     def floats(a) -> list[float]:
         return [float(v) for v in np.asarray(a, dtype=float)]
 
@@ -112,6 +113,7 @@ def plan_to_dict(scene: Scene, plan: Plan) -> dict:
         collision_probability=None if plan.collision_probability is None else float(plan.collision_probability),
         min_clearance=float(plan.min_clearance) if math.isfinite(plan.min_clearance) else None,
         solve_time_s=float(plan.solve_time),
+        build_time_s=None if build_time is None else float(build_time),
         iterations=int(plan.iterations),
         starts=int(plan.starts),
         risk_cost=float(plan.risk_cost),
@@ -129,15 +131,17 @@ def _status_word(status: Status) -> str:
     return "failed"
 
 
-def summary(scene: Scene, plan: Plan) -> str:
-    """A short human summary of a plan."""
+def summary(scene: Scene, plan: Plan, build_time: float | None = None) -> str:
+    """A short human summary of a plan (``build_time``: as in :func:`plan_to_dict`)."""
     pc = "n/a" if plan.collision_probability is None else f"{plan.collision_probability:.3f}"
+    build = "" if build_time is None else f" (NLP build {build_time * 1000:.0f} ms)"
     return (
         f"{scene.name}: {_status_word(plan.status)} ({plan.status.value})\n"
         f"  travel time      {plan.travel_time:.3f} s\n"
         f"  collision prob.  {pc} ({scene.monte_carlo.samples} samples, seed {scene.monte_carlo.seed})\n"
         f"  min clearance    {plan.min_clearance:.3f} m\n"
-        f"  solve time       {plan.solve_time * 1000:.1f} ms, {plan.iterations} iterations, {plan.starts} starts\n"
+        f"  solve time       {plan.solve_time * 1000:.1f} ms{build}, {plan.iterations} iterations, "
+        f"{plan.starts} starts\n"
         f"  cost             {plan.nominal_cost:.3f} nominal + {plan.risk_cost:.3f} risk "
         f"({scene.risk.mode}, alpha = {scene.risk.weight:g})"
     )
@@ -196,13 +200,17 @@ def main(argv: list[str] | None = None) -> int:
         print(f"rcs-plan: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
     planner = ScenePlanner(settings)
+    clock = time.perf_counter()
+    problem = planner.problem(scene)  # the NLP of this structure, built in this process
+    build_time = time.perf_counter() - clock
     if args.codegen:
-        # the first run of a structure builds the library; later runs load it from the cache
-        planner.problem(scene).solver.wait_for_codegen()
+        # the first run of a structure compiles the library (not counted); later runs load it from the cache
+        problem.solver.wait_for_codegen()
     plan = planner.plan(scene)
-    print(summary(scene, plan))
+    plan.solve_time += build_time  # planning wall time: the NLP build and the plan
+    print(summary(scene, plan, build_time))
     if args.json is not None:
-        args.json.write_text(json.dumps(plan_to_dict(scene, plan), indent=2) + "\n")
+        args.json.write_text(json.dumps(plan_to_dict(scene, plan, build_time), indent=2) + "\n")
     if args.plot is not None:
         plot_plan(scene, plan, args.plot)
     return EXIT_SOLVED if plan.solved else EXIT_NOT_SOLVED

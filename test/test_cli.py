@@ -15,7 +15,8 @@ from rcs_planner.risk import collision_probability
 from rcs_planner.scene import load_scene, scenario_dir
 
 KEYS = {"scenario", "status", "travel_time", "t", "x", "y", "heading", "speed", "collision_probability",
-        "min_clearance", "solve_time_s", "iterations", "starts", "risk_cost", "nominal_cost", "settings"}
+        "min_clearance", "solve_time_s", "build_time_s", "iterations", "starts", "risk_cost", "nominal_cost",
+        "settings"}
 
 
 def test_json_round_trip(tmp_path, capsys):
@@ -36,6 +37,7 @@ def test_json_round_trip(tmp_path, capsys):
     assert data["settings"]["monte_carlo"] == {"samples": 300, "seed": 3}
     assert data["settings"]["intervals"] == 40 and "solver" in data["settings"]
     assert data["starts"] >= 1 and data["iterations"] >= 1 and data["solve_time_s"] > 0
+    assert 0.0 < data["build_time_s"] < data["solve_time_s"]  # a fresh planner builds its NLP
     # the reported probability is reproduced from the JSON knots alone
     scene = load_scene(scenario_dir() / "multi_n2.yaml")
     again = collision_probability(np.array(data["t"]), np.column_stack([data["x"], data["y"]]),
