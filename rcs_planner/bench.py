@@ -971,7 +971,7 @@ class NodeRun:
     #: publishing the changed set to receiving the last plan it causes (the one with the whole set)
     complete: Timing
     first_plan_s: float
-    #: the next plan's stamp minus the publish time (timer wait and delivery)
+    #: the next plan's stamp minus the publish time (delivery and settle time)
     wait: Timing
     #: the planning time the node reported for the next plan
     planning: Timing
@@ -1279,7 +1279,7 @@ def section_node(bench: Bench) -> SectionOutput:
         if r.n in (2, 10):
             summary.append(target_row(f"node latency, N = {r.n}, p50, next plan ({r.source})", r.latency.median,
                                       r.latency.p95, LIMITS[f"node_{r.n}"],
-                                      f"{where} to the next plan over DDS; timer wait p50 {ms(r.wait.median)}, "
+                                      f"{where} to the next plan over DDS; wait p50 {ms(r.wait.median)}, "
                                       f"planning p50 {ms(r.planning.median)}", "node"))
             if r.source == "odometry":
                 summary.append(target_row(f"node latency, N = {r.n}, p50, plan with the whole set ({r.source})",
