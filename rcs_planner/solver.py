@@ -182,6 +182,11 @@ _WARM = {
 }
 
 
+#: derivative functions a second Ipopt instance of the same NLP takes from the first:
+#: nlpsol option -> the first instance's function
+_SHARED_DERIVATIVES = {"grad_f": "nlp_grad_f", "jac_g": "nlp_jac_g", "hess_lag": "nlp_hess_l"}
+
+
 class RcsSolver:
     """Builds the desensitized NLP of a problem once and solves it for changing data.
 
@@ -247,6 +252,11 @@ class RcsSolver:
             if warm:
                 opts.update(_WARM)
             opts.update({f"ipopt.{k}" if not k.startswith("ipopt.") else k: v for k, v in self.options.ipopt.items()})
+            other = self._solvers.get(not warm)
+            if other is not None:
+                # the derivative functions of the other instance (same NLP, other Ipopt options):
+                # generating them again would take most of the build time
+                opts.update({key: other.get_function(name) for key, name in _SHARED_DERIVATIVES.items()})
             name = f"{self.ocp.name}_{'warm' if warm else 'cold'}"
             if self._compiled_active:
                 opts.pop("expand")
