@@ -1371,7 +1371,7 @@ def section_cli(bench: Bench) -> SectionOutput:
                 first = ""
                 if extra:  # the first run compiles the functions into the cache
                     wall, _solve, status, _build = _run_cli(path, Path(tmp) / "first.json", extra)
-                    first = f"first run {ms(wall, 0)} ms (compiles)"
+                    first = f"first run {ms(wall, 0)} ms (compiles unless the cache holds the library)"
                 walls, solves, builds, status = [], [], [], ""
                 for _ in range(cfg.cli_repeats):
                     wall, solve, status, build = _run_cli(path, Path(tmp) / "plan.json", extra)
