@@ -149,6 +149,10 @@ def test_single_obstacle_weight_sweep_trend():
     sr2 = [r[3] for r in rows]
     assert all(b > a for a, b in zip(T, T[1:])), rows
     assert all(b < a for a, b in zip(sr2, sr2[1:])), rows
+    # the distance rises from alpha = 1 on; between 0 and 1 it does not: the nominal straight line
+    # passes 0.13 m outside the safe distance, while the alpha = 1 optimum (still the near class,
+    # cost 11.9 against at least 13.5 for a detour) touches it level with the obstacle, where
+    # dg/dv_o = 0
     assert dmin[1] < dmin[2] < dmin[3], rows
     assert min(dmin[2:]) > dmin[0] + 2.0, rows
     # every plan keeps the safe distance
