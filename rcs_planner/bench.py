@@ -58,6 +58,7 @@ import casadi as ca
 import numpy as np
 import yaml
 
+from .demo import stop_processes
 from .guesses import initial_guesses
 from .peers import PEERS, PeerProblem, PeerResult, solve_peer
 from .plan import Plan
@@ -1091,21 +1092,6 @@ def _proc_status(pid: int) -> dict[str, int]:
     return out
 
 
-def _stop(proc: subprocess.Popen) -> None:
-    if proc.poll() is not None:
-        return
-    proc.send_signal(signal.SIGINT)
-    try:
-        proc.wait(timeout=10)
-    except subprocess.TimeoutExpired:
-        proc.terminate()
-        try:
-            proc.wait(timeout=5)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait(timeout=5)
-
-
 def _choose_domain(context_factory: Callable[[int], Any], candidates: list[int]) -> tuple[int, Any]:
     """The first candidate domain with no other node on it: (id, its initialised context)."""
     last_error = None
@@ -1222,7 +1208,7 @@ def _node_rounds(cfg: BenchConfig, n: int, rate: float, context: Any, env: dict,
                        Timing(rest), counts, lost, status.get("VmHWM"), status.get("VmRSS"))
     finally:
         harness.close()
-        _stop(proc)
+        stop_processes([proc], timeout=10.0)
 
 
 def _tail(path: Path, lines: int = 3) -> str:

@@ -39,7 +39,9 @@ def _environment(home: str) -> dict:
     return env
 
 
-def _stop(procs: list[subprocess.Popen], timeout: float = 20.0) -> list[int]:
+def stop_processes(procs: list[subprocess.Popen], timeout: float = 20.0) -> list[int]:
+    """Stop ROS processes as Ctrl-C would: SIGINT to all, then SIGTERM and at last SIGKILL to any
+    that outlive ``timeout`` (SIGKILL leaves Fast DDS shared memory behind); their exit codes."""
     for p in procs:
         if p.poll() is None:
             p.send_signal(signal.SIGINT)
@@ -144,7 +146,7 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         pass
     finally:
-        codes = _stop(procs)
+        codes = stop_processes(procs)
         path, obstacles = state["path"], dict(state["obstacles"])
         executor.shutdown()
         node.destroy_node()

@@ -147,18 +147,10 @@ def _guess_from_polyline(scene: Scene, intervals: int, pts: np.ndarray) -> Guess
 
 
 # ----------------------------------------------------------------------------- lattice search
-def lattice_guess(scene: Scene, intervals: int, inflation: float, stages: int = 24, lanes: int = 41,
-                  margin: float = 0.25) -> Guess | None:
-    """Quickest space-time lattice path clear of the obstacles inflated by ``inflation`` sigma.
-
-    Returns None when no lattice path is clear.
-    """
-    return lattice_guesses(scene, intervals, (inflation,), stages, lanes, margin)[0]
-
-
 def lattice_guesses(scene: Scene, intervals: int, inflations: tuple[float, ...], stages: int = 24,
                     lanes: int = 41, margin: float = 0.25) -> list[Guess | None]:
-    """:func:`lattice_guess` for each inflation, the searches run side by side in one array pass."""
+    """For each inflation k, the quickest space-time lattice path clear of the obstacles inflated by
+    k sigma (None when no lattice path is clear); the searches run side by side in one array pass."""
     start, _goal, length, e, n = _frame(scene)
     vmax = scene.agent.max_speed
     obstacles = list(scene.obstacles)
