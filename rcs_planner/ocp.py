@@ -17,6 +17,19 @@ constraints as CasADi expressions of those symbols::
 
 Symbols are scalar or column-vector ``casadi.SX``. ``ocp.t`` is time (from 0 at the
 start of the plan) and ``ocp.T`` the final time, fixed or free.
+
+A :class:`Family` declares many identical path constraints with their own data and
+uncertain parameters, one *member* per slot (obstacles, other agents)::
+
+    obstacle = ocp.family("obstacle", count=20)
+    centre = obstacle.data("position", 2)
+    velocity = obstacle.parameter("velocity", 2)
+    obstacle.add_path_constraint(1.0 - ca.norm_2(ca.vertcat(x, y) - centre - velocity * ocp.t))
+
+The problem is built once for ``count`` members; each solve gives the values of the
+members that exist, and the others are inactive: no constraint and no penalty. Member
+parameters may enter only the path constraints of their family (not the dynamics), so
+their sensitivity is the direct one, S_g = dg/dp.
 """
 
 from __future__ import annotations
@@ -105,6 +118,66 @@ def _column(expr, field_name: str) -> ca.SX:
     return expr
 
 
+@dataclass
+class Family:
+    """A family of identical path constraints, one member per slot; see the module docstring.
+
+    Its symbols are templates: ``data`` and ``parameter`` return the symbol of one member,
+    and ``add_path_constraint`` takes expressions of them, of the problem's states, data,
+    parameters and time.
+    """
+
+    name: str
+    count: int
+    variables: dict[str, Variable] = field(default_factory=dict)
+    path: list[ca.SX] = field(default_factory=list)
+    path_names: list[str] = field(default_factory=list)
+
+    def _declare(self, kind: str, name: str, size: int) -> ca.SX:
+        if not isinstance(name, str) or not name.isidentifier():
+            raise ValueError(f"family {self.name}: {kind} name must be an identifier, got {name!r}")
+        if name in self.variables:
+            raise ValueError(f"family {self.name}: {kind} {name!r}: the name is already used")
+        if not isinstance(size, int) or size < 1:
+            raise ValueError(f"family {self.name}: {kind} {name!r}: size must be a positive integer, got {size!r}")
+        sym = ca.SX.sym(f"{self.name}.{name}", size)
+        self.variables[name] = Variable(kind, name, sym)
+        return sym
+
+    def data(self, name: str, size: int = 1) -> ca.SX:
+        """Declare per-member data (a position, a radius, ...); returns the template symbol."""
+        return self._declare("data", name, size)
+
+    def parameter(self, name: str, size: int = 1) -> ca.SX:
+        """Declare a per-member uncertain parameter; nominal values and variances come per solve."""
+        return self._declare("parameter", name, size)
+
+    def add_path_constraint(self, expr, name: str = "") -> None:
+        """Add member path inequalities g(x, p, t, member) <= 0."""
+        g = _column(expr, f"family {self.name}: add_path_constraint")
+        self.path.append(g)
+        base = name or f"g{len(self.path_names)}"
+        self.path_names.extend([base] if g.numel() == 1 else [f"{base}[{i}]" for i in range(g.numel())])
+
+    def names(self, kind: str) -> list[str]:
+        """Names of the member symbols of one kind (``data`` or ``parameter``), in order."""
+        return [v.name for v in self.variables.values() if v.kind == kind]
+
+    def layout(self, kind: str) -> dict[str, slice]:
+        """Slices of each named member symbol inside the stacked member vector of its kind."""
+        out, offset = {}, 0
+        for v in self.variables.values():
+            if v.kind == kind:
+                out[v.name] = slice(offset, offset + v.size)
+                offset += v.size
+        return out
+
+    def stack(self, kind: str) -> ca.SX:
+        """Stacked template symbols of one kind."""
+        syms = [v.sym for v in self.variables.values() if v.kind == kind]
+        return ca.vertcat(*syms) if syms else ca.SX(0, 1)
+
+
 class OptimalControlProblem:
     """An optimal control problem min phi(x(T), T) + int L dt with path constraints g <= 0.
 
@@ -135,6 +208,7 @@ class OptimalControlProblem:
         self._terminal_eq: list[ca.SX] = []
         self._path: list[ca.SX] = []
         self._path_names: list[str] = []
+        self.families: dict[str, Family] = {}
 
     # ----------------------------------------------------------------- declarations
     def _declare(self, kind: str, name: str, size: int) -> ca.SX:
@@ -181,6 +255,18 @@ class OptimalControlProblem:
         if default is not None:
             self.variables[name].default = _vector(default, size, f"data {name}.default")
         return sym
+
+    def family(self, name: str, count: int) -> Family:
+        """Declare a family of ``count`` identical path-constraint members (see :class:`Family`)."""
+        if not isinstance(name, str) or not name.isidentifier():
+            raise ValueError(f"family name must be an identifier, got {name!r}")
+        if name in self.families or name in self.variables:
+            raise ValueError(f"family {name!r}: the name is already used")
+        if isinstance(count, bool) or not isinstance(count, int) or count < 0:
+            raise ValueError(f"family {name!r}: count must be an integer >= 0, got {count!r}")
+        fam = Family(name, count)
+        self.families[name] = fam
+        return fam
 
     def set_bounds(self, name: str, lb=-np.inf, ub=np.inf) -> None:
         """Set the bounds of a declared state or control by name."""
@@ -383,6 +469,20 @@ class OptimalControlProblem:
         }
         for label, expr in exprs.items():
             _check_depends(expr, allowed[label], label, self)
+        families = []
+        for fam in self.families.values():
+            md, mp = fam.stack("data"), fam.stack("parameter")
+            gf = ca.vertcat(*fam.path) if fam.path else ca.SX(0, 1)
+            _check_depends(gf, [x, p, d, t, md, mp], f"family {fam.name} path constraint", self)
+            families.append(FamilyFunctions(
+                name=fam.name,
+                count=fam.count,
+                g=ca.Function(f"g_{fam.name}", [x, p, t, d, md, mp], [gf], ["x", "p", "t", "d", "md", "mp"], ["g"]),
+                nmd=md.numel(),
+                nmp=mp.numel(),
+                ng=gf.numel(),
+                family=fam,
+            ))
         return ProblemFunctions(
             f=ca.Function("f", [x, u, p, t, d], [f], ["x", "u", "p", "t", "d"], ["xdot"]),
             x0=ca.Function("x0", [d], [x0], ["d"], ["x0"]),
@@ -395,6 +495,7 @@ class OptimalControlProblem:
             np_=p.numel(),
             nd=d.numel(),
             ng=g.numel(),
+            families=families,
         )
 
     def data_vector(self, values: dict | None) -> np.ndarray:
@@ -470,4 +571,108 @@ class ProblemFunctions:
     np_: int
     nd: int
     ng: int
+    families: list["FamilyFunctions"] = field(default_factory=list)
     extra: dict = field(default_factory=dict)
+
+
+@dataclass
+class FamilyFunctions:
+    """One checked family: its member constraint g(x, p, t, d, md, mp) and sizes.
+
+    ``md`` and ``mp`` are one member's stacked data and parameters.
+    """
+
+    name: str
+    count: int
+    g: ca.Function
+    nmd: int
+    nmp: int
+    ng: int
+    family: Family
+
+    @property
+    def block(self) -> int:
+        """Entries of one member in the NLP parameter vector: [active; md; mp0; mq]."""
+        return 1 + self.nmd + 2 * self.nmp
+
+
+@dataclass
+class MemberValues:
+    """Values of the members of a family that exist in one solve: one row per member.
+
+    ``data`` maps each member data name to an (n, size) array, ``nominal`` and ``variance``
+    each member parameter name; members n to count - 1 are inactive. A missing variance
+    means 1 (weight 1 in the penalty); a zero variance makes the component certain
+    (weight 0 in the penalty).
+    """
+
+    data: dict = field(default_factory=dict)
+    nominal: dict = field(default_factory=dict)
+    variance: dict | None = None
+
+    def count(self, family: str = "members") -> int:
+        """Number of members given (the length of every array); raises ValueError when they differ."""
+        sizes = {}
+        for kind, values in (("data", self.data), ("nominal", self.nominal), ("variance", self.variance or {})):
+            for name, value in values.items():
+                arr = np.asarray(value, dtype=float)
+                sizes[f"{kind} {name}"] = arr.shape[0] if arr.ndim else 1
+        if not sizes:
+            return 0
+        counts = set(sizes.values())
+        if len(counts) != 1:
+            raise ValueError(f"{family}: every member array needs one row per member, got {sizes}")
+        return counts.pop()
+
+
+def member_block(ff: FamilyFunctions, values: MemberValues | None, q_scaling: str = "identity") -> np.ndarray:
+    """The (count, block) array of a family's members, [active; md; mp0; mq] per row.
+
+    Raises ValueError naming the family and key for missing, unknown or non-finite values,
+    or more members than slots. ``q_scaling`` ``identity`` gives q = 1 for an uncertain
+    component (variance > 0 or not given) and 0 for a certain one; ``variance`` q = variance.
+    """
+    fam = ff.family
+    label = f"members.{fam.name}"
+    out = np.zeros((ff.count, ff.block))
+    if values is None:
+        return out
+    n = values.count(label)
+    if n > ff.count:
+        raise ValueError(f"{label}: {n} members given, the problem has {ff.count} slots")
+    if n == 0:
+        return out
+    out[:n, 0] = 1.0
+    for kind, given, offset in (("data", values.data, 1), ("nominal", values.nominal, 1 + ff.nmd)):
+        layout = fam.layout("data" if kind == "data" else "parameter")
+        unknown = set(given) - set(layout)
+        if unknown:
+            raise ValueError(f"{label}.{kind}: unknown name(s) {sorted(unknown)}; known: {sorted(layout)}")
+        for name, sl in layout.items():
+            if name not in given:
+                raise ValueError(f"{label}.{kind}.{name}: missing")
+            arr = np.asarray(given[name], dtype=float).reshape(n, -1)
+            if arr.shape[1] != sl.stop - sl.start:
+                raise ValueError(f"{label}.{kind}.{name}: expected {sl.stop - sl.start} value(s) per member, "
+                                 f"got {arr.shape[1]}")
+            if not np.all(np.isfinite(arr)):
+                raise ValueError(f"{label}.{kind}.{name}: values must be finite")
+            out[:n, offset + sl.start: offset + sl.stop] = arr
+    layout = fam.layout("parameter")
+    variance = values.variance or {}
+    unknown = set(variance) - set(layout)
+    if unknown:
+        raise ValueError(f"{label}.variance: unknown name(s) {sorted(unknown)}; known: {sorted(layout)}")
+    q = np.ones((n, ff.nmp))
+    for name, sl in layout.items():
+        if name not in variance:
+            continue
+        arr = np.asarray(variance[name], dtype=float).reshape(n, -1)
+        if arr.shape[1] != sl.stop - sl.start:
+            raise ValueError(f"{label}.variance.{name}: expected {sl.stop - sl.start} value(s) per member, "
+                             f"got {arr.shape[1]}")
+        if not np.all(np.isfinite(arr)) or np.any(arr < 0.0):
+            raise ValueError(f"{label}.variance.{name}: values must be finite and non-negative")
+        q[:, sl] = arr if q_scaling == "variance" else (arr > 0.0).astype(float)
+    out[:n, 1 + ff.nmd + ff.nmp:] = q
+    return out

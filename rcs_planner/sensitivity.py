@@ -14,6 +14,10 @@ with Q = alpha * diag(q_j) over the entries of column j (parameter j): q = 1 by 
 or the parameter variances. Only the structurally non-zero entries of S become states:
 a state whose dynamics do not depend on p, directly or through other states, has an
 identically zero sensitivity and costs nothing.
+
+A family's member (see :class:`~rcs_planner.ocp.Family`) adds its own rows: with member
+parameters m, S_g = [dg/dx S + dg/dp, dg/dm] and the penalty weights [q; q_m]. Its terms
+are separate functions of one member, so a solver can evaluate only the members that exist.
 """
 
 from __future__ import annotations
@@ -23,7 +27,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from .ocp import ProblemFunctions
+from .ocp import FamilyFunctions, ProblemFunctions
 from .relevance import DEFAULT_RELEVANCE, check_relevance, relevance
 
 PENALTY_MODES = ("none", "rcs", "constraint_sensitivity", "doc")
@@ -92,9 +96,9 @@ class SensitivityModel:
         penalty = ca.SX(0)
         if self.mode != "none" and pf.np_:
             target = {"doc": S, "constraint_sensitivity": Sg, "rcs": Sr}[self.mode]
-            if target.size1():
-                weights = ca.repmat(qw.T, target.size1(), 1)
-                penalty = alpha * ca.sum1(ca.sum2(weights * target**2))
+            penalty = _weighted_squares(alpha, qw, target)
+        self._symbols = (x, S, p, t, d, alpha, qw)
+        self.families = [self._family_terms(ff) for ff in pf.families]
         L = pf.L(x, u, p, t, d)
         self.nz = pf.nx + self.n_sens
         self.dyn = ca.Function("dyn", [z, u, p, t, d], [zdot], ["z", "u", "p", "t", "d"], ["zdot"])
@@ -114,6 +118,29 @@ class SensitivityModel:
             ["S", "S_g", "S_r"],
         )
 
+    def _family_terms(self, ff: FamilyFunctions) -> "FamilyTerms":
+        x, S, p, t, d, alpha, qw = self._symbols
+        z = ca.vertcat(x, S.nz[:]) if self.n_sens else x
+        md = ca.SX.sym("md", ff.nmd)
+        mp = ca.SX.sym("mp", ff.nmp)
+        mq = ca.SX.sym("mq", ff.nmp)
+        g = ff.g(x, p, t, d, md, mp)
+        Sg = ca.horzcat(ca.jacobian(g, x) @ S + ca.jacobian(g, p), ca.jacobian(g, mp))
+        Sr = ca.diag(relevance(self.relevance, g)) @ Sg if ff.ng else ca.SX(0, Sg.size2())
+        penalty = ca.SX(0)
+        if self.mode in ("rcs", "constraint_sensitivity") and Sg.size2() and ff.ng:
+            penalty = _weighted_squares(alpha, ca.vertcat(qw, mq), Sr if self.mode == "rcs" else Sg)
+        args = [z, p, t, d, md, mp]
+        names = ["z", "p", "t", "d", "md", "mp"]
+        return FamilyTerms(
+            family=ff,
+            path=ca.Function(f"path_{ff.name}", args, [g], names, ["g"]),
+            integrand=ca.Function(f"integrand_{ff.name}", args + [alpha, qw, mq], [penalty],
+                                  names + ["alpha", "qw", "mq"], ["penalty"]),
+            histories=ca.Function(f"histories_{ff.name}", args, [ca.densify(Sg), ca.densify(Sr)], names,
+                                  ["S_g", "S_r"]),
+        )
+
     def augment_initial(self, x0: ca.SX | np.ndarray) -> ca.SX:
         """Augmented initial state [x0; 0]."""
         return ca.vertcat(x0, ca.SX.zeros(self.n_sens))
@@ -121,3 +148,25 @@ class SensitivityModel:
     def split(self, z: np.ndarray) -> np.ndarray:
         """The x part of an augmented state (last axis)."""
         return np.asarray(z)[..., : self.problem.nx]
+
+
+def _weighted_squares(alpha: ca.SX, q: ca.SX, target: ca.SX) -> ca.SX:
+    """alpha * sum_ij q_j target_ij^2 (q weights the columns, one per parameter)."""
+    if not (target.size1() and target.size2()):
+        return ca.SX(0)
+    return alpha * ca.sum1(ca.sum2(ca.repmat(q.T, target.size1(), 1) * target**2))
+
+
+@dataclass
+class FamilyTerms:
+    """The terms of one member of a family, as functions of the augmented state.
+
+    - ``path(z, p, t, d, md, mp) -> g``
+    - ``integrand(z, p, t, d, md, mp, alpha, qw, mq) -> penalty``
+    - ``histories(z, p, t, d, md, mp) -> (S_g, S_r)``, with columns [global parameters; member parameters]
+    """
+
+    family: FamilyFunctions
+    path: ca.Function
+    integrand: ca.Function
+    histories: ca.Function

@@ -18,10 +18,10 @@ import casadi as ca
 import numpy as np
 
 from .codegen import CompiledNlp
-from .ocp import FreeTime, OptimalControlProblem
+from .ocp import FreeTime, MemberValues, OptimalControlProblem, member_block
 from .relevance import DEFAULT_RELEVANCE, check_relevance
 from .sensitivity import SensitivityModel, check_mode
-from .transcription import MultipleShooting, TranscribedProblem
+from .transcription import MultipleShooting, ParameterLayout, TranscribedProblem, knot_terms, total_rows
 
 
 class Status(enum.Enum):
@@ -54,7 +54,8 @@ class RiskSettings:
     weight: float = 1.0
     #: relevance function name (see :mod:`rcs_planner.relevance`), ``rcs`` mode only
     relevance: str = DEFAULT_RELEVANCE
-    #: ``identity`` (q = 1) or ``variance`` (q = the parameter variances)
+    #: ``identity`` (q = 1 for an uncertain parameter, 0 for one with variance 0) or ``variance``
+    #: (q = the parameter variances)
     q_scaling: str = "identity"
 
     def __post_init__(self) -> None:
@@ -211,8 +212,8 @@ class RcsSolver:
         self._solvers: dict[bool, ca.Function] = {}
         self._names = {"state": ocp.layout("state"), "control": ocp.layout("control")}
         N = self.tp.intervals
-        self._histories = self.model.histories.map(N + 1)
-        self._path_knots = self.model.path.map(N + 1)
+        self.layout = ParameterLayout.of(self.problem)
+        self._knots = knot_terms(self.model).map(N + 1)
         self._compiled = CompiledNlp(self.tp.nlp, tuple(self.options.codegen_flags)) if self.options.codegen else None
         self._compiled_active = False
         self._solver(warm=False)
@@ -265,17 +266,10 @@ class RcsSolver:
                 self._solvers[warm] = ca.nlpsol(name, "ipopt", self.tp.nlp, opts)
         return self._solvers[warm]
 
-    def parameters(self, data=None, nominal=None, variance=None, weight=None) -> np.ndarray:
-        """The NLP parameter vector P = [d; p0; alpha; q] for the given data."""
-        d = self.ocp.data_vector(data)
-        p0 = self.ocp.parameter_vector(nominal, "nominal")
-        alpha = check_weight(self.risk.weight if weight is None else weight)
-        if self.risk.q_scaling == "variance":
-            q = self.ocp.parameter_vector(variance, "variance")
-        else:
-            self.ocp.parameter_vector(variance, "variance")  # validates names
-            q = np.ones(self.problem.np_)
-        return np.concatenate([d, p0, [alpha], q])
+    def parameters(self, data=None, nominal=None, variance=None, weight=None,
+                   members: dict[str, MemberValues] | None = None) -> np.ndarray:
+        """The NLP parameter vector P = [d; p0; alpha; q; members] for the given data."""
+        return solve_parameters(self.ocp, self.problem, self.risk, data, nominal, variance, weight, members)
 
     def initial_state(self, P: np.ndarray) -> np.ndarray:
         """Initial state x(0) for the parameter vector P."""
@@ -317,15 +311,17 @@ class RcsSolver:
         weight: float | None = None,
         warm_start: Result | None = None,
         time_bounds: tuple[float, float] | None = None,
+        members: dict[str, MemberValues] | None = None,
     ) -> Result:
         """Solve for the given data; with several guesses, return the best solved one.
 
         ``warm_start`` is a previous :class:`Result` of this solver whose primal and dual
         solution start Ipopt (``warm_start_init_point``); a ``guess`` given with it
         replaces its primal part. ``time_bounds`` overrides the free final time's bounds
-        for this solve. Invalid data raises ValueError; solver failures do not.
+        for this solve. ``members`` gives the members of each family that exist (the rest
+        are inactive). Invalid data raises ValueError; solver failures do not.
         """
-        P = self.parameters(data, nominal, variance, weight)
+        P = self.parameters(data, nominal, variance, weight, members)
         lbw, ubw = self.tp.lbw, self.tp.ubw
         if time_bounds is not None:
             if not isinstance(self.ocp.final_time, FreeTime):
@@ -394,12 +390,14 @@ class RcsSolver:
         t = np.linspace(0.0, T, N + 1)
         d = P[: pf.nd]
         p0 = P[pf.nd : pf.nd + pf.np_]
-        S, Sg, Sr = self._histories(Z.T, p0, t.reshape(1, -1), d)
-        S = _stack_maps(S, N + 1, pf.nx, pf.np_)
-        Sg = _stack_maps(Sg, N + 1, pf.ng, pf.np_)
-        Sr = _stack_maps(Sr, N + 1, pf.ng, pf.np_)
-        gk = np.asarray(self._path_knots(Z.T, p0, t.reshape(1, -1), d)).T.reshape(N + 1, pf.ng)
-        g_dense = np.asarray(out[6]).T.reshape(-1, pf.ng) if pf.ng else np.zeros((np.asarray(out[5]).size, 0))
+        ng, n_par = total_rows(self.model), pf.np_ + sum(f.count * f.nmp for f in pf.families)
+        qw = P[pf.nd + pf.np_ + 1: self.layout.members_start]
+        S, Sg, Sr, gk = self._knots(Z.T, p0, t.reshape(1, -1), d, qw, P[self.layout.members_start:])
+        S = _stack_maps(S, N + 1, pf.nx, n_par)
+        Sg = _stack_maps(Sg, N + 1, ng, n_par)
+        Sr = _stack_maps(Sr, N + 1, ng, n_par)
+        gk = np.asarray(gk).T.reshape(N + 1, ng)
+        g_dense = np.asarray(out[6]).T.reshape(-1, ng) if ng else np.zeros((np.asarray(out[5]).size, 0))
         nominal, penalty = float(out[3]), float(out[4])
         return Result(
             status=status,
@@ -425,6 +423,24 @@ class RcsSolver:
             lam_g=lam_g,
             names=self._names,
         )
+
+
+def solve_parameters(ocp: OptimalControlProblem, problem, risk: RiskSettings, data=None, nominal=None,
+                     variance=None, weight=None, members: dict[str, MemberValues] | None = None) -> np.ndarray:
+    """The parameter vector P = [d; p0; alpha; q; members] of one solve; raises ValueError naming the key."""
+    d = ocp.data_vector(data)
+    p0 = ocp.parameter_vector(nominal, "nominal")
+    alpha = check_weight(risk.weight if weight is None else weight)
+    # a parameter without a variance counts as 1; one with variance 0 is certain (weight 0)
+    var = ocp.parameter_vector(variance, "variance")
+    q = var if risk.q_scaling == "variance" else (var > 0.0).astype(float)
+    members = dict(members or {})
+    blocks = []
+    for ff in problem.families:
+        blocks.append(member_block(ff, members.pop(ff.name, None), risk.q_scaling).reshape(-1))
+    if members:
+        raise ValueError(f"members: unknown famil(ies) {sorted(members)}; known: {[f.name for f in problem.families]}")
+    return np.concatenate([d, p0, [alpha], q, *blocks])
 
 
 def _stack_maps(value, n: int, rows: int, cols: int) -> np.ndarray:

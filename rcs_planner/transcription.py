@@ -9,8 +9,10 @@ Two swappable methods, in the manner of rockit's ``MultipleShooting``/``DirectCo
 
 Both take the controls piecewise constant on ``intervals`` equal intervals of [0, T],
 with T fixed or a decision variable. Changing data (the problem's data, the nominal
-parameters p0, the weight alpha and the per-parameter weights q) enter as one NLP
-parameter vector P = [d; p0; alpha; q], so the NLP is built once per structure.
+parameters p0, the weight alpha, the per-parameter weights q and the members of each
+family) enter as one NLP parameter vector P = [d; p0; alpha; q; members], so the NLP is
+built once per structure. A family contributes ``count`` blocks [active; md; mp0; mq] to
+P; an inactive member's rows are the constant -1 and its penalty is zero.
 """
 
 from __future__ import annotations
@@ -41,6 +43,111 @@ class TranscribedProblem:
     #: (z0, u, T, P) -> Z (nz x N+1) integrating the guess controls interval by interval
     propagate: ca.Function
     path_index: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))
+
+
+@dataclass(frozen=True)
+class ParameterLayout:
+    """Where each part of the NLP parameter vector P = [d; p0; alpha; q; members] lies."""
+
+    nd: int
+    np_: int
+    #: (name, offset, count, block) of each family's member blocks
+    families: tuple[tuple[str, int, int, int], ...]
+    size: int
+
+    @classmethod
+    def of(cls, pf) -> "ParameterLayout":
+        """The layout of a checked problem (:class:`~rcs_planner.ocp.ProblemFunctions`)."""
+        offset = pf.nd + 2 * pf.np_ + 1
+        fams = []
+        for ff in pf.families:
+            fams.append((ff.name, offset, ff.count, ff.block))
+            offset += ff.count * ff.block
+        return cls(pf.nd, pf.np_, tuple(fams), offset)
+
+    @property
+    def members_start(self) -> int:
+        """Index of the first member entry (the end of [d; p0; alpha; q])."""
+        return self.nd + 2 * self.np_ + 1
+
+
+def path_rows(model: SensitivityModel, z, p, t, d, members) -> ca.SX:
+    """All path-constraint rows at one point: the problem's, then every member of every family."""
+    rows = [model.path(z, p, t, d)]
+    offset = 0
+    for ft in model.families:
+        ff = ft.family
+        for _ in range(ff.count):
+            b = members[offset: offset + ff.block]
+            active, md, mp = b[0], b[1: 1 + ff.nmd], b[1 + ff.nmd: 1 + ff.nmd + ff.nmp]
+            # if_else, not a product: an inactive member's values may be anything, even NaN
+            rows.append(ca.if_else(active > 0.5, ft.path(z, p, t, d, md, mp), -1.0))
+            offset += ff.block
+    return ca.vertcat(*rows)
+
+
+def integrand_terms(model: SensitivityModel, z, u, p, t, d, alpha, qw, members) -> tuple[ca.SX, ca.SX]:
+    """Running cost L and the penalty integrand at one point, members included."""
+    L, pen = model.integrand(z, u, p, t, d, alpha, qw)
+    offset = 0
+    for ft in model.families:
+        ff = ft.family
+        for _ in range(ff.count):
+            b = members[offset: offset + ff.block]
+            active, md = b[0], b[1: 1 + ff.nmd]
+            mp, mq = b[1 + ff.nmd: 1 + ff.nmd + ff.nmp], b[1 + ff.nmd + ff.nmp: ff.block]
+            pen = pen + ca.if_else(active > 0.5, ft.integrand(z, p, t, d, md, mp, alpha, qw, mq), 0.0)
+            offset += ff.block
+    return L, pen
+
+
+def knot_terms(model: SensitivityModel) -> ca.Function:
+    """(z, p, t, d, qw, members) -> (S, S_g, S_r, g) at one point, dense, members included.
+
+    Rows are those of :func:`path_rows`; columns the problem's parameters, then each
+    member's parameters in member order. Inactive members' rows are zero (g = -1), and so
+    are the columns of certain parameters (weight q = 0).
+    """
+    pf = model.problem
+    layout = ParameterLayout.of(pf)
+    z = ca.SX.sym("z", model.nz)
+    p = ca.SX.sym("p", pf.np_)
+    t = ca.SX.sym("t")
+    d = ca.SX.sym("d", pf.nd)
+    qw = ca.SX.sym("qw", pf.np_)
+    members = ca.SX.sym("members", layout.size - layout.members_start)
+    S, Sg, Sr = model.histories(z, p, t, d)
+    mask = ca.diag(qw > 0) if pf.np_ else ca.SX(0, 0)
+    S, Sg, Sr = S @ mask, Sg @ mask, Sr @ mask
+    n_member_params = sum(ft.family.count * ft.family.nmp for ft in model.families)
+    S_all = ca.horzcat(S, ca.SX(pf.nx, n_member_params))
+    Sg_rows = [ca.horzcat(Sg, ca.SX(pf.ng, n_member_params))]
+    Sr_rows = [ca.horzcat(Sr, ca.SX(pf.ng, n_member_params))]
+    offset, col = 0, pf.np_
+    for ft in model.families:
+        ff = ft.family
+        for _ in range(ff.count):
+            b = members[offset: offset + ff.block]
+            active, md, mp = b[0], b[1: 1 + ff.nmd], b[1 + ff.nmd: 1 + ff.nmd + ff.nmp]
+            mq = b[1 + ff.nmd + ff.nmp: ff.block]
+            sg, sr = ft.histories(z, p, t, d, md, mp)
+            sg, sr = sg @ ca.diag(ca.vertcat(qw, mq) > 0), sr @ ca.diag(ca.vertcat(qw, mq) > 0)
+            before, after = col - pf.np_, n_member_params - (col - pf.np_) - ff.nmp
+            for rows, part in ((Sg_rows, sg), (Sr_rows, sr)):
+                rows.append(ca.if_else(active > 0.5, ca.horzcat(part[:, :pf.np_], ca.SX(ff.ng, before),
+                                                                part[:, pf.np_:], ca.SX(ff.ng, after)), 0.0))
+            offset += ff.block
+            col += ff.nmp
+    g = path_rows(model, z, p, t, d, members)
+    return ca.Function("knot_terms", [z, p, t, d, qw, members],
+                       [ca.densify(S_all), ca.densify(ca.vertcat(*Sg_rows)), ca.densify(ca.vertcat(*Sr_rows)),
+                        ca.densify(g)],
+                       ["z", "p", "t", "d", "qw", "members"], ["S", "S_g", "S_r", "g"])
+
+
+def total_rows(model: SensitivityModel) -> int:
+    """Path-constraint rows at one point, members of every family included."""
+    return model.problem.ng + sum(ft.family.count * ft.family.ng for ft in model.families)
 
 
 class _Stack:
@@ -102,7 +209,10 @@ class _Base:
         p0 = ca.SX.sym("p0", pf.np_)
         alpha = ca.SX.sym("alpha")
         qw = ca.SX.sym("qw", pf.np_)
-        P = ca.vertcat(d, p0, alpha, qw)
+        layout = ParameterLayout.of(pf)
+        members = ca.SX.sym("members", layout.size - layout.members_start)
+        P = ca.vertcat(d, p0, alpha, qw, members)
+        ng_all = total_rows(model)
         xlb, xub = ocp.bounds("state")
         ulb, uub = ocp.bounds("control")
         zlb = np.concatenate([xlb, np.full(model.n_sens, -np.inf)])
@@ -118,7 +228,7 @@ class _Base:
         Z.append(z)
         Zidx.append(zi)
         cons.add(z - model.augment_initial(pf.x0(d)), 0.0, 0.0)
-        g0 = model.path(z, p0, 0.0, d)
+        g0 = path_rows(model, z, p0, 0.0, d, members)
         path_idx = [cons.add(g0, -np.inf, 0.0)]
         t_dense = [ca.SX(0)]
         g_dense = [g0]
@@ -132,7 +242,7 @@ class _Base:
             inner, inner_idx = self._inner_variables(model, layout, k, zlb, zub)
             extra_idx.append(inner_idx)
             z_next, zi_next = layout.variable(f"Z_{k + 1}", nz, zlb, zub)
-            out = interval(Z[k], u, inner, k * h, h, p0, d, alpha, qw)
+            out = interval(Z[k], u, inner, k * h, h, p0, d, alpha, qw, members)
             z_end, qL, qP, defects, g_pts = out[0], out[1], out[2], out[3], out[4]
             if defects.numel():
                 cons.add(defects, 0.0, 0.0)
@@ -157,7 +267,7 @@ class _Base:
             [w, P],
             [T, ca.horzcat(*Z), ca.horzcat(*U) if nu else ca.SX(0, N), nominal, penalty,
              ca.vertcat(*t_dense),
-             ca.horzcat(*[ca.reshape(gd, pf.ng, -1) for gd in g_dense]) if pf.ng else ca.SX(0, len(t_dense))],
+             ca.horzcat(*[ca.reshape(gd, ng_all, -1) for gd in g_dense]) if ng_all else ca.SX(0, len(t_dense))],
             ["w", "P"],
             ["T", "Z", "U", "nominal", "penalty", "t_dense", "g_dense"],
         )
@@ -244,14 +354,15 @@ class MultipleShooting(_Base):
         d = ca.SX.sym("d", pf.nd)
         alpha = ca.SX.sym("alpha")
         qw = ca.SX.sym("qw", pf.np_)
+        layout = ParameterLayout.of(pf)
+        members = ca.SX.sym("members", layout.size - layout.members_start)
         dt = h / self.substeps
 
         def rhs(zz, tt):
             zdot = model.dyn(zz, u, p, tt, d)
             if not with_quadrature or self.substeps % 2 == 0:
                 return zdot, None
-            L, pen = model.integrand(zz, u, p, tt, d, alpha, qw)
-            return zdot, ca.vertcat(L, pen)
+            return zdot, ca.vertcat(*integrand_terms(model, zz, u, p, tt, d, alpha, qw, members))
 
         simpson = with_quadrature and self.substeps % 2 == 0
         zk, q, gpts, nodes = z, ca.SX.zeros(2), [], [(z, t0)]
@@ -265,19 +376,20 @@ class MultipleShooting(_Base):
             if with_quadrature and not simpson:
                 q = q + dt / 6 * (q1 + 2 * q2 + 2 * q3 + q4)
             nodes.append((zk, tj + dt))
-            gpts.append(model.path(zk, p, tj + dt, d))
+            if with_quadrature:
+                gpts.append(path_rows(model, zk, p, tj + dt, d, members))
         if simpson:
             # composite Simpson rule on the sub-step points: fourth order like RK4, with a
             # quarter of the integrand evaluations
             for j, (zz, tt) in enumerate(nodes):
                 weight = 1.0 if j in (0, self.substeps) else (4.0 if j % 2 else 2.0)
-                q = q + weight * dt / 3 * ca.vertcat(*model.integrand(zz, u, p, tt, d, alpha, qw))
+                q = q + weight * dt / 3 * ca.vertcat(*integrand_terms(model, zz, u, p, tt, d, alpha, qw, members))
         if with_quadrature:
             return ca.Function(
                 "rk4_interval",
-                [z, u, ca.SX.sym("inner", 0), t0, h, p, d, alpha, qw],
+                [z, u, ca.SX.sym("inner", 0), t0, h, p, d, alpha, qw, members],
                 [zk, q[0], q[1], ca.SX(0, 1), ca.vertcat(*gpts)],
-                ["z", "u", "inner", "t0", "h", "p", "d", "alpha", "qw"],
+                ["z", "u", "inner", "t0", "h", "p", "d", "alpha", "qw", "members"],
                 ["z_end", "L", "penalty", "defects", "g"],
             )
         return ca.Function("rk4_step", [z, u, t0, h, p, d], [zk], ["z", "u", "t0", "h", "p", "d"], ["z_end"])
@@ -353,6 +465,8 @@ class DirectCollocation(_Base):
         d = ca.SX.sym("d", pf.nd)
         alpha = ca.SX.sym("alpha")
         qw = ca.SX.sym("qw", pf.np_)
+        layout = ParameterLayout.of(pf)
+        members = ca.SX.sym("members", layout.size - layout.members_start)
         pts = [z] + [inner[j * nz : (j + 1) * nz] for j in range(dg)]
         defects, gpts = [], []
         qL, qP = ca.SX(0), ca.SX(0)
@@ -360,16 +474,16 @@ class DirectCollocation(_Base):
             tj = t0 + self._tau[j] * h
             zp = sum((self._C[r, j] * pts[r] for r in range(dg + 1)), ca.SX.zeros(nz))
             defects.append(h * model.dyn(pts[j], u, p, tj, d) - zp)
-            L, pen = model.integrand(pts[j], u, p, tj, d, alpha, qw)
+            L, pen = integrand_terms(model, pts[j], u, p, tj, d, alpha, qw, members)
             qL += self._B[j] * h * L
             qP += self._B[j] * h * pen
-            gpts.append(model.path(pts[j], p, tj, d))
+            gpts.append(path_rows(model, pts[j], p, tj, d, members))
         z_end = sum((self._D[r] * pts[r] for r in range(dg + 1)), ca.SX.zeros(nz))
         return ca.Function(
             "collocation_interval",
-            [z, u, inner, t0, h, p, d, alpha, qw],
+            [z, u, inner, t0, h, p, d, alpha, qw, members],
             [z_end, qL, qP, ca.vertcat(*defects), ca.vertcat(*gpts)],
-            ["z", "u", "inner", "t0", "h", "p", "d", "alpha", "qw"],
+            ["z", "u", "inner", "t0", "h", "p", "d", "alpha", "qw", "members"],
             ["z_end", "L", "penalty", "defects", "g"],
         )
 

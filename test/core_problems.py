@@ -5,7 +5,7 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
-from rcs_planner.ocp import FreeTime, OptimalControlProblem
+from rcs_planner.ocp import FreeTime, MemberValues, OptimalControlProblem
 from rcs_planner.solver import Guess
 
 # Values of config/scenarios/single_obstacle.yaml (paper IV-A).
@@ -65,3 +65,35 @@ def distance_to_obstacle(result) -> np.ndarray:
     """Distance from the agent to the nominal obstacle at the knots of a result."""
     yo = OBSTACLE[1] - OBSTACLE_SPEED * result.t
     return np.hypot(result.state("xa") - OBSTACLE[0], result.state("ya") - yo)
+
+
+def family_obstacle_problem(count: int) -> OptimalControlProblem:
+    """The single-obstacle problem with the obstacle as a member of a family of ``count`` slots."""
+    ocp = OptimalControlProblem(FreeTime(guess=12.0, lower=1.0, upper=100.0), name=f"family_{count}")
+    xa = ocp.state("xa")
+    ya = ocp.state("ya")
+    theta = ocp.control("theta", lb=-np.pi, ub=np.pi)
+    start = ocp.data("start", 2, default=START)
+    goal = ocp.data("goal", 2, default=GOAL)
+    ocp.set_der(xa, ca.cos(theta))
+    ocp.set_der(ya, ca.sin(theta))
+    ocp.set_initial(xa, start[0])
+    ocp.set_initial(ya, start[1])
+    ocp.add_terminal_cost(ocp.T)
+    ocp.add_terminal_constraint(ca.vertcat(xa, ya) - goal)
+    obstacle = ocp.family("obstacle", count)
+    position = obstacle.data("position", 2)
+    radius = obstacle.data("radius")
+    velocity = obstacle.parameter("velocity", 2)
+    centre = position + velocity * ocp.t
+    obstacle.add_path_constraint(radius - ca.sqrt((xa - centre[0]) ** 2 + (ya - centre[1]) ** 2 + 1e-12))
+    return ocp
+
+
+def single_obstacle_members(n: int = 1) -> MemberValues:
+    """The single obstacle as ``n`` identical members (only the y speed uncertain)."""
+    return MemberValues(
+        data={"position": [OBSTACLE] * n, "radius": [RADIUS] * n},
+        nominal={"velocity": [[0.0, -OBSTACLE_SPEED]] * n},
+        variance={"velocity": [[0.0, VARIANCE]] * n},
+    )

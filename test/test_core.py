@@ -390,3 +390,44 @@ def test_set_dynamics_from_function_matches_set_der():
     with pytest.raises(ValueError, match="set_dynamics"):
         ocp.set_dynamics(ca.Function("g", [xs], [xs]))
     del p
+
+
+# ----------------------------------------------------------------------------- families
+
+
+@pytest.mark.parametrize("count", [1, 3])
+def test_family_member_matches_the_plain_constraint(count):
+    """One active member of a family of ``count`` slots gives the plain problem's optimum."""
+    from core_problems import family_obstacle_problem, single_obstacle_members
+
+    guesses = swing_guesses(40, sides=(3.0,))
+    plain = RcsSolver(single_obstacle_problem(), RiskSettings(weight=1.0), MultipleShooting(40, 4)).solve(guess=guesses)
+    solver = RcsSolver(family_obstacle_problem(count), RiskSettings(weight=1.0), MultipleShooting(40, 4))
+    res = solver.solve(guess=guesses, members={"obstacle": single_obstacle_members()})
+    assert res.status is Status.SOLVED and plain.status is Status.SOLVED
+    assert res.T == pytest.approx(plain.T, rel=1e-6)
+    assert res.penalty_cost == pytest.approx(plain.penalty_cost, rel=1e-6)
+    # the certain x speed has weight 0 and no S_r column; inactive members have no rows
+    assert res.penalty_integral("S_r") == pytest.approx(plain.penalty_integral("S_r"), rel=1e-6)
+    assert res.S_r.shape == (41, count, 2 * count)
+    assert np.all(res.g[:, 1:] == -1.0)
+
+
+def test_bad_member_values_name_the_key():
+    from core_problems import family_obstacle_problem, single_obstacle_members
+
+    solver = RcsSolver(family_obstacle_problem(2), RiskSettings(weight=1.0), MultipleShooting(10, 2))
+    with pytest.raises(ValueError, match="3 members given, the problem has 2 slots"):
+        solver.parameters(members={"obstacle": single_obstacle_members(3)})
+    bad = single_obstacle_members()
+    bad.data["radius"] = [float("nan")]
+    with pytest.raises(ValueError, match="members.obstacle.data.radius: values must be finite"):
+        solver.parameters(members={"obstacle": bad})
+    bad = single_obstacle_members()
+    del bad.nominal["velocity"]
+    with pytest.raises(ValueError, match="members.obstacle.nominal.velocity: missing"):
+        solver.parameters(members={"obstacle": bad})
+    with pytest.raises(ValueError, match="members: unknown famil"):
+        solver.parameters(members={"agents": single_obstacle_members()})
+    with pytest.raises(ValueError, match="count must be an integer"):
+        OptimalControlProblem(final_time=1.0).family("f", -1)
