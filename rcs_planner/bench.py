@@ -566,13 +566,12 @@ class Bench:
         guess_times = repeat(timed(initial_guesses, scene, intervals, cfg.max_starts), cfg.min_repeats,
                              3 * cfg.max_repeats, 0.2 * cfg.budget_s)
         guesses = initial_guesses(scene, intervals, cfg.max_starts)
-        data, nominal, variance = prob.data(scene)
+        kwargs = prob.solve_kwargs(scene)
         bounds = time_bounds(scene)
 
         def solve(g: Guess) -> tuple[float, Result]:
             c = time.perf_counter()
-            r = solver.solve(data, guess=g, nominal=nominal, variance=variance, weight=scene.risk.weight,
-                             time_bounds=bounds)
+            r = solver.solve(guess=g, time_bounds=bounds, **kwargs)
             return time.perf_counter() - c, r
 
         starts = []

@@ -26,17 +26,19 @@ from __future__ import annotations
 import math
 import multiprocessing
 import time
-from dataclasses import asdict, dataclass, field
+from collections import OrderedDict
+from dataclasses import asdict, dataclass, field, fields, is_dataclass
 
 import casadi as ca
 import numpy as np
 
 from .guesses import initial_guesses
-from .ocp import FreeTime, OptimalControlProblem
+from .ocp import FreeTime, MemberValues, OptimalControlProblem
 from .plan import Plan
 from .risk import collision_probability, min_clearance
 from .scene import Scene, validate_scene
 from .solver import Guess, RcsSolver, Result, RiskSettings, SolverOptions, check_weight, pick_best
+from .sqp import SqpOptions, SqpSolver
 from .transcription import DirectCollocation, MultipleShooting
 
 CONSTRAINT_FORMS = ("auto", "distance", "track")
@@ -61,8 +63,15 @@ class PlannerSettings:
     constraint_form: str = "auto"
     #: compute the Monte Carlo collision probability of each plan
     monte_carlo: bool = True
+    #: ``auto`` (SQP for multiple shooting, Ipopt for collocation), ``sqp`` or ``ipopt``
+    method: str = "auto"
+    #: obstacle slots of an SQP problem: scenes with up to this many obstacles share one
+    #: problem (a scene with more gets a larger one); Ipopt problems are exact-size
+    slots: int = 20
     #: Ipopt settings
     solver: SolverOptions = field(default_factory=SolverOptions)
+    #: SQP settings
+    sqp: SqpOptions = field(default_factory=SqpOptions)
     #: processes for the starts of a cold plan; above 1 the starts are solved in forked
     #: workers (POSIX only; not for processes with threads, such as a ROS node)
     workers: int = 1
@@ -82,6 +91,12 @@ class PlannerSettings:
             raise ValueError(f"q_scaling: expected 'identity' or 'variance', got {self.q_scaling!r}")
         if not isinstance(self.workers, int) or self.workers < 1:
             raise ValueError(f"workers: must be a positive integer, got {self.workers!r}")
+        if self.method not in ("auto", "sqp", "ipopt"):
+            raise ValueError(f"method: expected 'auto', 'sqp' or 'ipopt', got {self.method!r}")
+        if self.method == "sqp" and self.transcription != "multiple_shooting":
+            raise ValueError("method: 'sqp' needs transcription 'multiple_shooting'")
+        if isinstance(self.slots, bool) or not isinstance(self.slots, int) or self.slots < 0:
+            raise ValueError(f"slots: must be an integer >= 0, got {self.slots!r}")
         if self.constraint_form not in CONSTRAINT_FORMS:
             raise ValueError(f"constraint_form: expected one of {list(CONSTRAINT_FORMS)}, got {self.constraint_form!r}")
 
@@ -97,27 +112,65 @@ def constraint_form_of(scene: Scene, requested: str = "auto") -> str:
     return "distance"
 
 
-def _structure(scene: Scene, settings: PlannerSettings) -> tuple:
-    masks = tuple(o.uncertain for o in scene.obstacles)
+def _freeze(value):
+    """A hashable copy of a settings value (dataclasses, dicts and lists become tuples)."""
+    if is_dataclass(value):
+        return tuple((f.name, _freeze(getattr(value, f.name))) for f in fields(value))
+    if isinstance(value, dict):
+        return tuple(sorted((k, _freeze(v)) for k, v in value.items()))
+    if isinstance(value, (list, tuple)):
+        return tuple(_freeze(v) for v in value)
+    return value
+
+
+#: settings that do not change the problem (only how plans are made or checked)
+_RUN_SETTINGS = frozenset({"monte_carlo", "max_starts", "workers", "slots"})
+
+
+def method_of(settings: PlannerSettings, form: str = "distance") -> str:
+    """The solver for problems of constraint ``form``: ``sqp`` or ``ipopt``.
+
+    ``auto`` takes the SQP solver for multiple shooting with the distance constraint and
+    Ipopt otherwise: for collocation, and for the track form, whose super-Gaussian indicator
+    (gamma = 20) the SQP solver's trust region crosses too slowly.
+    """
+    if settings.method == "auto":
+        return "sqp" if settings.transcription == "multiple_shooting" and form == "distance" else "ipopt"
+    return settings.method
+
+
+def problem_key(scene: Scene, settings: PlannerSettings) -> tuple:
+    """What fixes the problem structure of ``scene``: its model, constraint form and risk
+    structure, the number of obstacle slots and every setting that shapes the NLP.
+
+    Obstacle positions, velocities, variances (so which components are uncertain), safe
+    distances, start, goal, speed limit and weight are data. The SQP problem has
+    ``settings.slots`` obstacle slots (more when a scene has more obstacles); an Ipopt problem
+    has exactly the scene's obstacles.
+    """
     r = scene.risk
     form = constraint_form_of(scene, settings.constraint_form)
-    return (
-        scene.agent.model, masks, r.mode, r.relevance, float(r.constraint_power),
-        float(r.super_gaussian_order) if form == "track" else None, form,
-        settings.intervals, settings.substeps, settings.transcription, settings.q_scaling,
-        settings.solver.max_iter, settings.solver.max_time_s, settings.solver.tol, settings.solver.verbose,
-        settings.solver.codegen, tuple(settings.solver.codegen_flags), tuple(sorted(settings.solver.ipopt.items())),
-    )
+    n = len(scene.obstacles)
+    slots = max(settings.slots, n) if method_of(settings, form) == "sqp" else n
+    shaping = tuple((f.name, _freeze(getattr(settings, f.name))) for f in fields(settings)
+                    if f.name not in _RUN_SETTINGS)
+    return (scene.agent.model, form, slots, r.mode, r.relevance, float(r.constraint_power),
+            float(r.super_gaussian_order) if form == "track" else None, shaping)
 
 
 class _SceneProblem:
-    """The core problem of one structure and the mapping from a Scene to its data."""
+    """The core problem of one structure and the mapping from a Scene to its data.
 
-    def __init__(self, scene: Scene, settings: PlannerSettings) -> None:
+    Obstacles are the members of the family ``obstacle``: data ``position``, ``radius`` (and
+    ``track_half_width`` for the track form), parameter ``velocity``. A velocity component
+    with variance 0 is certain: its penalty weight is 0.
+    """
+
+    def __init__(self, scene: Scene, settings: PlannerSettings, slots: int) -> None:
         self.model = scene.agent.model
-        self.masks = [o.uncertain for o in scene.obstacles]
         self.form = constraint_form_of(scene, settings.constraint_form)
-        self.n_obs = len(scene.obstacles)
+        self.slots = slots
+        self.method = method_of(settings, self.form)
         risk = scene.risk
         ocp = OptimalControlProblem(FreeTime(guess=10.0, lower=1e-2, upper=1e4), name=f"scene_{self.model}")
         line = self.model == "line"
@@ -145,47 +198,38 @@ class _SceneProblem:
         agent = ca.vertcat(x, y) if y is not None else ca.vertcat(x, 0.0)
         ocp.add_terminal_cost(ocp.T)
         ocp.add_terminal_constraint((agent if y is not None else x) - goal)
-        lam = float(risk.constraint_power)
-        gamma = float(risk.super_gaussian_order)
-        self.param_names: list[tuple[int, int]] = []
-        for i, (mask, ob) in enumerate(zip(self.masks, scene.obstacles)):
-            pos = ocp.data(f"o{i}_position", 2)
-            vel_data = ocp.data(f"o{i}_velocity", 2)
-            radius = ocp.data(f"o{i}_radius")
-            comps = []
-            for j in range(2):
-                if mask[j]:
-                    comps.append(ocp.parameter(f"o{i}_v{'xy'[j]}", nominal=ob.velocity[j],
-                                               variance=ob.velocity_variance[j]))
-                    self.param_names.append((i, j))
-                else:
-                    comps.append(vel_data[j])
-            centre = pos + ca.vertcat(*comps) * ocp.t
-            if self.form == "track":
-                width = ocp.data(f"o{i}_track_half_width")
-                ratio2 = ((x - centre[0]) / width) ** 2
-                indicator = ca.exp(-(ratio2 ** (gamma / 2.0)))
-                g = indicator * (radius**2 - (agent[1] - centre[1]) ** 2)
-            else:
-                diff = agent - centre
-                dist2 = ca.sumsqr(diff) + 1e-12
-                g = radius**lam - dist2 ** (lam / 2.0)
-            ocp.add_path_constraint(g, name=f"obstacle_{i}")
+        obstacle = ocp.family("obstacle", slots)
+        pos = obstacle.data("position", 2)
+        radius = obstacle.data("radius")
+        width = obstacle.data("track_half_width") if self.form == "track" else None
+        velocity = obstacle.parameter("velocity", 2)
+        centre = pos + velocity * ocp.t
+        if self.form == "track":
+            gamma = float(risk.super_gaussian_order)
+            ratio2 = ((x - centre[0]) / width) ** 2
+            indicator = ca.exp(-(ratio2 ** (gamma / 2.0)))
+            g = indicator * (radius**2 - (agent[1] - centre[1]) ** 2)
+        else:
+            lam = float(risk.constraint_power)
+            dist2 = ca.sumsqr(agent - centre) + 1e-12
+            g = radius**lam - dist2 ** (lam / 2.0)
+        obstacle.add_path_constraint(g, name="obstacle")
         self.ocp = ocp
-        transcription = (
-            MultipleShooting(settings.intervals, settings.substeps)
-            if settings.transcription == "multiple_shooting"
-            else DirectCollocation(settings.intervals, 3)
-        )
-        self.solver = RcsSolver(
-            ocp,
-            RiskSettings(mode=risk.mode, weight=risk.weight, relevance=risk.relevance, q_scaling=settings.q_scaling),
-            transcription,
-            settings.solver,
-        )
+        risk_settings = RiskSettings(mode=risk.mode, weight=risk.weight, relevance=risk.relevance,
+                                     q_scaling=settings.q_scaling)
+        if self.method == "sqp":
+            self.solver = SqpSolver(ocp, risk_settings, MultipleShooting(settings.intervals, settings.substeps),
+                                    settings.sqp)
+        else:
+            transcription = (
+                MultipleShooting(settings.intervals, settings.substeps)
+                if settings.transcription == "multiple_shooting"
+                else DirectCollocation(settings.intervals, 3)
+            )
+            self.solver = RcsSolver(ocp, risk_settings, transcription, settings.solver)
 
-    def data(self, scene: Scene) -> tuple[dict, dict, dict]:
-        """Data, nominal parameter values and variances of ``scene`` for the solver."""
+    def data(self, scene: Scene) -> tuple[dict, dict[str, MemberValues]]:
+        """Data and obstacle members of ``scene`` for the solver."""
         ag = scene.agent
         line = self.model == "line"
         data = {
@@ -193,66 +237,83 @@ class _SceneProblem:
             "goal": [ag.goal[0]] if line else list(ag.goal),
             "vmax": ag.max_speed,
         }
-        nominal, variance = {}, {}
-        for i, ob in enumerate(scene.obstacles):
-            data[f"o{i}_position"] = list(ob.position)
-            data[f"o{i}_velocity"] = list(ob.velocity)
-            data[f"o{i}_radius"] = scene.safe_distance_of(ob)
-            if self.form == "track":
-                data[f"o{i}_track_half_width"] = ob.track_half_width
-            for j in range(2):
-                if self.masks[i][j]:
-                    nominal[f"o{i}_v{'xy'[j]}"] = ob.velocity[j]
-                    variance[f"o{i}_v{'xy'[j]}"] = ob.velocity_variance[j]
-        return data, nominal, variance
+        obs = scene.obstacles
+        member_data = {
+            "position": np.array([o.position for o in obs], float).reshape(-1, 2),
+            "radius": np.array([scene.safe_distance_of(o) for o in obs], float).reshape(-1, 1),
+        }
+        if self.form == "track":
+            member_data["track_half_width"] = np.array([o.track_half_width for o in obs], float).reshape(-1, 1)
+        members = MemberValues(
+            data=member_data,
+            nominal={"velocity": np.array([o.velocity for o in obs], float).reshape(-1, 2)},
+            variance={"velocity": np.array([o.velocity_variance for o in obs], float).reshape(-1, 2)},
+        )
+        return data, {"obstacle": members}
+
+    def solve_kwargs(self, scene: Scene) -> dict:
+        """The keyword arguments of the solver's ``solve`` for ``scene`` (data, members, weight)."""
+        data, members = self.data(scene)
+        return {"data": data, "members": members, "weight": check_weight(scene.risk.weight)}
 
 
 class ScenePlanner:
     """Plans desensitized paths for scenes, reusing the NLP of each problem structure."""
 
+    #: problems kept at once (the least recently used one is dropped)
+    CACHE_SIZE = 4
+
     def __init__(self, settings: PlannerSettings | None = None) -> None:
         self.settings = settings or PlannerSettings()
-        self._problems: dict[tuple, _SceneProblem] = {}
+        self._problems: OrderedDict[tuple, _SceneProblem] = OrderedDict()
+        #: problems built so far (a cache miss builds one)
+        self.builds = 0
 
     def problem(self, scene: Scene) -> _SceneProblem:
         """The (cached) core problem for the structure of ``scene``."""
-        key = _structure(scene, self.settings)
-        if key not in self._problems:
-            self._problems[key] = _SceneProblem(scene, self.settings)
-        return self._problems[key]
+        key = problem_key(scene, self.settings)
+        prob = self._problems.get(key)
+        if prob is None:
+            prob = _SceneProblem(scene, self.settings, key[2])
+            self.builds += 1
+            self._problems[key] = prob
+            while len(self._problems) > self.CACHE_SIZE:
+                self._problems.popitem(last=False)
+        self._problems.move_to_end(key)
+        return prob
+
+    def has_problem(self, scene: Scene) -> bool:
+        """True when the problem of ``scene``'s structure is built (planning builds nothing)."""
+        return problem_key(scene, self.settings) in self._problems
 
     def plan(self, scene: Scene, warm_start: Plan | None = None, shift: float = 0.0,
-             guesses: list[Guess] | None = None) -> Plan:
+             guesses: list[Guess] | None = None, cold_fallback: bool = True) -> Plan:
         """Plan for ``scene``.
 
         Without ``warm_start`` this is a cold multi-start plan. With it, the previous plan
         shifted by ``shift`` seconds (the time since it started) seeds a single warm
-        re-solve, primal and dual; if that fails, a cold multi-start follows.
+        re-solve; if that fails, a cold multi-start follows unless ``cold_fallback`` is False
+        (then the failed warm result is returned).
         """
         validate_scene(scene)
         start_clock = time.perf_counter()
         prob = self.problem(scene)
-        data, nominal, variance = prob.data(scene)
-        weight = check_weight(scene.risk.weight)
-        bounds = self._time_bounds(scene)
+        kwargs = prob.solve_kwargs(scene)
+        kwargs["time_bounds"] = time_bounds(scene)
         solver = prob.solver
         result = None
         iterations = 0
         starts = 0
-        if warm_start is not None and isinstance(warm_start.result, Result) and warm_start.solved:
-            guess = shifted_guess(warm_start, shift, solver.tp.intervals, prob.model)
-            prev = warm_start.result if warm_start.result.w.size == solver.tp.lbw.size else None
-            if prev is not None:
-                guess = guess if shift > 0.0 else None
-                result = solver.solve(data, guess=guess, nominal=nominal, variance=variance, weight=weight,
-                                      warm_start=prev, time_bounds=bounds)
-                iterations += result.iterations
-                starts += 1
-        if result is None or not result.success:
-            candidates = guesses or initial_guesses(scene, self.settings.intervals, self.settings.max_starts)
-            cold = _solve_starts(solver, candidates, self.settings.workers,
-                                 dict(data=data, nominal=nominal, variance=variance, weight=weight,
-                                      time_bounds=bounds))
+        N = self.settings.intervals
+        if warm_start is not None and isinstance(warm_start.result, Result) and warm_start.solved \
+                and np.shape(warm_start.result.u) == (N, solver.problem.nu):
+            guess = shifted_guess(warm_start, shift, N, prob.model) if shift > 0.0 else None
+            result = solver.solve(guess=guess, warm_start=warm_start.result, **kwargs)
+            iterations += result.iterations
+            starts += 1
+        if result is None or (not result.success and cold_fallback):
+            candidates = guesses or initial_guesses(scene, N, self.settings.max_starts)
+            cold = _solve_starts(solver, candidates, self.settings.workers, kwargs)
             starts += cold.starts
             iterations += cold.iterations
             result = cold
@@ -261,11 +322,6 @@ class ScenePlanner:
         if self.settings.monte_carlo:
             plan.collision_probability = plan_risk(scene, plan)
         return plan
-
-    def _time_bounds(self, scene: Scene) -> tuple[float, float]:
-        ag = scene.agent
-        straight = float(np.hypot(*(np.asarray(ag.goal) - np.asarray(ag.start)))) / ag.max_speed
-        return max(1e-2, 0.999 * straight), max(10.0, 20.0 * straight)
 
     def _to_plan(self, scene: Scene, prob: _SceneProblem, result: Result, elapsed: float,
                  iterations: int, starts: int) -> Plan:
@@ -323,7 +379,9 @@ class ScenePlanner:
             "transcription": s.transcription,
             "max_starts": s.max_starts,
             "q_scaling": s.q_scaling,
-            "solver": asdict(s.solver),
+            "method": method_of(s, constraint_form_of(scene, s.constraint_form)),
+            "solver": asdict(s.sqp) if method_of(s, constraint_form_of(scene, s.constraint_form)) == "sqp"
+            else asdict(s.solver),
         }
 
 
@@ -353,6 +411,13 @@ def _solve_starts(solver: RcsSolver, guesses: list[Guess], workers: int, kwargs:
         best.starts = len(results)
         return best
     return solver.solve(guess=guesses, **kwargs)
+
+
+def time_bounds(scene: Scene) -> tuple[float, float]:
+    """Bounds of the final time of ``scene``: from just under the straight-line time to 20 times it."""
+    ag = scene.agent
+    straight = float(np.hypot(*(np.asarray(ag.goal) - np.asarray(ag.start)))) / ag.max_speed
+    return max(1e-2, 0.999 * straight), max(10.0, 20.0 * straight)
 
 
 def plan_risk(scene: Scene, plan: Plan, samples: int | None = None, seed: int | None = None) -> float:

@@ -28,7 +28,7 @@ import casadi as ca
 import numpy as np
 
 from .ocp import FamilyFunctions, ProblemFunctions
-from .relevance import DEFAULT_RELEVANCE, check_relevance, relevance
+from .relevance import DEFAULT_RELEVANCE, RELEVANCE, check_relevance, relevance
 
 PENALTY_MODES = ("none", "rcs", "constraint_sensitivity", "doc")
 
@@ -68,6 +68,14 @@ class SensitivityModel:
     problem: ProblemFunctions
     mode: str = "rcs"
     relevance: str = DEFAULT_RELEVANCE
+    #: the paper's piecewise rule rho(z) = rho~(min(z, 0)); False uses the smooth profile rho~(z)
+    #: everywhere, which is the same on the feasible set g <= 0 and has the feasible side's
+    #: curvature at g = 0, where the piecewise rule is only once differentiable
+    piecewise: bool = True
+
+    def rho(self, g):
+        """The relevance of constraint values ``g``."""
+        return relevance(self.relevance, g) if self.piecewise else RELEVANCE[self.relevance](g)
 
     def __post_init__(self) -> None:
         check_mode(self.mode)
@@ -89,7 +97,7 @@ class SensitivityModel:
         zdot = ca.vertcat(f, dS.nz[:]) if self.n_sens else f
         g = pf.g(x, p, t, d)
         Sg = ca.jacobian(g, x) @ S + ca.jacobian(g, p)
-        rho = relevance(self.relevance, g) if pf.ng else ca.SX(0, 1)
+        rho = self.rho(g) if pf.ng else ca.SX(0, 1)
         Sr = ca.diag(rho) @ Sg if pf.ng else ca.SX(0, pf.np_)
         alpha = ca.SX.sym("alpha")
         qw = ca.SX.sym("qw", pf.np_)
@@ -126,7 +134,7 @@ class SensitivityModel:
         mq = ca.SX.sym("mq", ff.nmp)
         g = ff.g(x, p, t, d, md, mp)
         Sg = ca.horzcat(ca.jacobian(g, x) @ S + ca.jacobian(g, p), ca.jacobian(g, mp))
-        Sr = ca.diag(relevance(self.relevance, g)) @ Sg if ff.ng else ca.SX(0, Sg.size2())
+        Sr = ca.diag(self.rho(g)) @ Sg if ff.ng else ca.SX(0, Sg.size2())
         penalty = ca.SX(0)
         if self.mode in ("rcs", "constraint_sensitivity") and Sg.size2() and ff.ng:
             penalty = _weighted_squares(alpha, ca.vertcat(qw, mq), Sr if self.mode == "rcs" else Sg)

@@ -146,6 +146,8 @@ class Result:
     lam_g: np.ndarray = field(repr=False, default=None)
     starts: int = 1
     names: dict = field(default_factory=dict, repr=False)
+    #: solver-specific data for a warm start (the SQP solver's multipliers)
+    solver_state: object = field(default=None, repr=False)
 
     @property
     def success(self) -> bool:

@@ -344,6 +344,39 @@ class MultipleShooting(_Base):
     def point_times(self) -> list[float]:
         return [(j + 1) / self.substeps for j in range(self.substeps)]
 
+    def nodes(self, model: SensitivityModel, z, u, t0, h, p, d) -> tuple[ca.SX, list, list]:
+        """One interval's RK4 sub-steps from state ``z`` at ``t0`` over ``h``.
+
+        Returns the end state, the path-constraint points [(z_j, t_j)] (the sub-step ends)
+        and the quadrature nodes [(z, t, weight)] of the cost integrals: the sub-step
+        points with Simpson weights when ``substeps`` is even, else the RK4 stages.
+        """
+        dt = h / self.substeps
+        simpson = self.substeps % 2 == 0
+        zk, points, quad, knots = z, [], [], [(z, t0)]
+        for j in range(self.substeps):
+            tj = t0 + j * dt
+            k1 = model.dyn(zk, u, p, tj, d)
+            s2 = zk + dt / 2 * k1
+            k2 = model.dyn(s2, u, p, tj + dt / 2, d)
+            s3 = zk + dt / 2 * k2
+            k3 = model.dyn(s3, u, p, tj + dt / 2, d)
+            s4 = zk + dt * k3
+            k4 = model.dyn(s4, u, p, tj + dt, d)
+            if not simpson:
+                quad.extend([(zk, tj, dt / 6), (s2, tj + dt / 2, dt / 3), (s3, tj + dt / 2, dt / 3),
+                             (s4, tj + dt, dt / 6)])
+            zk = zk + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+            points.append((zk, tj + dt))
+            knots.append((zk, tj + dt))
+        if simpson:
+            # composite Simpson rule on the sub-step points: fourth order like RK4, with a
+            # quarter of the integrand evaluations
+            for j, (zz, tt) in enumerate(knots):
+                weight = 1.0 if j in (0, self.substeps) else (4.0 if j % 2 else 2.0)
+                quad.append((zz, tt, weight * dt / 3))
+        return zk, points, quad
+
     def _rk4(self, model: SensitivityModel, with_quadrature: bool):
         pf = model.problem
         z = ca.SX.sym("z", model.nz)
@@ -352,47 +385,24 @@ class MultipleShooting(_Base):
         h = ca.SX.sym("h")
         p = ca.SX.sym("p", pf.np_)
         d = ca.SX.sym("d", pf.nd)
+        z_end, points, quad = self.nodes(model, z, u, t0, h, p, d)
+        if not with_quadrature:
+            return ca.Function("rk4_step", [z, u, t0, h, p, d], [z_end], ["z", "u", "t0", "h", "p", "d"], ["z_end"])
         alpha = ca.SX.sym("alpha")
         qw = ca.SX.sym("qw", pf.np_)
         layout = ParameterLayout.of(pf)
         members = ca.SX.sym("members", layout.size - layout.members_start)
-        dt = h / self.substeps
-
-        def rhs(zz, tt):
-            zdot = model.dyn(zz, u, p, tt, d)
-            if not with_quadrature or self.substeps % 2 == 0:
-                return zdot, None
-            return zdot, ca.vertcat(*integrand_terms(model, zz, u, p, tt, d, alpha, qw, members))
-
-        simpson = with_quadrature and self.substeps % 2 == 0
-        zk, q, gpts, nodes = z, ca.SX.zeros(2), [], [(z, t0)]
-        for j in range(self.substeps):
-            tj = t0 + j * dt
-            k1, q1 = rhs(zk, tj)
-            k2, q2 = rhs(zk + dt / 2 * k1, tj + dt / 2)
-            k3, q3 = rhs(zk + dt / 2 * k2, tj + dt / 2)
-            k4, q4 = rhs(zk + dt * k3, tj + dt)
-            zk = zk + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-            if with_quadrature and not simpson:
-                q = q + dt / 6 * (q1 + 2 * q2 + 2 * q3 + q4)
-            nodes.append((zk, tj + dt))
-            if with_quadrature:
-                gpts.append(path_rows(model, zk, p, tj + dt, d, members))
-        if simpson:
-            # composite Simpson rule on the sub-step points: fourth order like RK4, with a
-            # quarter of the integrand evaluations
-            for j, (zz, tt) in enumerate(nodes):
-                weight = 1.0 if j in (0, self.substeps) else (4.0 if j % 2 else 2.0)
-                q = q + weight * dt / 3 * ca.vertcat(*integrand_terms(model, zz, u, p, tt, d, alpha, qw, members))
-        if with_quadrature:
-            return ca.Function(
-                "rk4_interval",
-                [z, u, ca.SX.sym("inner", 0), t0, h, p, d, alpha, qw, members],
-                [zk, q[0], q[1], ca.SX(0, 1), ca.vertcat(*gpts)],
-                ["z", "u", "inner", "t0", "h", "p", "d", "alpha", "qw", "members"],
-                ["z_end", "L", "penalty", "defects", "g"],
-            )
-        return ca.Function("rk4_step", [z, u, t0, h, p, d], [zk], ["z", "u", "t0", "h", "p", "d"], ["z_end"])
+        q = ca.SX.zeros(2)
+        for zz, tt, weight in quad:
+            q = q + weight * ca.vertcat(*integrand_terms(model, zz, u, p, tt, d, alpha, qw, members))
+        gpts = [path_rows(model, zz, p, tt, d, members) for zz, tt in points]
+        return ca.Function(
+            "rk4_interval",
+            [z, u, ca.SX.sym("inner", 0), t0, h, p, d, alpha, qw, members],
+            [z_end, q[0], q[1], ca.SX(0, 1), ca.vertcat(*gpts)],
+            ["z", "u", "inner", "t0", "h", "p", "d", "alpha", "qw", "members"],
+            ["z_end", "L", "penalty", "defects", "g"],
+        )
 
     def _interval_function(self, model: SensitivityModel) -> ca.Function:
         return self._rk4(model, True)

@@ -81,11 +81,10 @@ def ours_n2():
     scene = load_scene(scenario_dir() / "multi_n2.yaml")
     planner = ScenePlanner(PlannerSettings(intervals=40, substeps=4, monte_carlo=False))
     prob = planner.problem(scene)
-    data, nominal, variance = prob.data(scene)
+    kwargs = prob.solve_kwargs(scene)
     bounds = bench.time_bounds(scene)
     guesses = initial_guesses(scene, 40, planner.settings.max_starts)
-    results = [prob.solver.solve(data, guess=g, nominal=nominal, variance=variance, weight=scene.risk.weight,
-                                 time_bounds=bounds) for g in guesses]
+    results = [prob.solver.solve(guess=g, time_bounds=bounds, **kwargs) for g in guesses]
     best = min((i for i, r in enumerate(results) if r.success), key=lambda i: results[i].cost)
     plan = planner.plan(scene)
     assert plan.solved and plan.travel_time == pytest.approx(results[best].T, rel=1e-6)

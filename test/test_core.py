@@ -431,3 +431,77 @@ def test_bad_member_values_name_the_key():
         solver.parameters(members={"agents": single_obstacle_members()})
     with pytest.raises(ValueError, match="count must be an integer"):
         OptimalControlProblem(final_time=1.0).family("f", -1)
+
+
+# ----------------------------------------------------------------------------- the SQP solver
+
+
+@pytest.mark.parametrize("weight", [0.0, 1.0, 10.0])
+def test_sqp_agrees_with_ipopt_with_state_sensitivity(weight):
+    """The obstacle as a state: S' = A S + B is integrated, and both solvers reach one optimum."""
+    from rcs_planner.sqp import SqpSolver
+
+    guesses = swing_guesses(40, sides=(3.0,), obstacle_state=True)
+    ipopt = RcsSolver(single_obstacle_problem(True), RiskSettings(weight=weight), MultipleShooting(40, 4))
+    sqp = SqpSolver(single_obstacle_problem(True), RiskSettings(weight=weight), MultipleShooting(40, 4))
+    a, b = ipopt.solve(guess=guesses), sqp.solve(guess=guesses)
+    assert a.status is Status.SOLVED and b.status is Status.SOLVED
+    assert b.T == pytest.approx(a.T, rel=1e-6)
+    assert b.cost == pytest.approx(a.cost, rel=1e-6)
+    assert np.max(np.abs(b.S_r - a.S_r)) < 1e-5
+    assert b.max_violation < 1e-6
+
+
+@pytest.mark.parametrize("mode", ["rcs", "doc", "constraint_sensitivity", "none"])
+def test_sqp_agrees_with_ipopt_on_fixed_time_problem(mode):
+    """Fixed final time, running and terminal costs, a state constraint, two parameters in f."""
+    from rcs_planner.sqp import SqpSolver
+
+    a = RcsSolver(_pendulum(1.0, 0.2), RiskSettings(mode=mode, weight=1.0), MultipleShooting(20, 4)).solve()
+    b = SqpSolver(_pendulum(1.0, 0.2), RiskSettings(mode=mode, weight=1.0), MultipleShooting(20, 4)).solve()
+    assert a.status is Status.SOLVED and b.status is Status.SOLVED
+    assert b.cost == pytest.approx(a.cost, rel=1e-7)
+    assert np.max(np.abs(b.x - a.x)) < 1e-6
+
+
+def test_sqp_padded_family_is_the_exact_problem():
+    """Inactive members cost nothing and change nothing: 1 of 1 and 1 of 20 slots agree exactly."""
+    from core_problems import family_obstacle_problem, single_obstacle_members
+
+    from rcs_planner.sqp import SqpSolver
+
+    guesses = swing_guesses(40, sides=(3.0,))
+    exact = SqpSolver(family_obstacle_problem(1), RiskSettings(weight=1.0), MultipleShooting(40, 4))
+    padded = SqpSolver(family_obstacle_problem(20), RiskSettings(weight=1.0), MultipleShooting(40, 4))
+    a = exact.solve(guess=guesses, members={"obstacle": single_obstacle_members()})
+    b = padded.solve(guess=guesses, members={"obstacle": single_obstacle_members()})
+    assert a.status is Status.SOLVED and b.status is Status.SOLVED
+    assert b.T == pytest.approx(a.T, rel=1e-12)
+    assert b.iterations == a.iterations
+    assert b.S_r.shape == (41, 20, 40) and np.all(b.S_r[:, 1:] == 0.0)
+    plain = single_obstacle_problem()
+    reference = RcsSolver(plain, RiskSettings(weight=1.0), MultipleShooting(40, 4)).solve(guess=guesses)
+    assert b.T == pytest.approx(reference.T, rel=1e-6)
+
+
+def test_sqp_warm_start_takes_fewer_iterations():
+    from rcs_planner.sqp import SqpSolver
+
+    solver = SqpSolver(single_obstacle_problem(), RiskSettings(weight=10.0), MultipleShooting(40, 4))
+    cold = solver.solve(guess=swing_guesses(40, sides=(-3.0,)))
+    changed = {"vo": 0.27}  # a new estimate of the obstacle's speed
+    cold2 = solver.solve(nominal=changed, guess=swing_guesses(40, sides=(-3.0,)))
+    warm = solver.solve(nominal=changed, warm_start=cold)
+    assert cold.success and cold2.success and warm.success
+    assert warm.T == pytest.approx(cold2.T, rel=1e-6)
+    assert warm.iterations < cold2.iterations
+
+
+def test_sqp_needs_multiple_shooting_and_reports_infeasible_start():
+    from rcs_planner.sqp import SqpSolver
+
+    with pytest.raises(ValueError, match="MultipleShooting"):
+        SqpSolver(single_obstacle_problem(), RiskSettings(), DirectCollocation(10, 3))
+    solver = SqpSolver(single_obstacle_problem(), RiskSettings(weight=1.0), MultipleShooting(10, 2))
+    res = solver.solve(data={"start": [5.0, 2.0]})  # the start is the obstacle's centre
+    assert res.status is Status.INFEASIBLE

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from rcs_planner.guesses import initial_guesses
-from rcs_planner.planner import PlannerSettings, ScenePlanner, plan_risk
+from rcs_planner.planner import PlannerSettings, ScenePlanner, plan_risk, time_bounds
 from rcs_planner.risk import clearance_profile
 from rcs_planner.scene import Agent, Obstacle, RiskConfig, Scene, load_scene, scenario_dir
 from rcs_planner.solver import Status
@@ -59,11 +59,10 @@ def test_multistart_finds_the_better_homotopy_class():
     )
     planner = ScenePlanner(PlannerSettings(max_starts=6, monte_carlo=False))
     prob = planner.problem(scene)
-    data, nominal, variance = prob.data(scene)
+    kwargs = prob.solve_kwargs(scene)
     guesses = initial_guesses(scene, planner.settings.intervals, 6)
     assert len(guesses) > 1
-    singles = [prob.solver.solve(data, guess=g, nominal=nominal, variance=variance, weight=0.0,
-                                 time_bounds=planner._time_bounds(scene)) for g in guesses]
+    singles = [prob.solver.solve(guess=g, time_bounds=time_bounds(scene), **kwargs) for g in guesses]
     straight = next(r for r, g in zip(singles, guesses) if np.allclose(g.x[:, 1], 0.0))
     plan = planner.plan(scene)
     assert plan.status is Status.SOLVED
