@@ -1,21 +1,25 @@
-"""Compiled NLP functions: CasADi C code built with the system's C compiler, cached on disk.
+"""Compiled CasADi functions: C code built with the system's C compiler, cached on disk.
 
-:class:`CompiledNlp` hashes the NLP of a problem structure. If a shared library for that
-hash is in the cache folder it is used at once; otherwise a separate process generates
-the C code of Ipopt's functions (objective, constraints and their derivatives), compiles
-it and moves the library into place. Until then the caller keeps using the interpreted
-functions, so a cold build never stalls a solve.
+:class:`CompiledNlp` hashes the NLP of a problem structure (for Ipopt) and
+:class:`CompiledFunctions` a set of named functions (the SQP solver's small interval and
+member functions). If a shared library for that hash is in the cache folder it is used at
+once; otherwise a separate process (its own process group, so that :meth:`close` stops the
+compiler too) generates the C code, compiles it and moves the library into place. Until
+then the caller keeps using the interpreted functions, so a cold build never stalls a
+solve.
 
-Run as ``python -m rcs_planner.codegen IN.casadi OUT.so [--flags ...]`` it performs one
-build (this is what the background process does).
+Run as ``python -m rcs_planner.codegen IN OUT.so [--kind nlp|functions] [--flags ...]`` it
+performs one build (this is what the background process does).
 """
 
 from __future__ import annotations
 
 import argparse
 import hashlib
+import json
 import os
 import shutil
+import signal
 import subprocess
 import sys
 import tempfile
@@ -43,15 +47,13 @@ def compiler() -> str | None:
     return None
 
 
-class CompiledNlp:
-    """A compiled version of one NLP, built in the background and cached by its hash."""
+class _Build:
+    """A library built in the background from a serialized source, cached by its hash."""
 
-    def __init__(self, nlp: dict, flags: tuple[str, ...] = DEFAULT_FLAGS, folder: Path | None = None) -> None:
-        function = ca.Function("nlp", [nlp["x"], nlp["p"]], [nlp["f"], nlp["g"]], ["x", "p"], ["f", "g"])
-        text = function.serialize()
-        digest = hashlib.sha1((text + " ".join(flags) + ca.__version__).encode()).hexdigest()[:20]
+    def __init__(self, kind: str, text: str, flags: tuple[str, ...], folder: Path | None) -> None:
+        digest = hashlib.sha1((kind + text + " ".join(flags) + ca.__version__).encode()).hexdigest()[:20]
         self.folder = Path(folder) if folder is not None else cache_dir()
-        self.library = self.folder / f"nlp_{digest}.so"
+        self.library = self.folder / f"{kind}_{digest}.so"
         self.error: str | None = None
         self._process: subprocess.Popen | None = None
         self._log: Path | None = None
@@ -62,16 +64,16 @@ class CompiledNlp:
             self.error = "no C compiler found (set CC)"
             return
         self.folder.mkdir(parents=True, exist_ok=True)
-        source = self.folder / f"nlp_{digest}.casadi"
+        source = self.folder / f"{kind}_{digest}.src"
         tmp = source.with_suffix(f".{os.getpid()}.tmp")
         tmp.write_text(text)
         os.replace(tmp, source)
-        self._log = self.folder / f"nlp_{digest}.log"
+        self._log = self.folder / f"{kind}_{digest}.log"
         with open(self._log, "w") as log:
             self._process = subprocess.Popen(
-                [sys.executable, "-m", "rcs_planner.codegen", str(source), str(self.library), "--cc", cc,
-                 f"--flags={' '.join(flags)}"],
-                stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
+                [sys.executable, "-m", "rcs_planner.codegen", str(source), str(self.library), "--kind", kind,
+                 "--cc", cc, f"--flags={' '.join(flags)}"],
+                stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, start_new_session=True,
             )
 
     def ready(self) -> bool:
@@ -94,26 +96,58 @@ class CompiledNlp:
         return self.ready()
 
     def close(self) -> None:
-        """Stop a build still running."""
-        if self._process is not None and self._process.poll() is None:
-            self._process.terminate()
-            try:
-                self._process.wait(timeout=5)
-            except subprocess.TimeoutExpired:
-                self._process.kill()
-                self._process.wait()
+        """Stop a build still running, the compiler included (the whole process group)."""
+        if self._process is None or self._process.poll() is not None:
+            return
+        try:
+            os.killpg(self._process.pid, signal.SIGTERM)
+            self._process.wait(timeout=5)
+        except subprocess.TimeoutExpired:
+            os.killpg(self._process.pid, signal.SIGKILL)
+            self._process.wait()
+        except ProcessLookupError:  # it ended meanwhile
+            pass
 
 
-def build(source: Path, library: Path, cc: str, flags: list[str]) -> None:
-    """Generate and compile Ipopt's functions for the serialized NLP in ``source``."""
-    function = ca.Function.deserialize(Path(source).read_text())
-    solver = ca.nlpsol("rcs_nlp", "ipopt", function, {"ipopt.print_level": 0, "print_time": False,
-                                                       "ipopt.sb": "yes"})
+class CompiledNlp(_Build):
+    """A compiled version of one NLP (Ipopt's functions), built in the background and cached by its hash."""
+
+    def __init__(self, nlp: dict, flags: tuple[str, ...] = DEFAULT_FLAGS, folder: Path | None = None) -> None:
+        function = ca.Function("nlp", [nlp["x"], nlp["p"]], [nlp["f"], nlp["g"]], ["x", "p"], ["f", "g"])
+        super().__init__("nlp", function.serialize(), tuple(flags), folder)
+
+
+class CompiledFunctions(_Build):
+    """Compiled versions of named CasADi functions, built in the background and cached by their hash."""
+
+    def __init__(self, functions: dict[str, ca.Function], flags: tuple[str, ...] = ("-O2",),
+                 folder: Path | None = None) -> None:
+        self.names = sorted(functions)
+        text = json.dumps({name: functions[name].serialize() for name in self.names}, sort_keys=True)
+        super().__init__("functions", text, tuple(flags), folder)
+
+    def load(self) -> dict[str, ca.Function]:
+        """The compiled functions by name (call when :meth:`ready`)."""
+        return {name: ca.external(name, str(self.library)) for name in self.names}
+
+
+def build(source: Path, library: Path, cc: str, flags: list[str], kind: str = "nlp") -> None:
+    """Generate and compile the C code of ``source``: Ipopt's functions of a serialized NLP
+    (``kind`` nlp) or a JSON map of serialized functions (``kind`` functions)."""
+    text = Path(source).read_text()
     with tempfile.TemporaryDirectory() as tmp:
         cwd = os.getcwd()
         os.chdir(tmp)
         try:
-            solver.generate_dependencies("rcs_nlp.c")
+            if kind == "nlp":
+                solver = ca.nlpsol("rcs_nlp", "ipopt", ca.Function.deserialize(text),
+                                   {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes"})
+                solver.generate_dependencies("rcs_nlp.c")
+            else:
+                gen = ca.CodeGenerator("rcs_nlp.c", {"with_header": False})
+                for serialized in json.loads(text).values():
+                    gen.add(ca.Function.deserialize(serialized))
+                gen.generate()
         finally:
             os.chdir(cwd)
         out = Path(tmp) / "rcs_nlp.so"
@@ -130,10 +164,11 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m rcs_planner.codegen")
     parser.add_argument("source", type=Path)
     parser.add_argument("library", type=Path)
+    parser.add_argument("--kind", choices=("nlp", "functions"), default="nlp")
     parser.add_argument("--cc", default=compiler() or "gcc")
     parser.add_argument("--flags", default=" ".join(DEFAULT_FLAGS), help="compiler flags, one string")
     args = parser.parse_args(argv)
-    build(args.source, args.library, args.cc, args.flags.split())
+    build(args.source, args.library, args.cc, args.flags.split(), args.kind)
     return 0
 
 

@@ -31,12 +31,14 @@ from __future__ import annotations
 
 import math
 import time
+from collections import OrderedDict
 from dataclasses import dataclass
 from typing import Sequence
 
 import casadi as ca
 import numpy as np
 
+from .codegen import CompiledFunctions
 from .ocp import FreeTime, MemberValues, OptimalControlProblem
 from .sensitivity import SensitivityModel
 from .solver import Guess, Result, RiskSettings, Status, pick_best, solve_parameters
@@ -72,6 +74,11 @@ class SqpOptions:
     initial_penalty: float = 10.0
     #: print one line per iteration
     verbose: bool = False
+    #: compile the solver's functions to C with the machine's C compiler, in the background and
+    #: cached on disk by structure; solves use the interpreted functions until they are ready
+    codegen: bool = False
+    #: C compiler flags of the compiled functions
+    codegen_flags: tuple[str, ...] = ("-O2",)
 
     def __post_init__(self) -> None:
         if not isinstance(self.max_iter, int) or self.max_iter < 1:
@@ -118,13 +125,13 @@ class _Family:
     """The interval functions of one family's member, and their maps by member count."""
 
     def __init__(self, name: str, count: int, block: int, nmd: int, nmp: int, ng: int,
-                 jac: ca.Function, hess: ca.Function, val: ca.Function, knot: ca.Function) -> None:
+                 deriv: ca.Function, val: ca.Function, knot: ca.Function) -> None:
         self.name, self.count, self.block, self.nmd, self.nmp, self.ng = name, count, block, nmd, nmp, ng
-        self.jac, self.hess, self.val, self.knot = jac, hess, val, knot
+        self.deriv, self.val, self.knot = deriv, val, knot
         self._maps: dict[tuple[str, int], _Call] = {}
 
     def call(self, kind: str, columns: int) -> _Call:
-        """The buffered map of ``kind`` (jac, hess, val, knot) over ``columns`` columns."""
+        """The buffered map of ``kind`` (deriv, val, knot) over ``columns`` columns."""
         key = (kind, columns)
         if key not in self._maps:
             self._maps[key] = _Call(getattr(self, kind).map(columns))
@@ -170,6 +177,9 @@ class SqpSolver:
         self._ulb = np.asarray(ulb, float)
         self._uub = np.asarray(uub, float)
         self._build()
+        self._compiled = CompiledFunctions(self._functions, tuple(self.options.codegen_flags)) \
+            if self.options.codegen else None
+        self._compiled_active = False
         # the fixed part of the condensing matrices: d(u_k, T) / dv
         M = np.zeros((self.N, self.nw, self.nv))
         off = 1 if self.free_time else 0
@@ -178,10 +188,11 @@ class SqpSolver:
             if self.free_time:
                 M[k, self.nw - 1, 0] = 1.0
         self._M0 = M
-        self._qp: dict[int, _Call] = {}
+        self._qp: OrderedDict[tuple[int, int], _Call] = OrderedDict()
 
     # ---------------------------------------------------------------- symbolic set-up
     def _build(self) -> None:
+        """The symbolic interval, member and terminal functions, by name (see :meth:`_install`)."""
         pf, model, N = self.problem, self._smooth, self.N
         nz, nu, nd, np_ = self.nz, self.nu, pf.nd, pf.np_
         z = ca.SX.sym("z", nz)
@@ -195,19 +206,16 @@ class SqpSolver:
         w = ca.vertcat(z, u, T)
         h = T / N
         z_end, points, quad = self.transcription.nodes(model, z, u, k * h, h, p, d)
-        shared = [T, d, p, alpha, qw]  # the same for every column of a map
+        funcs: dict[str, ca.Function] = {}
+
+        def add(name: str, inputs: list, outputs: list) -> None:
+            funcs[name] = ca.Function(name, inputs, [ca.cse(ca.densify(o)) for o in outputs])
 
         # dynamics
         mu = ca.SX.sym("mu", nz)
-        self._step = ca.Function("sqp_step", [z, u, T, k, d, p], [z_end])
-        step_jac = ca.Function("sqp_step_jac", [z, u, T, k, d, p], [z_end, ca.densify(ca.jacobian(z_end, w))])
-        step_hess = ca.Function("sqp_step_hess", [z, u, T, k, d, p, mu],
-                                [ca.densify(ca.hessian(ca.dot(mu, z_end), w)[0])])
-        reduce = [False, False, True, False, True, True]
-        self._rollout = _Call(self._step.mapaccum("sqp_rollout", N, [0], [0]))
-        self._step_jac = _Call(step_jac.map(N, reduce, [False, False]))
-        self._step_hess = _Call(step_hess.map(N, reduce + [False], [False]))
-
+        add("sqp_step", [z, u, T, k, d, p], [z_end])
+        add("sqp_step_jac", [z, u, T, k, d, p], [z_end, ca.jacobian(z_end, w)])
+        add("sqp_step_hess", [z, u, T, k, d, p, mu], [ca.hessian(ca.dot(mu, z_end), w)[0]])
         # the problem's own rows and costs (running cost and penalty of its rows)
         G = ca.vertcat(*[model.path(zz, p, tt, d) for zz, tt in points]) if pf.ng else ca.SX(0, 1)
         Lq, Pq = ca.SX(0), ca.SX(0)
@@ -217,21 +225,13 @@ class SqpSolver:
         lam = ca.SX.sym("lam", G.numel())
         cost = Lq + Pq
         args = [z, u, T, k, d, p, alpha, qw]
-        reduce = [False, False, True, False, True, True, True, True]
-        base_jac = ca.Function("sqp_base_jac", args,
-                               [G, ca.densify(ca.jacobian(G, w)), ca.densify(ca.gradient(cost, w))])
-        base_hess = ca.Function("sqp_base_hess", args + [lam], [ca.densify(ca.hessian(cost + ca.dot(lam, G), w)[0])])
-        base_val = ca.Function("sqp_base_val", args, [G, Lq, Pq])
-        self._base_jac = _Call(base_jac.map(N, reduce, [False] * 3))
-        self._base_hess = _Call(base_hess.map(N, reduce + [False], [False]))
-        self._base_val = _Call(base_val.map(N, reduce, [False, True, True]))
+        add("sqp_base_deriv", args + [lam], [G, ca.jacobian(G, w), ca.gradient(cost, w),
+                                             ca.hessian(cost + ca.dot(lam, G), w)[0]])
+        add("sqp_base_val", args, [G, Lq, Pq])
         report = self.model  # results report the paper's rule
-        self._base_knot = _Call(ca.Function("sqp_base_knot", [z, p, k, T, d], [
-            *[ca.densify(v) for v in report.histories(z, p, k * h, d)], ca.densify(report.path(z, p, k * h, d))
-        ]).map(N + 1, [False, True, False, True, True], [False] * 4))
-
+        add("sqp_base_knot", [z, p, k, T, d], [*report.histories(z, p, k * h, d), report.path(z, p, k * h, d)])
         # one member of each family
-        self._families: list[_Family] = []
+        self._family_specs = []
         for ft, ft_report in zip(model.families, report.families):
             ff = ft.family
             md = ca.SX.sym("md", ff.nmd)
@@ -243,31 +243,80 @@ class SqpSolver:
                 Pf = Pf + weight * ft.integrand(zz, p, tt, d, md, mp, alpha, qw, mq)
             lam_f = ca.SX.sym("lam", Gf.numel())
             fargs = args + [md, mp, mq]
-            jac = ca.Function(f"sqp_{ff.name}_jac", fargs,
-                              [Gf, ca.densify(ca.jacobian(Gf, w)), ca.densify(ca.gradient(Pf, w))])
-            hess = ca.Function(f"sqp_{ff.name}_hess", fargs + [lam_f],
-                               [ca.densify(ca.hessian(Pf + ca.dot(lam_f, Gf), w)[0])])
-            val = ca.Function(f"sqp_{ff.name}_val", fargs, [Gf, Pf])
+            add(f"sqp_{ff.name}_deriv", fargs + [lam_f], [Gf, ca.jacobian(Gf, w), ca.gradient(Pf, w),
+                                                          ca.hessian(Pf + ca.dot(lam_f, Gf), w)[0]])
+            add(f"sqp_{ff.name}_val", fargs, [Gf, Pf])
             tk = ca.SX.sym("tk")
             sg, sr = ft_report.histories(z, p, tk, d, md, mp)
-            knot = ca.Function(f"sqp_{ff.name}_knot", [z, p, tk, d, md, mp],
-                               [ca.densify(sg), ca.densify(sr), ca.densify(ft.path(z, p, tk, d, md, mp))])
-            self._families.append(_Family(ff.name, ff.count, ff.block, ff.nmd, ff.nmp, ff.ng, jac, hess, val, knot))
-        del shared
-
-        # terminal cost and constraint on (z_N, T); the path rows at t = 0
+            add(f"sqp_{ff.name}_knot", [z, p, tk, d, md, mp], [sg, sr, ft.path(z, p, tk, d, md, mp)])
+            self._family_specs.append(ff)
+        # terminal cost and constraint on (z_N, T); the initial state
         zN = ca.SX.sym("zN", nz)
         nu_psi = ca.SX.sym("nu", pf.psi.size1_out(0))
         phi = pf.phi(zN[: pf.nx], T, d)
         psi = pf.psi(zN[: pf.nx], T, d)
         wN = ca.vertcat(zN, T)
         self.npsi = psi.numel()
-        self._terminal = _Call(ca.Function("sqp_terminal", [zN, T, d], [
-            phi, ca.densify(ca.gradient(phi, wN)), psi, ca.densify(ca.jacobian(psi, wN))]))
-        self._terminal_hess = _Call(ca.Function("sqp_terminal_hess", [zN, T, d, nu_psi], [
-            ca.densify(ca.hessian(phi + ca.dot(nu_psi, psi), wN)[0])]))
-        x0 = pf.x0(d)
-        self._initial = _Call(ca.Function("sqp_initial", [d], [ca.densify(model.augment_initial(x0))]))
+        # dynamics that do not depend on the state (z_next = z + F(u, T)): the condensing is a sum
+        self._additive = bool(ca.is_equal(ca.simplify(ca.jacobian(z_end, z)), ca.SX.eye(nz), 10))
+        add("sqp_terminal", [zN, T, d], [phi, ca.gradient(phi, wN), psi, ca.jacobian(psi, wN)])
+        add("sqp_terminal_hess", [zN, T, d, nu_psi], [ca.hessian(phi + ca.dot(nu_psi, psi), wN)[0]])
+        add("sqp_initial", [d], [model.augment_initial(pf.x0(d))])
+        self._functions = funcs
+        self._install(funcs)
+
+    def _install(self, funcs: dict[str, ca.Function]) -> None:
+        """Buffered calls of ``funcs`` (symbolic or compiled) and their maps over the intervals."""
+        N = self.N
+        reduce = [False, False, True, False, True, True]  # T, d, p are the same for every interval
+        self._step = funcs["sqp_step"]
+        self._rollout = _Call(funcs["sqp_step"].mapaccum("sqp_rollout", N, [0], [0]))
+        self._step_jac = _Call(funcs["sqp_step_jac"].map(N, reduce, [False, False]))
+        self._step_hess = _Call(funcs["sqp_step_hess"].map(N, reduce + [False], [False]))
+        reduce = [False, False, True, False, True, True, True, True]
+        self._base_deriv = _Call(funcs["sqp_base_deriv"].map(N, reduce + [False], [False] * 4))
+        self._base_val = _Call(funcs["sqp_base_val"].map(N, reduce, [False, True, True]))
+        self._base_knot = _Call(funcs["sqp_base_knot"].map(N + 1, [False, True, False, True, True], [False] * 4))
+        self._families = [
+            _Family(ff.name, ff.count, ff.block, ff.nmd, ff.nmp, ff.ng, funcs[f"sqp_{ff.name}_deriv"],
+                    funcs[f"sqp_{ff.name}_val"], funcs[f"sqp_{ff.name}_knot"])
+            for ff in self._family_specs
+        ]
+        self._terminal = _Call(funcs["sqp_terminal"])
+        self._terminal_hess = _Call(funcs["sqp_terminal_hess"])
+        self._initial = _Call(funcs["sqp_initial"])
+
+    # ---------------------------------------------------------------- compiled functions
+    @property
+    def codegen_status(self) -> str:
+        """``off``, ``building``, ``ready``, ``active`` or ``failed: reason`` for the compiled functions."""
+        if self._compiled is None:
+            return "off"
+        if self._compiled_active:
+            return "active"
+        if self._compiled.ready():
+            return "ready"
+        return f"failed: {self._compiled.error}" if self._compiled.error else "building"
+
+    def wait_for_codegen(self, timeout: float | None = None) -> bool:
+        """Block until the compiled functions are built (or ``timeout``); True when they will be used."""
+        return self._compiled is not None and self._compiled.wait(timeout)
+
+    def close(self) -> None:
+        """Stop a compiled-code build still running in the background."""
+        if self._compiled is not None:
+            self._compiled.close()
+
+    def _use_compiled(self) -> None:
+        """Swap in the compiled functions once they are built (between solves, never inside one)."""
+        if self._compiled is not None and not self._compiled_active and self._compiled.ready():
+            try:
+                self._install(self._compiled.load())
+            except RuntimeError as exc:  # a library that does not load: keep the interpreted functions
+                self._compiled.error = f"cannot load {self._compiled.library}: {exc}"
+                self._compiled = None
+                return
+            self._compiled_active = True
 
     # ---------------------------------------------------------------- data
     def parameters(self, data=None, nominal=None, variance=None, weight=None,
@@ -327,6 +376,7 @@ class SqpSolver:
         """
         P = self.parameters(data, nominal, variance, weight, members)
         lb, ub = self._bounds(time_bounds)
+        self._use_compiled()
         if guess is None and warm_start is not None and warm_start.u is not None \
                 and np.shape(warm_start.u) == (self.N, self.nu):
             guess = Guess(T=warm_start.T, u=warm_start.u)
@@ -339,17 +389,19 @@ class SqpSolver:
         best.starts = len(results)
         return best
 
-    def _qp_call(self, rows: int) -> _Call:
-        """The DAQP solver for ``rows`` constraint rows (rounded up to a power of two, cached)."""
-        m = 16
-        while m < rows:
-            m *= 2
-        if m not in self._qp:
-            n = self.nv + 1
+    def _qp_call(self, n: int, m: int) -> _Call:
+        """The DAQP solver of a dense QP with ``n`` variables and ``m`` rows (the recent sizes are kept)."""
+        key = (n, m)
+        call = self._qp.get(key)
+        if call is None:
             qp = {"h": ca.Sparsity.dense(n, n), "a": ca.Sparsity.dense(m, n)}
             opts = {"error_on_fail": False, "daqp": {"primal_tol": 1e-11, "dual_tol": 1e-12}}
-            self._qp[m] = _Call(ca.conic(f"sqp_qp_{m}", "daqp", qp, opts))
-        return self._qp[m]
+            call = _Call(ca.conic(f"sqp_qp_{n}_{m}", "daqp", qp, opts))
+            self._qp[key] = call
+            while len(self._qp) > 64:
+                self._qp.popitem(last=False)
+        self._qp.move_to_end(key)
+        return call
 
 
 class _Instance:
@@ -380,14 +432,14 @@ class _Instance:
         s._initial()
         self.z0 = s._initial.outputs[0].copy()
         # shared inputs of the base maps
-        for call in (s._step_jac, s._step_hess, s._base_jac, s._base_hess, s._base_val):
+        for call in (s._step_jac, s._step_hess, s._base_deriv, s._base_val):
             call.inputs[4][:] = self.d
             call.inputs[5][:] = self.p0
-        for call in (s._base_jac, s._base_hess, s._base_val):
+        for call in (s._base_deriv, s._base_val):
             call.inputs[6][:] = self.alpha
             call.inputs[7][:] = self.qw
         ks = np.arange(s.N, dtype=float)
-        for call in (s._step_jac, s._step_hess, s._base_jac, s._base_hess, s._base_val):
+        for call in (s._step_jac, s._step_hess, s._base_deriv, s._base_val):
             call.inputs[3][:] = ks
         s._rollout.inputs[0][:] = self.z0
         s._rollout.inputs[3][:] = ks
@@ -400,7 +452,7 @@ class _Instance:
             if n == 0:
                 self.fam_calls.append(None)
                 continue
-            calls = {kind: fam.call(kind, s.N * n) for kind in ("jac", "hess", "val")}
+            calls = {kind: fam.call(kind, s.N * n) for kind in ("deriv", "val")}
             md = np.repeat(active[:, 1: 1 + fam.nmd], s.N, axis=0)
             mp = np.repeat(active[:, 1 + fam.nmd: 1 + fam.nmd + fam.nmp], s.N, axis=0)
             mq = np.repeat(active[:, 1 + fam.nmd + fam.nmp:], s.N, axis=0)
@@ -418,12 +470,16 @@ class _Instance:
 
     # ------------------------------------------------------------ evaluation
     def _set_point(self, calls: Sequence[_Call], Z: np.ndarray, U: np.ndarray, T: float, repeat: int = 1) -> None:
-        zs = np.tile(Z[:-1], (repeat, 1)).reshape(-1)
-        us = np.tile(U, (repeat, 1)).reshape(-1)
+        zs = Z[:-1].reshape(-1)
+        us = U.reshape(-1)
         for call in calls:
-            call.inputs[0][:] = zs
-            call.inputs[1][:] = us
-            call.inputs[2][:] = T if call.inputs[2].size == 1 else np.full(call.inputs[2].size, T)
+            if repeat == 1:
+                call.inputs[0][:] = zs
+                call.inputs[1][:] = us
+            else:
+                call.inputs[0].reshape(repeat, -1)[:] = zs
+                call.inputs[1].reshape(repeat, -1)[:] = us
+            call.inputs[2][:] = T
 
     def rollout(self, v: np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:
         """Final time, states (N + 1, nz) and controls (N, nu) of the decision vector ``v``."""
@@ -539,19 +595,21 @@ class _Instance:
                 break
             trial = self.values(np.clip(v + d, self.lb, self.ub))
             ratio = self._ratio(merit0, trial, rho, pred)
-            if ratio < 1e-4 and trial["ok"] and viol <= 1e-2:
-                # second-order correction (the Maratos effect): the same QP with the constraints
+            if trial["ok"] and ratio < 1e-4 and trial["viol"] > lin_viol + 10.0 * opt.feasibility_tol:
+                # second-order correction: the step broke the constraints that the QP met, by their
+                # curvature (the Maratos effect near a solution): the same QP with the constraints
                 # evaluated at the trial point
                 soc = self._step(model, v, radius, rho, trial=(trial, d))
                 if soc is not None:
                     trial2 = self.values(np.clip(v + soc[0], self.lb, self.ub))
                     ratio2 = self._ratio(merit0, trial2, rho, pred)
-                    if ratio2 >= 1e-4:
+                    if ratio2 > ratio:
                         d, lam_new, nu_new, trial, ratio = soc[0], soc[2], soc[3], trial2, ratio2
                         scaled = float(np.max(np.abs(d) / self.scale, initial=0.0))
             if opt.verbose:
                 print(f"{it:3d} T={cur['T']:.10f} f={cur['f']:.10f} viol={viol:.1e} |d|={scaled:.1e} "
-                      f"radius={radius:.2g} ratio={ratio:.3g} rho={rho:.3g} rows={model.rows}")
+                      f"radius={radius:.2g} ratio={ratio:.3g} rho={rho:.3g} rows={model.rows} pred={pred:.2e} "
+                      f"trial f={trial.get('f', math.nan):.6f} viol={trial.get('viol', math.nan):.1e}")
             if ratio >= 1e-4:
                 v = np.clip(v + d, self.lb, self.ub)
                 cur = trial
@@ -602,23 +660,30 @@ class _Instance:
         s, opt = self.s, self.s.options
         N, nz, nw, nv = s.N, s.nz, s.nw, s.nv
         T, Z, U = cur["T"], cur["Z"], cur["U"]
-        # first derivatives
-        self._set_point([s._step_jac, s._base_jac], Z, U, T)
+        # first and second derivatives of the rows and costs (the row multipliers are known),
+        # first derivatives of the dynamics
+        self._set_point([s._step_jac, s._base_deriv], Z, U, T)
+        s._base_deriv.inputs[8][:] = lam[0].reshape(-1)
         s._step_jac()
-        s._base_jac()
+        s._base_deriv()
         J = _matrix_out(s._step_jac.outputs[1], N, nz, nw)
-        JG = [_matrix_out(s._base_jac.outputs[1], N, s.ns * s.ng, nw)[None]]
-        grad = s._base_jac.outputs[2].reshape(N, nw).copy()
-        for (fam, active), calls in zip(self.members, self.fam_calls):
+        out = s._base_deriv.outputs
+        JG = [_matrix_out(out[1], N, s.ns * s.ng, nw)[None]]
+        grad = out[2].reshape(N, nw).copy()
+        H = _matrix_out(out[3], N, nw, nw).copy()
+        for (fam, active), calls, lf in zip(self.members, self.fam_calls, lam[1:]):
             n = active.shape[0]
             if calls is None:
                 JG.append(np.zeros((0, N, s.ns * fam.ng, nw)))
                 continue
-            call = calls["jac"]
+            call = calls["deriv"]
             self._set_point([call], Z, U, T, n)
+            call.inputs[11][:] = lf.reshape(-1)
             call()
-            JG.append(_matrix_out(call.outputs[1], n * N, s.ns * fam.ng, nw).reshape(n, N, s.ns * fam.ng, nw))
-            grad += call.outputs[2].reshape(n, N, nw).sum(axis=0)
+            out = call.outputs
+            JG.append(_matrix_out(out[1], n * N, s.ns * fam.ng, nw).reshape(n, N, s.ns * fam.ng, nw))
+            grad += out[2].reshape(n, N, nw).sum(axis=0)
+            H += _matrix_out(out[3], n * N, nw, nw).reshape(n, N, nw, nw).sum(axis=0)
         s._terminal.inputs[0][:] = Z[-1]
         s._terminal.inputs[1][:] = T
         s._terminal.inputs[2][:] = self.d
@@ -626,31 +691,22 @@ class _Instance:
         grad_N = s._terminal.outputs[1].copy()
         Jpsi = s._terminal.outputs[3].reshape(nz + 1, s.npsi).T.copy()
         # dynamics multipliers: mu_{N-1} = d(phi + nu psi)/dz_N, mu_{k-1} = A_k' mu_k + d(cost_k + lam_k g_k)/dz_k
-        lam_blocks = [lam[0][None]] + lam[1:]
         gz = grad[:, :nz].copy()
-        for jg, lb in zip(JG, lam_blocks):
+        for jg, lb in zip(JG, [lam[0][None]] + lam[1:]):
             if jg.size:
-                gz += np.einsum("mkr,mkri->ki", lb, jg[..., :nz], optimize=True)
-        mu = np.zeros((N, nz))
-        mu[N - 1] = grad_N[:nz] + Jpsi[:, :nz].T @ nu
-        for k in range(N - 1, 0, -1):
-            mu[k - 1] = J[k, :, :nz].T @ mu[k] + gz[k]
-        # second derivatives of the Lagrangian, interval by interval
-        self._set_point([s._step_hess, s._base_hess], Z, U, T)
+                gz += np.matmul(lb[:, :, None, :], jg[..., :nz]).sum(axis=0)[:, 0, :]
+        mu_end = grad_N[:nz] + Jpsi[:, :nz].T @ nu
+        if s._additive:  # A_k = I: mu_{k-1} = mu_k + gz_k
+            mu = mu_end + np.concatenate([np.cumsum(gz[:0:-1], axis=0)[::-1], np.zeros((1, nz))])
+        else:
+            mu = np.zeros((N, nz))
+            mu[N - 1] = mu_end
+            for k in range(N - 1, 0, -1):
+                mu[k - 1] = J[k, :, :nz].T @ mu[k] + gz[k]
+        self._set_point([s._step_hess], Z, U, T)
         s._step_hess.inputs[6][:] = mu.reshape(-1)
-        s._base_hess.inputs[8][:] = lam[0].reshape(-1)
         s._step_hess()
-        s._base_hess()
-        H = _matrix_out(s._step_hess.outputs[0], N, nw, nw) + _matrix_out(s._base_hess.outputs[0], N, nw, nw)
-        for (_fam, active), calls, lf in zip(self.members, self.fam_calls, lam[1:]):
-            if calls is None:
-                continue
-            call = calls["hess"]
-            n = active.shape[0]
-            self._set_point([call], Z, U, T, n)
-            call.inputs[11][:] = lf.reshape(-1)
-            call()
-            H = H + _matrix_out(call.outputs[0], n * N, nw, nw).reshape(n, N, nw, nw).sum(axis=0)
+        H += _matrix_out(s._step_hess.outputs[0], N, nw, nw)
         s._terminal_hess.inputs[0][:] = Z[-1]
         s._terminal_hess.inputs[1][:] = T
         s._terminal_hess.inputs[2][:] = self.d
@@ -659,10 +715,21 @@ class _Instance:
         HN = s._terminal_hess.outputs[0].reshape(nz + 1, nz + 1)
         # condensing: Phi_k = dz_k/dv, M_k = d(z_k, u_k, T)/dv
         M = s._M0.copy()
-        Phi = np.zeros((nz, nv))
-        for k in range(N):
-            M[k, :nz] = Phi
-            Phi = J[k] @ M[k]
+        if s._additive:  # Phi_k = sum over m < k of dz_{m+1}/d(u_m, T)
+            B = J[:, :, nz:]  # (N, nz, nu + 1)
+            off = 1 if s.free_time else 0
+            Bu = B[:, :, : s.nu]
+            lower = np.tril(np.ones((N, N)), -1)  # lower[k, m] = 1 for m < k
+            for i in range(s.nu):
+                M[:, :nz, off + i: off + N * s.nu: s.nu] = np.einsum("km,mz->kzm", lower, Bu[:, :, i])
+            if s.free_time:
+                M[:, :nz, 0] = lower @ B[:, :, s.nu]
+            Phi = J[N - 1] @ M[N - 1]
+        else:
+            Phi = np.zeros((nz, nv))
+            for k in range(N):
+                M[k, :nz] = Phi
+                Phi = J[k] @ M[k]
         MN = np.zeros((nz + 1, nv))
         MN[:nz] = Phi
         if s.free_time:
@@ -679,8 +746,7 @@ class _Instance:
         for b, (jg, g) in enumerate(zip(JG, [cur["G"][0][None]] + cur["G"][1:])):
             if not g.size:
                 continue
-            bound = np.abs(jg) @ reach[..., None] if False else np.einsum("mkri,ki->mkr", np.abs(jg), reach,
-                                                                             optimize=True)
+            bound = (np.abs(jg) @ reach[None, :, :, None])[..., 0]
             norms = np.sqrt(np.sum(jg ** 2, axis=-1))
             near = g > -np.minimum(bound, opt.screen * np.maximum(norms, 1e-12))
             sel = np.argwhere(near)
@@ -689,7 +755,7 @@ class _Instance:
             if not sel.size:
                 continue
             jr = jg[sel[:, 0], sel[:, 1], sel[:, 2]]
-            rows.append(np.einsum("ri,rij->rj", jr, M[sel[:, 1]], optimize=True))
+            rows.append(np.matmul(jr[:, None, :], M[sel[:, 1]])[:, 0, :])
             rhs.append(-g[sel[:, 0], sel[:, 1], sel[:, 2]])
             where.append((b, sel))
         A_rows = np.concatenate(rows) if rows else np.zeros((0, nv))
@@ -704,9 +770,8 @@ class _Instance:
             lv = blocks[b][sel[:, 0], sel[:, 1], sel[:, 2]]
             active.append(A_rows[offset: offset + lv.size][lv > 0.0])
             offset += lv.size
-        at_bound = (v - self.lb <= 1e-9 * self.scale) | (self.ub - v <= 1e-9 * self.scale)
-        active.append(np.eye(nv)[at_bound])
-        Hc = _convexify(Hc, np.concatenate(active), opt.regularization, opt.eig_floor)
+        at_bound = ((v - self.lb <= 1e-9 * self.scale) | (self.ub - v <= 1e-9 * self.scale)).astype(float)
+        Hc, _ = _convexify(Hc, np.concatenate(active), at_bound, opt.regularization, opt.eig_floor)
         return _Model(Hc, c, A_rows, b_rows, where, A_psi, cur["psi"].copy(), outside,
                       [np.zeros_like(g) for g in cur["G"]], max(cur["gmax"], cur["psimax"], 0.0))
 
@@ -767,15 +832,18 @@ class _Instance:
     def _solve_qp(self, model: "_Model", lo, hi, price: float, elastic_terminal: bool, b_rows, psi,
                   extra: float = 0.0):
         """The elastic QP: min c'd + d'Hd/2 + price sigma, rows + A d <= sigma, terminal rows exact
-        (or within sigma when ``elastic_terminal``); (solution, multipliers, rows used) or None."""
+        (or within sigma when ``elastic_terminal``); (solution, multipliers, rows used) or None.
+
+        Variables at a bound that the gradient pushes against it are left out of the QP (most
+        controls sit at a bound, and the dense QP's cost grows with the square of its size);
+        their multipliers are checked afterwards, and a variable that would leave its bound is
+        put back and the QP solved again.
+        """
         s, opt = self.s, self.s.options
         nv, npsi = s.nv, s.npsi
         nr = model.A_rows.shape[0]
-        m_used = nr + (2 if elastic_terminal else 1) * npsi
-        qp = s._qp_call(m_used)
-        f = qp.f
+        m = nr + (2 if elastic_terminal else 1) * npsi
         n = nv + 1
-        m = qp.inputs[f.index_in("a")].size // n
         Hq = np.zeros((n, n))
         Hq[:nv, :nv] = model.H
         if extra:
@@ -783,6 +851,7 @@ class _Instance:
         # curvature of the elastic variable: its price over the largest violation it may take up;
         # a tiny curvature beside a large price ruins the dual active-set QP's conditioning
         Hq[nv, nv] = price / (1e-3 + model.viol_max)
+        gq = np.append(model.c, price)
         A = np.zeros((m, n))
         lba = np.full(m, -np.inf)
         uba = np.full(m, np.inf)
@@ -793,23 +862,34 @@ class _Instance:
         if elastic_terminal:
             A[nr: nr + npsi, nv] = -1.0
             uba[nr: nr + npsi] = -psi
-            A[nr + npsi: m_used, :nv] = model.A_psi
-            A[nr + npsi: m_used, nv] = 1.0
-            lba[nr + npsi: m_used] = -psi
+            A[nr + npsi:, :nv] = model.A_psi
+            A[nr + npsi:, nv] = 1.0
+            lba[nr + npsi:] = -psi
         else:
             lba[nr: nr + npsi] = uba[nr: nr + npsi] = -psi
-        qp.inputs[f.index_in("h")][:] = Hq.reshape(-1, order="F")
-        qp.inputs[f.index_in("g")][:] = np.append(model.c, price)
-        qp.inputs[f.index_in("a")][:] = A.reshape(-1, order="F")
-        qp.inputs[f.index_in("lba")][:] = lba
-        qp.inputs[f.index_in("uba")][:] = uba
-        qp.inputs[f.index_in("lbx")][:] = np.append(lo, 0.0)
-        qp.inputs[f.index_in("ubx")][:] = np.append(hi, np.inf)
-        try:
-            qp()
-        except RuntimeError:
+        lbx, ubx = np.append(lo, 0.0), np.append(hi, np.inf)
+        # pinned: at the upper bound with a falling cost, or at the lower one with a rising cost
+        pinned = np.zeros(n, dtype=bool)
+        pinned[:nv] = ((hi <= 0.0) & (model.c < 0.0)) | ((lo >= 0.0) & (model.c > 0.0))
+        x = lam_a = None
+        for _ in range(4):
+            free = ~pinned
+            got = self._dense_qp(Hq[np.ix_(free, free)], gq[free], A[:, free], lba, uba, lbx[free], ubx[free])
+            if got is None:
+                return None
+            xf, lam_a = got
+            x = np.zeros(n)
+            x[free] = xf
+            x[pinned] = np.where(ubx[pinned] <= 0.0, ubx[pinned], lbx[pinned])
+            # the pinned variables' multipliers: r = c + H x + A' lam must push them onto their bound
+            r = gq + Hq @ x + A.T @ lam_a
+            tol = 1e-9 * (1.0 + np.abs(gq))
+            leave = pinned & (((ubx <= 0.0) & (r > tol)) | ((lbx >= 0.0) & (ubx > 0.0) & (r < -tol)))
+            if not np.any(leave):
+                break
+            pinned &= ~leave
+        else:
             return None
-        x = qp.outputs[f.index_out("x")]
         slack = 1e-4 * (1.0 + hi - lo)  # DAQP meets the bounds to its tolerance
         if not np.all(np.isfinite(x)) or np.any(x[:nv] < lo - slack) or np.any(x[:nv] > hi + slack) \
                 or x[nv] < -1e-6:
@@ -818,7 +898,6 @@ class _Instance:
                       f"below={float(np.max(lo - x[:nv])):.2e} above={float(np.max(x[:nv] - hi)):.2e} "
                       f"sigma={x[nv]:.2e} elastic={elastic_terminal} extra={extra}")
             return None  # not a solution of this QP
-        x = x.copy()
         x[:nv] = np.clip(x[:nv], lo, hi)
         if not elastic_terminal:
             residual = np.max(np.abs(psi + model.A_psi @ x[:nv]), initial=0.0)
@@ -826,7 +905,27 @@ class _Instance:
                 if opt.verbose:
                     print(f"   terminal rows not met: residual {residual:.2e}")
                 return None  # the terminal rows cannot be met within the trust region
-        return x.copy(), qp.outputs[f.index_out("lam_a")].copy(), m_used
+        return x, lam_a, m
+
+    def _dense_qp(self, H, g, A, lba, uba, lbx, ubx):
+        """DAQP on one dense QP; (x, row multipliers) or None."""
+        qp = self.s._qp_call(H.shape[0], A.shape[0])
+        f = qp.f
+        qp.inputs[f.index_in("h")][:] = H.reshape(-1, order="F")
+        qp.inputs[f.index_in("g")][:] = g
+        qp.inputs[f.index_in("a")][:] = A.reshape(-1, order="F")
+        qp.inputs[f.index_in("lba")][:] = lba
+        qp.inputs[f.index_in("uba")][:] = uba
+        qp.inputs[f.index_in("lbx")][:] = lbx
+        qp.inputs[f.index_in("ubx")][:] = ubx
+        try:
+            qp()
+        except RuntimeError:
+            return None
+        x = qp.outputs[f.index_out("x")]
+        if not np.all(np.isfinite(x)):
+            return None
+        return x.copy(), qp.outputs[f.index_out("lam_a")].copy()
 
     # ------------------------------------------------------------ result
     def _result(self, v, cur, status: Status, message: str, iterations: int, clock: float,
@@ -953,36 +1052,51 @@ class _Model:
         return int(self.A_rows.shape[0])
 
 
-def _convexify(H: np.ndarray, A_active: np.ndarray, regularization: float, floor: float) -> np.ndarray:
-    """A positive definite stand-in for the condensed Hessian ``H`` of the Lagrangian.
+def _convexify(H: np.ndarray, A_active: np.ndarray, at_bound: np.ndarray, regularization: float, floor: float,
+               try_plain: bool = True) -> tuple[np.ndarray, bool]:
+    """A positive definite stand-in for the condensed Hessian ``H`` of the Lagrangian, and whether
+    ``H`` itself (regularised) was positive definite.
 
-    ``H`` itself when it is positive definite. Otherwise H + gamma A'A over the active
-    constraint rows ``A_active``: on their null space (where a local minimum's reduced
-    Hessian is positive) the QP sees the exact curvature, so the iteration keeps its fast
-    local convergence. As a last resort the negative eigenvalues are clipped.
+    ``H`` itself when it is positive definite (tried when ``try_plain``). Otherwise
+    H + gamma (A'A + E'E) over the active constraint rows ``A_active`` and the variables at a
+    bound (``at_bound``, E the unit rows): on their null space (where a local minimum's
+    reduced Hessian is positive) the QP sees the exact curvature, so the iteration keeps its
+    fast local convergence. Where that is not enough, a multiple of the identity is added
+    (the smallest of a ladder that makes the matrix positive definite); as a last resort the
+    negative eigenvalues are clipped.
     """
     n = H.shape[0]
-    eye = np.eye(n)
     # relative to the largest curvature: a dual active-set QP solver loses accuracy when the
     # smallest curvature is many orders below the largest
-    regularization = max(regularization, 1e-7 * float(np.max(np.abs(np.diag(H)), initial=0.0)))
-    try:
-        np.linalg.cholesky(H + regularization * eye)
-        return H + regularization * eye
-    except np.linalg.LinAlgError:
-        pass
+    diag = np.diag_indices(n)
+    regularization = max(regularization, 1e-7 * float(np.max(np.abs(H[diag]), initial=0.0)))
+    if try_plain:
+        candidate = H.copy()
+        candidate[diag] += regularization
+        try:
+            np.linalg.cholesky(candidate)
+            return candidate, True
+        except np.linalg.LinAlgError:
+            pass
+    scale = max(1.0, float(np.max(np.sum(np.abs(H), axis=1))))
+    G = np.zeros_like(H)
     if A_active.size:
-        scale = max(1.0, float(np.max(np.sum(np.abs(H), axis=1))))
-        norms = np.sum(A_active ** 2, axis=1, keepdims=True)
-        A = A_active / np.sqrt(np.maximum(norms, 1e-300))
+        A = A_active / np.sqrt(np.maximum(np.sum(A_active ** 2, axis=1, keepdims=True), 1e-300))
         G = A.T @ A
-        for gamma in (10.0 * scale, 1e3 * scale, 1e5 * scale):
-            candidate = H + gamma * G + regularization * eye
-            try:
-                np.linalg.cholesky(candidate)
-                return candidate
-            except np.linalg.LinAlgError:
-                continue
+    G[diag] += at_bound
+    base = H + 10.0 * scale * G
+    # then a growing multiple of the identity (a modified Cholesky factorisation), cheaper than
+    # an eigenvalue decomposition
+    for shift in (0.0, 1e-6, 1e-5, 1e-4, 1e-3, 1e-2, 1e-1, 1.0, 10.0):
+        candidate = base.copy()
+        candidate[diag] += regularization + shift * scale
+        try:
+            np.linalg.cholesky(candidate)
+            return candidate, False
+        except np.linalg.LinAlgError:
+            continue
     ev, V = np.linalg.eigh(H)
     ev = np.maximum(ev, floor * max(float(np.max(np.abs(ev))), 1e-300))
-    return (V * ev) @ V.T + regularization * eye
+    candidate = (V * ev) @ V.T
+    candidate[diag] += regularization
+    return candidate, False
