@@ -1,4 +1,4 @@
-# Parameters of rcs_planner_node (rcs_planner/node.py), loaded with
+# Parameters of rcs_planner_node (rcs_planner/parameters.py holds the specification), loaded with
 #   --ros-args --params-file config/rcs_planner.yaml
 # The `/**:` key applies them to the node under any name and namespace (a namespace changes the
 # node's fully qualified name, so a plain `rcs_planner:` key would stop matching). Every value has
@@ -24,15 +24,18 @@
     multistart:
       max_starts: 4               # (ro) initial guesses of a cold plan, [1, 32]
     solver:
-      max_time_s: 1.0             # (ro) Ipopt wall-time limit per solve, s
-      codegen: false              # (ro) compile the NLP functions to C in the background (minutes)
-    replan_rate_hz: 2.0           # Hz, highest planning rate, [0.01, 50]
+      max_time_s: 1.0             # (ro) wall-time limit of one solve, s
+      codegen: true               # (ro) compile the solver's functions to C in the background (about 1 s)
+    replan_rate_hz: 10.0          # Hz, highest planning rate, [0.01, 200]
     replan:
       settle_s: 0.005             # s, after a change, plan when no message came for this long, [0, 1]
       drift_tolerance: 0.5        # m, replan when the robot is this far from the plan, [0.001, 1000]
     obstacle_timeout_s: 2.0       # s, tracks without an update for this long are dropped
     default_velocity_variance: 0.05  # m^2/s^2, for messages with an all-zero velocity covariance
-    max_obstacles: 10             # most obstacles per plan (the most relevant are kept), [0, 64]
+    max_obstacles: 20             # obstacle slots built at start-up; most obstacles per plan (the most relevant
+                                  # are kept), [0, 64]; can be lowered at run time, not raised
+    startup:
+      wait_for_obstacles_s: 0.5   # s, the first plan waits this long for obstacle data
     monte_carlo:
       samples: 1000               # samples of the collision probability of each plan; 0 skips it
       seed: 0

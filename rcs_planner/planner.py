@@ -27,6 +27,7 @@ import math
 import multiprocessing
 import time
 from collections import OrderedDict
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, field, fields, is_dataclass
 
 import casadi as ca
@@ -287,13 +288,16 @@ class ScenePlanner:
         return problem_key(scene, self.settings) in self._problems
 
     def plan(self, scene: Scene, warm_start: Plan | None = None, shift: float = 0.0,
-             guesses: list[Guess] | None = None, cold_fallback: bool = True) -> Plan:
+             guesses: list[Guess] | None = None, cold_fallback: bool = True,
+             interrupt: Callable[[], bool] | None = None) -> Plan:
         """Plan for ``scene``.
 
         Without ``warm_start`` this is a cold multi-start plan. With it, the previous plan
         shifted by ``shift`` seconds (the time since it started) seeds a single warm
         re-solve; if that fails, a cold multi-start follows unless ``cold_fallback`` is False
-        (then the failed warm result is returned).
+        (then the failed warm result is returned). ``interrupt`` is asked after each start of
+        a cold plan: when it returns True and a start has solved, the remaining starts are
+        skipped.
         """
         validate_scene(scene)
         start_clock = time.perf_counter()
@@ -313,7 +317,7 @@ class ScenePlanner:
             starts += 1
         if result is None or (not result.success and cold_fallback):
             candidates = guesses or initial_guesses(scene, N, self.settings.max_starts)
-            cold = _solve_starts(solver, candidates, self.settings.workers, kwargs)
+            cold = _solve_starts(solver, candidates, self.settings.workers, kwargs, interrupt)
             starts += cold.starts
             iterations += cold.iterations
             result = cold
@@ -393,11 +397,13 @@ def _forked_start(index: int) -> Result:
     return solver.solve(guess=guesses[index], **kwargs)
 
 
-def _solve_starts(solver: RcsSolver, guesses: list[Guess], workers: int, kwargs: dict) -> Result:
+def _solve_starts(solver, guesses: list[Guess], workers: int, kwargs: dict,
+                  interrupt: Callable[[], bool] | None = None) -> Result:
     """The best of the starts, solved in ``workers`` forked processes when that is possible.
 
     CasADi holds the GIL while it solves, so threads do not run starts in parallel; forked
-    workers inherit the built solver instead of rebuilding it.
+    workers inherit the built solver instead of rebuilding it. In this process the starts run
+    one by one, and ``interrupt`` (when given) may end them early once one has solved.
     """
     global _FORKED
     if workers > 1 and len(guesses) > 1 and "fork" in multiprocessing.get_all_start_methods():
@@ -410,7 +416,16 @@ def _solve_starts(solver: RcsSolver, guesses: list[Guess], workers: int, kwargs:
         best = pick_best(results)
         best.starts = len(results)
         return best
-    return solver.solve(guess=guesses, **kwargs)
+    if interrupt is None:
+        return solver.solve(guess=guesses, **kwargs)
+    results = []
+    for guess in guesses:
+        results.append(solver.solve(guess=guess, **kwargs))
+        if interrupt() and any(r.success for r in results):
+            break
+    best = pick_best(results)
+    best.starts = len(results)
+    return best
 
 
 def time_bounds(scene: Scene) -> tuple[float, float]:

@@ -14,10 +14,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from rcl_interfaces.srv import GetParameters
 from rclpy.executors import SingleThreadedExecutor
 from ros_helpers import (
     PARAMS_FILE,
     Probe,
+    goal_message,
     path_xy,
     private_context,
     process_stderr,
@@ -27,7 +29,8 @@ from ros_helpers import (
     stop_ros_process,
 )
 
-from msg_adapters import DIAGNOSTIC_KEYS
+from msg_adapters import DIAGNOSTIC_KEYS, pointcloud_from_obstacles
+from rcs_planner.scene import Obstacle
 
 PLANNER_ARGS = ["--params-file", str(PARAMS_FILE), "-p", "intervals:=20", "-p", "substeps:=8",
                 "-p", "multistart.max_starts:=2", "-p", "monte_carlo.samples:=200", "-p", "replan_rate_hz:=5.0",
@@ -98,3 +101,43 @@ def test_bad_params_file_exits_with_an_error_not_a_traceback(ros_env: dict[str, 
     err = process_stderr(proc)
     assert rc == 1
     assert "risk.mode" in err and "Traceback" not in err
+
+
+def test_parameters_are_answered_while_a_long_solve_runs(ros_env: dict[str, str], probe_on, tmp_path: Path):
+    """A parameter request sent while the planner works on a long first plan (20 obstacles, 8 cold
+    starts, interpreted functions) is answered before that plan arrives: the executor never waits
+    on the solver. Checked by the order of events, not by time."""
+    executor, probe = probe_on
+    args = ["--params-file", str(PARAMS_FILE), "-p", "intervals:=60", "-p", "multistart.max_starts:=8",
+            "-p", "solver.codegen:=false", "-p", "monte_carlo.samples:=0", "-p", "solver.max_time_s:=30.0"]
+    planner = start_ros_process("rcs_planner.node", args, ros_env, tmp_path, "planner")
+    try:
+        client = probe.create_client(GetParameters, "/rcs_planner/get_parameters")
+        assert spin_until(executor, lambda: client.service_is_ready() or planner.poll() is not None, FIRST_PLAN_S)
+        assert spin_until(executor, lambda: any(status_values(s).get("status") == "ready"
+                                                for s in probe.statuses("rcs_planner")), FIRST_PLAN_S)
+        assert spin_until(executor, lambda: probe.cloud_pub.get_subscription_count() > 0
+                          and probe.goal_pub.get_subscription_count() > 0, FIRST_PLAN_S)
+        crossing = [Obstacle((1.5 * (i + 1), 6.0 if i % 2 else -6.0), (0.0, -0.4 if i % 2 else 0.4), (0.0, 0.05),
+                             id=f"c{i}") for i in range(20)]
+        probe.repeat_cloud(lambda now: pointcloud_from_obstacles(crossing, now, "map"))  # as a tracker would
+        probe.goal_pub.publish(goal_message(32.0, 0.0))
+        assert spin_until(executor, lambda: any(status_values(s).get("status") == "planning"
+                                                for s in probe.statuses("rcs_planner")), FIRST_PLAN_S)
+        assert not probe.plans
+        future = client.call_async(GetParameters.Request(names=["max_speed", "max_obstacles"]))
+        assert spin_until(executor, future.done, 10.0), "no parameter answer while the planner solves"
+        plans_when_answered = len(probe.plans)
+        assert [v.double_value for v in future.result().values[:1]] == [1.0]
+        assert spin_until(executor, lambda: len(probe.plans) > 0 or planner.poll() is not None, FIRST_PLAN_S)
+        assert probe.plans, "the long plan never came"
+        assert plans_when_answered == 0  # the answer came while the solve was still running
+
+        def solved() -> list:
+            return [s for s in probe.statuses("rcs_planner") if status_values(s).get("status") == "solved"]
+
+        assert spin_until(executor, lambda: bool(solved()), 10.0)
+        assert status_values(solved()[-1])["obstacles"] == "20"
+    finally:
+        code = stop_ros_process(planner, signal.SIGINT, STOP_S)
+    assert code == 0, process_stderr(planner)[-2000:]

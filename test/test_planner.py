@@ -124,3 +124,50 @@ def test_plan_risk_is_reproducible(planner):
     scene = load_scene(scenario_dir() / "multi_n3.yaml")
     plan = planner.plan(scene)
     assert plan_risk(scene, plan) == plan_risk(scene, plan) == plan.collision_probability
+
+
+# ----------------------------------------------------------------------------- one structure, the fast path
+REFERENCE = ["single_obstacle", "multi_n2", "multi_n3", "multi_n5", "multi_n10"]
+
+
+@pytest.fixture(scope="module")
+def padded() -> ScenePlanner:
+    return ScenePlanner(PlannerSettings(monte_carlo=False, method="sqp", slots=20))
+
+
+@pytest.mark.parametrize("name", REFERENCE)
+def test_fast_path_reaches_the_ipopt_optimum(padded, name):
+    """The SQP solver, on the padded 20-slot problem, and Ipopt on the exact-size NLP, from the same starts."""
+    scene = load_scene(scenario_dir() / f"{name}.yaml")
+    ipopt = ScenePlanner(PlannerSettings(monte_carlo=False, method="ipopt")).plan(scene)
+    fast = padded.plan(scene)
+    assert ipopt.solved and fast.solved
+    assert fast.travel_time == pytest.approx(ipopt.travel_time, rel=1e-5)
+    assert fast.result.cost == pytest.approx(ipopt.result.cost, rel=1e-5)
+    assert fast.min_clearance > -0.01 * scene.safe_distance
+    # the safe distance holds at every constraint point (every RK4 sub-step) within 1e-3 of it
+    assert fast.result.max_violation <= 1e-3 * scene.safe_distance
+
+
+@pytest.mark.parametrize("name", REFERENCE)
+def test_padded_problem_has_the_optimum_of_the_exact_size_one(padded, name):
+    scene = load_scene(scenario_dir() / f"{name}.yaml")
+    exact = ScenePlanner(PlannerSettings(monte_carlo=False, method="sqp", slots=len(scene.obstacles))).plan(scene)
+    pad = padded.plan(scene)
+    assert exact.solved and pad.solved
+    assert pad.travel_time == pytest.approx(exact.travel_time, rel=1e-6)
+
+
+def test_count_ids_and_uncertainty_churn_builds_nothing():
+    planner = ScenePlanner(PlannerSettings(intervals=20, substeps=4, max_starts=1, monte_carlo=False, slots=20))
+    base = load_scene(scenario_dir() / "multi_n10.yaml")
+    rng = np.random.default_rng(0)
+    for step in range(12):
+        n = int(rng.integers(0, 21))
+        obstacles = []
+        for i in range(n):
+            var = tuple(float(v) for v in rng.choice([0.0, 0.05, 0.1], size=2))
+            obstacles.append(Obstacle((float(rng.uniform(5, 25)), float(rng.choice([-6.0, 6.0]))),
+                                      (0.0, float(rng.uniform(-0.3, 0.3))), var, id=f"t{step}_{i}"))
+        planner.plan(base.with_(obstacles=tuple(obstacles)))
+    assert planner.builds == 1

@@ -1,0 +1,125 @@
+"""The parameters of rcs_planner_node: one table of names, defaults, ranges and descriptions.
+
+:data:`PARAMETERS` is the one specification; the node declares its parameters from it and
+:func:`check_parameter` adds the checks a descriptor cannot express. ``config/rcs_planner.yaml``
+holds the same defaults.
+"""
+
+from __future__ import annotations
+
+import array
+import math
+
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+
+from rcs_planner.relevance import RELEVANCE
+from rcs_planner.sensitivity import PENALTY_MODES
+
+#: agent models the node plans for (the ``line`` model needs obstacle tracks with a width,
+#: which neither message carries)
+NODE_AGENT_MODELS = ("unicycle", "constant_speed")
+
+#: parameters whose change makes the node plan again
+REPLAN_PARAMETERS = frozenset({
+    "max_speed", "safe_distance", "start", "risk.weight", "risk.mode", "risk.relevance", "max_obstacles",
+    "default_velocity_variance", "monte_carlo.samples", "monte_carlo.seed", "goal_tolerance",
+})
+
+
+# ----------------------------------------------------------------------------- parameters
+def _float_range(low: float, high: float) -> list[FloatingPointRange]:
+    return [FloatingPointRange(from_value=float(low), to_value=float(high), step=0.0)]
+
+
+def _int_range(low: int, high: int) -> list[IntegerRange]:
+    return [IntegerRange(from_value=int(low), to_value=int(high), step=1)]
+
+
+def _descriptor(description: str, *, read_only: bool = False, floats: tuple[float, float] | None = None,
+                ints: tuple[int, int] | None = None, choices: tuple[str, ...] | None = None) -> ParameterDescriptor:
+    d = ParameterDescriptor(description=description, read_only=read_only)
+    if floats is not None:
+        d.floating_point_range = _float_range(*floats)
+    if ints is not None:
+        d.integer_range = _int_range(*ints)
+    if choices is not None:
+        d.additional_constraints = "one of: " + ", ".join(choices)
+    return d
+
+
+#: (name, default, descriptor) of every parameter; defaults match config/rcs_planner.yaml
+PARAMETERS: tuple[tuple[str, object, ParameterDescriptor], ...] = (
+    ("frame_id", "map", _descriptor(
+        "Planning frame. Obstacles, odometry and goals in another frame are rejected: this install has no tf2.",
+        read_only=True)),
+    ("agent_model", "unicycle", _descriptor(
+        "Robot model: unicycle (heading and speed controls) or constant_speed (heading only).",
+        read_only=True, choices=NODE_AGENT_MODELS)),
+    ("max_speed", 1.0, _descriptor("Speed limit of the robot, m/s.", floats=(0.01, 100.0))),
+    ("safe_distance", 1.0, _descriptor(
+        "Distance to keep from every obstacle centre (unless a cloud point gives its own radius), m.",
+        floats=(0.01, 100.0))),
+    ("start", [0.0, 0.0], _descriptor("Robot position [x, y] in frame_id used while no odom has arrived, m.")),
+    ("goal_tolerance", 0.2, _descriptor(
+        "The goal counts as reached (no more plans) when the robot is this close to it, m; 0 never.",
+        floats=(0.0, 100.0))),
+    ("risk.weight", 0.33, _descriptor("Weight alpha of the sensitivity penalty; 0 plans time-optimally.",
+                                      floats=(0.0, 1000.0))),
+    ("risk.mode", "rcs", _descriptor("Sensitivity penalty.", choices=PENALTY_MODES)),
+    ("risk.relevance", "logistic_derivative", _descriptor("Relevance function of the rcs penalty.",
+                                                          choices=tuple(RELEVANCE))),
+    ("risk.constraint_power", 1.0, _descriptor(
+        "Distance power lambda of the collision constraint r^lambda - d^lambda <= 0.",
+        read_only=True, floats=(0.1, 10.0))),
+    ("intervals", 40, _descriptor("Control intervals of the transcription.", read_only=True, ints=(2, 400))),
+    ("substeps", 4, _descriptor("RK4 sub-steps per interval; the collision constraints hold at each.",
+                                read_only=True, ints=(1, 20))),
+    ("multistart.max_starts", 4, _descriptor(
+        "Most initial guesses (homotopy classes) of a cold plan.", read_only=True, ints=(1, 32))),
+    ("solver.max_time_s", 1.0, _descriptor("Wall-time limit of one solve (one start of a plan), s.", read_only=True,
+                                           floats=(0.01, 600.0))),
+    ("solver.codegen", True, _descriptor(
+        "Compile the solver's functions to C with the machine's C compiler, in a background process, cached "
+        "on disk by problem structure (about a second per structure); plans use the interpreted functions "
+        "until the compiled ones are ready, and without a compiler.", read_only=True)),
+    ("replan_rate_hz", 10.0, _descriptor("Highest planning rate; plans only follow changes, Hz.",
+                                        floats=(0.01, 200.0))),
+    ("replan.settle_s", 0.005, _descriptor(
+        "After a change, wait this long without another message before planning, so that one update of "
+        "many tracks makes one plan, s.", floats=(0.0, 1.0))),
+    ("replan.drift_tolerance", 0.5, _descriptor(
+        "Replan when the robot is farther than this from where the plan puts it now, m.", floats=(0.001, 1000.0))),
+    ("obstacle_timeout_s", 2.0, _descriptor(
+        "A track (or the cloud snapshot) is dropped after this long without an update, s.",
+        floats=(0.01, 86400.0))),
+    ("default_velocity_variance", 0.05, _descriptor(
+        "Velocity variance of each component when a message gives none (all-zero covariance), m^2/s^2.",
+        floats=(0.0, 100.0))),
+    ("max_obstacles", 20, _descriptor(
+        "Most obstacles in one plan; the ones closest to the current plan (or to the straight start-goal "
+        "segment) are kept. The problem is built once, at start-up, with this many obstacle slots: any count "
+        "up to it plans with no new build, and it can be lowered, not raised, at run time.", ints=(0, 64))),
+    ("startup.wait_for_obstacles_s", 0.5, _descriptor(
+        "The first plan waits up to this long after start-up for obstacle data, so that the first (latched) "
+        "plan sees the obstacles already published, s.", floats=(0.0, 60.0))),
+    ("monte_carlo.samples", 1000, _descriptor(
+        "Monte Carlo samples of the collision probability of each plan; 0 skips it.", ints=(0, 1_000_000))),
+    ("monte_carlo.seed", 0, _descriptor("Seed of the Monte Carlo samples.", ints=(0, 2**31 - 1))),
+)
+
+
+def check_parameter(name: str, value: object) -> str | None:
+    """Why ``value`` is not valid for parameter ``name`` (beyond the descriptor's range), or None."""
+    if name == "risk.mode" and value not in PENALTY_MODES:
+        return f"risk.mode: unknown penalty mode {value!r}; expected one of {list(PENALTY_MODES)}"
+    if name == "risk.relevance" and value not in RELEVANCE:
+        return f"risk.relevance: unknown relevance {value!r}; expected one of {list(RELEVANCE)}"
+    if name == "agent_model" and value not in NODE_AGENT_MODELS:
+        return f"agent_model: unknown model {value!r}; expected one of {list(NODE_AGENT_MODELS)}"
+    if name == "frame_id" and not (isinstance(value, str) and value):
+        return "frame_id: must not be empty"
+    if name == "start":
+        values = list(value) if isinstance(value, (list, tuple, array.array)) else []
+        if len(values) != 2 or not all(isinstance(v, float) and math.isfinite(v) for v in values):
+            return f"start: expected two finite numbers [x, y], got {list(values) or value!r}"
+    return None

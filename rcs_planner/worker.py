@@ -1,0 +1,195 @@
+"""The planning worker: a thread that owns the scene planner and runs one job at a time.
+
+The planner node builds a :class:`PlanJob` on its executor thread (the scene of the newest
+data, the plan to warm-start from) and hands it to :meth:`PlanningWorker.submit`; it never
+waits. The worker plans and reports through the ``post`` callback (thread-safe on the
+node's side), in order:
+
+1. ``path``: the plan is solved; publish it now;
+2. ``risk``: the same plan with its Monte Carlo collision probability (the job's last event);
+
+or, when the solve fails, one of
+
+- ``kept``: a warm re-solve failed, but the last published plan still keeps the safe
+  distance to the new obstacle estimates (a cold multi-start follows as its own job);
+- ``failed``: the solve failed and there is no safe plan to keep;
+- ``error``: the planner raised.
+
+A job that has not started yet is replaced by a newer one (the newest data wins; nothing is
+queued). Nothing here imports ROS.
+"""
+
+from __future__ import annotations
+
+import threading
+import traceback
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .plan import Plan
+from .planner import ScenePlanner, plan_risk
+from .scene import Scene
+from .scheduler import Ticket
+
+#: a kept plan may come this close to an obstacle, relative to the safe distance
+KEEP_TOLERANCE = 1e-3
+
+
+@dataclass
+class PlanJob:
+    """One planning request: the scene at its start and what to warm-start from."""
+
+    ticket: Ticket
+    scene: Scene
+    #: plan to warm-start from, and the time since it started
+    warm: Plan | None = None
+    shift: float = 0.0
+    #: the last published plan and its age: kept on a failed warm re-solve if still safe
+    keep: Plan | None = None
+    keep_shift: float = 0.0
+    #: Monte Carlo samples of the collision probability (0: none)
+    samples: int = 0
+    #: node-clock time of the scene (the plan's start)
+    stamp: float = 0.0
+    #: free data of the caller, returned with the events
+    info: dict = field(default_factory=dict)
+
+
+@dataclass
+class PlanEvent:
+    """What the worker reports about a job."""
+
+    job: PlanJob
+    kind: str
+    plan: Plan | None = None
+    message: str = ""
+    #: True for the last event of the job (the worker is free again)
+    final: bool = False
+
+
+def still_safe(plan: Plan, shift: float, scene: Scene, substeps: int = 1,
+               tolerance: float = KEEP_TOLERANCE) -> bool:
+    """True when ``plan``, from ``shift`` seconds after its start on, keeps every obstacle of
+    ``scene`` (positions at the scene's time 0, that is at ``shift``) at its safe distance, within
+    ``tolerance`` of it, at the points where its constraints hold: the knots and ``substeps``
+    points of every interval (the plan moves straight between knots)."""
+    if not scene.obstacles:
+        return True
+    k = np.arange(plan.t.size - 1)[:, None] + (np.arange(substeps) + 1)[None, :] / substeps
+    times = np.concatenate([[0.0], np.interp(k.reshape(-1), np.arange(plan.t.size), plan.t)])
+    times = times[times >= shift]
+    if times.size == 0:
+        return False
+    xy = plan.position_at(times)
+    pos = np.array([o.position for o in scene.obstacles])
+    vel = np.array([o.velocity for o in scene.obstacles])
+    radii = np.array([scene.safe_distance_of(o) for o in scene.obstacles])
+    centres = pos[None, :, :] + (times - shift)[:, None, None] * vel[None, :, :]
+    dist = np.hypot(*np.moveaxis(xy[:, None, :] - centres, -1, 0))
+    return bool(np.min(dist - radii[None, :]) >= -tolerance * float(np.min(radii)))
+
+
+class PlanningWorker:
+    """A thread that owns ``planner``; see the module docstring."""
+
+    def __init__(self, planner: ScenePlanner, post: Callable[[PlanEvent], None],
+                 generation: Callable[[], int], name: str = "rcs_planner_worker") -> None:
+        self.planner = planner
+        self._post = post
+        self._generation = generation
+        self._lock = threading.Condition()
+        self._job: PlanJob | None = None
+        self._builds: list[tuple[Scene, Callable[[str | None], None]]] = []
+        self._stop = False
+        self._busy = False
+        self._thread = threading.Thread(target=self._run, name=name, daemon=True)
+        self._thread.start()
+
+    # ---------------------------------------------------------------- caller side
+    def submit(self, job: PlanJob) -> None:
+        """Run ``job`` next; a job that has not started yet is dropped for it."""
+        with self._lock:
+            self._job = job
+            self._lock.notify()
+
+    def build(self, scene: Scene, done: Callable[[str | None], None]) -> None:
+        """Build the problem of ``scene``'s structure, then call ``done(None)`` (or ``done(reason)``)."""
+        with self._lock:
+            self._builds.append((scene, done))
+            self._lock.notify()
+
+    @property
+    def busy(self) -> bool:
+        """True while a job or a build runs or waits."""
+        with self._lock:
+            return self._busy or self._job is not None or bool(self._builds)
+
+    def stop(self, timeout: float = 10.0) -> bool:
+        """Ask the thread to end after its current job and wait up to ``timeout``; True if it ended."""
+        with self._lock:
+            self._stop = True
+            self._lock.notify()
+        self._thread.join(timeout)
+        return not self._thread.is_alive()
+
+    # ---------------------------------------------------------------- thread
+    def _run(self) -> None:
+        while True:
+            with self._lock:
+                while not self._stop and self._job is None and not self._builds:
+                    self._lock.wait()
+                if self._stop:
+                    return
+                build = self._builds.pop(0) if self._builds else None
+                job = None if build is not None else self._job
+                if build is None:
+                    self._job = None
+                self._busy = True
+            try:
+                if build is not None:
+                    self._build(*build)
+                else:
+                    self._plan(job)
+            finally:
+                with self._lock:
+                    self._busy = False
+
+    def _build(self, scene: Scene, done: Callable[[str | None], None]) -> None:
+        try:
+            self.planner.problem(scene)
+        except Exception as exc:  # a build that fails is reported, never raised into the thread
+            done(f"{type(exc).__name__}: {exc}")
+            return
+        done(None)
+
+    def _plan(self, job: PlanJob) -> None:
+        ticket = job.ticket
+        try:
+            if ticket.kind == "cold" or job.warm is None:
+                plan = self.planner.plan(job.scene, interrupt=lambda: self._generation() > ticket.generation)
+            else:
+                plan = self.planner.plan(job.scene, warm_start=job.warm, shift=job.shift, cold_fallback=False)
+        except Exception as exc:  # the planner must never take the worker down: report and go on
+            detail = traceback.format_exception_only(type(exc), exc)[-1].strip()
+            self._post(PlanEvent(job, "error", None, f"planning failed: {detail}", final=True))
+            return
+        if not plan.solved:
+            if ticket.kind == "warm" and job.warm is not None and job.keep is not None \
+                    and still_safe(job.keep, job.keep_shift, job.scene, self.planner.settings.substeps):
+                self._post(PlanEvent(job, "kept", plan, "warm re-solve failed; the last plan is still safe",
+                                     final=True))
+            else:
+                self._post(PlanEvent(job, "failed", plan, f"solve {plan.status.value}", final=True))
+            return
+        self._post(PlanEvent(job, "path", plan))
+        message = ""
+        if job.samples > 0:
+            try:
+                plan.collision_probability = plan_risk(job.scene, plan, samples=job.samples)
+            except (ValueError, FloatingPointError) as exc:  # a plan without P_c is still a plan
+                message = f"collision probability failed: {exc}"
+        if plan.collision_probability is not None and not np.isfinite(plan.collision_probability):
+            plan.collision_probability = None
+        self._post(PlanEvent(job, "risk", plan, message, final=True))
