@@ -73,6 +73,10 @@ class PlannerSettings:
     solver: SolverOptions = field(default_factory=SolverOptions)
     #: SQP settings
     sqp: SqpOptions = field(default_factory=SqpOptions)
+    #: step and violation tolerances of warm re-solves with the SQP solver (a real-time update
+    #: stops there and the next one goes on from it); None: those of ``sqp``
+    warm_tol: float | None = None
+    warm_feasibility_tol: float | None = None
     #: processes for the starts of a cold plan; above 1 the starts are solved in forked
     #: workers (POSIX only; not for processes with threads, such as a ROS node)
     workers: int = 1
@@ -96,6 +100,10 @@ class PlannerSettings:
             raise ValueError(f"method: expected 'auto', 'sqp' or 'ipopt', got {self.method!r}")
         if self.method == "sqp" and self.transcription != "multiple_shooting":
             raise ValueError("method: 'sqp' needs transcription 'multiple_shooting'")
+        for name in ("warm_tol", "warm_feasibility_tol"):
+            value = getattr(self, name)
+            if value is not None and not (math.isfinite(value) and value > 0):
+                raise ValueError(f"{name}: must be a positive number or None, got {value!r}")
         if isinstance(self.slots, bool) or not isinstance(self.slots, int) or self.slots < 0:
             raise ValueError(f"slots: must be an integer >= 0, got {self.slots!r}")
         if self.constraint_form not in CONSTRAINT_FORMS:
@@ -125,7 +133,7 @@ def _freeze(value):
 
 
 #: settings that do not change the problem (only how plans are made or checked)
-_RUN_SETTINGS = frozenset({"monte_carlo", "max_starts", "workers", "slots"})
+_RUN_SETTINGS = frozenset({"monte_carlo", "max_starts", "workers", "slots", "warm_tol", "warm_feasibility_tol"})
 
 
 def method_of(settings: PlannerSettings, form: str = "distance") -> str:
@@ -312,7 +320,9 @@ class ScenePlanner:
         if warm_start is not None and isinstance(warm_start.result, Result) and warm_start.solved \
                 and np.shape(warm_start.result.u) == (N, solver.problem.nu):
             guess = shifted_guess(warm_start, shift, N, prob.model) if shift > 0.0 else None
-            result = solver.solve(guess=guess, warm_start=warm_start.result, **kwargs)
+            extra = {"tol": self.settings.warm_tol, "feasibility_tol": self.settings.warm_feasibility_tol} \
+                if prob.method == "sqp" else {}
+            result = solver.solve(guess=guess, warm_start=warm_start.result, **kwargs, **extra)
             iterations += result.iterations
             starts += 1
         if result is None or (not result.success and cold_fallback):

@@ -109,6 +109,9 @@ class _Call:
             self._buffer.set_arg(i, arr)
         for i, arr in enumerate(self.outputs):
             self._buffer.set_res(i, arr)
+        #: inputs and outputs by name
+        self.input = {f.name_in(i): arr for i, arr in enumerate(self.inputs)}
+        self.output = {f.name_out(i): arr for i, arr in enumerate(self.outputs)}
 
     def __call__(self) -> None:
         self._run()
@@ -367,12 +370,16 @@ class SqpSolver:
         warm_start: Result | None = None,
         time_bounds: tuple[float, float] | None = None,
         members: dict[str, MemberValues] | None = None,
+        tol: float | None = None,
+        feasibility_tol: float | None = None,
     ) -> Result:
         """Solve for the given data; with several guesses, return the best solved one.
 
         ``warm_start`` is a previous :class:`Result` whose final time and controls start
-        the iteration when no ``guess`` is given. Invalid data raises ValueError; solver
-        failures do not.
+        the iteration when no ``guess`` is given (and whose multipliers start the Hessian).
+        ``tol`` and ``feasibility_tol`` replace the step and violation tolerances of the
+        options for this solve (a real-time update may stop earlier). Invalid data raises
+        ValueError; solver failures do not.
         """
         P = self.parameters(data, nominal, variance, weight, members)
         lb, ub = self._bounds(time_bounds)
@@ -384,7 +391,7 @@ class SqpSolver:
         problem = _Instance(self, P, lb, ub)
         duals = warm_start.solver_state if warm_start is not None and isinstance(warm_start.solver_state, dict) \
             else None
-        results = [problem.solve(self._initial_v(g, lb, ub), duals) for g in guesses]
+        results = [problem.solve(self._initial_v(g, lb, ub), duals, tol, feasibility_tol) for g in guesses]
         best = pick_best(results)
         best.starts = len(results)
         return best
@@ -421,6 +428,10 @@ class _Instance:
         urange = np.where(np.isfinite(solver._uub - solver._ulb), solver._uub - solver._ulb, 2.0)
         scale = np.tile(np.minimum(1.0, 0.5 * urange), solver.N)
         self.scale = np.concatenate([[1.0], scale]) if solver.free_time else scale
+        #: index of the last shift the Hessian needed (see :func:`_convexify`)
+        self._shift = -1
+        self._linearizations = 0
+        self._g0: float | None = None
         # active members: (family, member data rows)
         self.members = []
         for fam, (_name, offset, count, block) in zip(solver._families, solver.layout.families):
@@ -533,15 +544,20 @@ class _Instance:
                 "gmax": gmax, "psimax": float(np.max(np.abs(psi), initial=0.0))}
 
     # ------------------------------------------------------------ one solve
-    def solve(self, v: np.ndarray, duals: dict | None = None) -> Result:
+    def solve(self, v: np.ndarray, duals: dict | None = None, tol: float | None = None,
+              feasibility_tol: float | None = None) -> Result:
         """Trust-region SQP with the l1 merit f + rho * violation, from ``v`` (and the multipliers
-        ``duals`` of a previous solve, when they fit)."""
+        ``duals`` of a previous solve, when they fit), to the step tolerance ``tol`` and the
+        violation ``feasibility_tol`` (the options' when None)."""
         s, opt = self.s, self.s.options
+        tol = opt.tol if tol is None else tol
+        feas = opt.feasibility_tol if feasibility_tol is None else feasibility_tol
+        self.feasibility_tol = feas
         clock = time.perf_counter()
         if s.free_time:
             self.scale[0] = max(1.0, abs(float(v[0])))
         g0 = self._initial_rows()
-        if g0 > opt.feasibility_tol:
+        if g0 > feas:
             return self._result(v, {}, Status.INFEASIBLE, "a path constraint is violated at t = 0", 0, clock, g0)
         cur = self.values(v)
         if not cur["ok"]:
@@ -585,17 +601,17 @@ class _Instance:
             Hd = model.H @ d
             quad = float(model.c @ d + 0.5 * d @ Hd)
             pred = rho * (viol - lin_viol) - quad
-            feasible = max(cur["gmax"], cur["psimax"]) <= opt.feasibility_tol
+            feasible = max(cur["gmax"], cur["psimax"]) <= feas
             merit0 = cur["f"] + rho * viol
             # converged: feasible, and the step is below tolerance or the model predicts a decrease
             # no larger than rounding
-            if feasible and (scaled <= opt.tol or 0.0 <= pred <= 1e-11 * (1.0 + abs(merit0))):
+            if feasible and (scaled <= tol or 0.0 <= pred <= 1e-11 * (1.0 + abs(merit0))):
                 lam, nu = lam_new, nu_new
                 status, message = Status.SOLVED, "converged"
                 break
             trial = self.values(np.clip(v + d, self.lb, self.ub))
             ratio = self._ratio(merit0, trial, rho, pred)
-            if trial["ok"] and ratio < 1e-4 and trial["viol"] > lin_viol + 10.0 * opt.feasibility_tol:
+            if trial["ok"] and ratio < 1e-4 and trial["viol"] > lin_viol + 1e-9:
                 # second-order correction: the step broke the constraints that the QP met, by their
                 # curvature (the Maratos effect near a solution): the same QP with the constraints
                 # evaluated at the trial point
@@ -641,18 +657,35 @@ class _Instance:
         return 1.0 if ared >= -noise else -1.0
 
     def _initial_rows(self) -> float:
-        """Largest path-constraint value at t = 0 (the initial state is fixed by the data)."""
+        """Largest path-constraint value at t = 0 (the initial state is fixed by the data); computed
+        once per solve call (every start has the same initial state)."""
+        if self._g0 is not None:
+            return self._g0
         s = self.s
         worst = -math.inf
-        g = s.model.path(self.z0, self.p0, 0.0, self.d)
-        if g.numel():
-            worst = max(worst, float(np.max(np.asarray(g))))
-        for ft, (_fam, active) in zip(s.model.families, self.members):
-            for row in active:
-                ff = ft.family
-                gm = ft.path(self.z0, self.p0, 0.0, self.d, row[1: 1 + ff.nmd], row[1 + ff.nmd: 1 + ff.nmd + ff.nmp])
-                if gm.numel():
-                    worst = max(worst, float(np.max(np.asarray(gm))))
+        if s.ng:
+            kb = s._base_knot
+            kb.inputs[0][:] = np.tile(self.z0, s.N + 1)
+            kb.inputs[1][:] = self.p0
+            kb.inputs[2][:] = 0.0  # k = 0 in every column: t = 0
+            kb.inputs[3][:] = 1.0
+            kb.inputs[4][:] = self.d
+            kb()
+            worst = max(worst, float(np.max(kb.outputs[3])))
+        for fam, active in self.members:
+            n = active.shape[0]
+            if n == 0 or fam.ng == 0:
+                continue
+            call = fam.call("knot", n)
+            call.inputs[0][:] = np.tile(self.z0, n)
+            call.inputs[1][:] = np.tile(self.p0, n)
+            call.inputs[2][:] = 0.0
+            call.inputs[3][:] = np.tile(self.d, n)
+            call.inputs[4][:] = active[:, 1: 1 + fam.nmd].reshape(-1)
+            call.inputs[5][:] = active[:, 1 + fam.nmd: 1 + fam.nmd + fam.nmp].reshape(-1)
+            call()
+            worst = max(worst, float(np.max(call.outputs[2])))
+        self._g0 = worst
         return worst
 
     def _linearize(self, v, cur, lam, nu, radius: float) -> "_Model":
@@ -747,7 +780,7 @@ class _Instance:
             if not g.size:
                 continue
             bound = (np.abs(jg) @ reach[None, :, :, None])[..., 0]
-            norms = np.sqrt(np.sum(jg ** 2, axis=-1))
+            norms = np.sqrt(np.einsum("...i,...i->...", jg, jg))
             near = g > -np.minimum(bound, opt.screen * np.maximum(norms, 1e-12))
             sel = np.argwhere(near)
             if np.any(~near):
@@ -771,7 +804,12 @@ class _Instance:
             active.append(A_rows[offset: offset + lv.size][lv > 0.0])
             offset += lv.size
         at_bound = ((v - self.lb <= 1e-9 * self.scale) | (self.ub - v <= 1e-9 * self.scale)).astype(float)
-        Hc, _ = _convexify(Hc, np.concatenate(active), at_bound, opt.regularization, opt.eig_floor)
+        # start the shift ladder one below the last shift needed
+        # (H itself is tried when the last one was positive definite, and every third iteration)
+        self._linearizations += 1
+        Hc, used = _convexify(Hc, np.concatenate(active), at_bound, opt.regularization, opt.eig_floor,
+                              self._shift - 1, self._shift < 0 or self._linearizations % 3 == 1)
+        self._shift = used
         return _Model(Hc, c, A_rows, b_rows, where, A_psi, cur["psi"].copy(), outside,
                       [np.zeros_like(g) for g in cur["G"]], max(cur["gmax"], cur["psimax"], 0.0))
 
@@ -910,22 +948,22 @@ class _Instance:
     def _dense_qp(self, H, g, A, lba, uba, lbx, ubx):
         """DAQP on one dense QP; (x, row multipliers) or None."""
         qp = self.s._qp_call(H.shape[0], A.shape[0])
-        f = qp.f
-        qp.inputs[f.index_in("h")][:] = H.reshape(-1, order="F")
-        qp.inputs[f.index_in("g")][:] = g
-        qp.inputs[f.index_in("a")][:] = A.reshape(-1, order="F")
-        qp.inputs[f.index_in("lba")][:] = lba
-        qp.inputs[f.index_in("uba")][:] = uba
-        qp.inputs[f.index_in("lbx")][:] = lbx
-        qp.inputs[f.index_in("ubx")][:] = ubx
+        inputs = qp.input
+        inputs["h"][:] = H.reshape(-1, order="F")
+        inputs["g"][:] = g
+        inputs["a"][:] = A.reshape(-1, order="F")
+        inputs["lba"][:] = lba
+        inputs["uba"][:] = uba
+        inputs["lbx"][:] = lbx
+        inputs["ubx"][:] = ubx
         try:
             qp()
         except RuntimeError:
             return None
-        x = qp.outputs[f.index_out("x")]
+        x = qp.output["x"]
         if not np.all(np.isfinite(x)):
             return None
-        return x.copy(), qp.outputs[f.index_out("lam_a")].copy()
+        return x.copy(), qp.output["lam_a"].copy()
 
     # ------------------------------------------------------------ result
     def _result(self, v, cur, status: Status, message: str, iterations: int, clock: float,
@@ -1001,7 +1039,7 @@ class _Instance:
                 row += count * fam.ng
         viol = max(float(np.max(g_dense, initial=-math.inf)), cur.get("psimax", math.inf), g0 or -math.inf)
         viol = max(viol, 0.0) if math.isfinite(viol) else math.inf
-        if status is Status.SOLVED and viol > 10 * s.options.feasibility_tol:
+        if status is Status.SOLVED and viol > 10 * getattr(self, "feasibility_tol", s.options.feasibility_tol):
             status = Status.FAILED
         nominal = cur.get("nominal", math.nan)
         penalty = cur.get("penalty", math.nan)
@@ -1052,18 +1090,22 @@ class _Model:
         return int(self.A_rows.shape[0])
 
 
-def _convexify(H: np.ndarray, A_active: np.ndarray, at_bound: np.ndarray, regularization: float, floor: float,
-               try_plain: bool = True) -> tuple[np.ndarray, bool]:
-    """A positive definite stand-in for the condensed Hessian ``H`` of the Lagrangian, and whether
-    ``H`` itself (regularised) was positive definite.
+#: multiples of the identity (relative to the Hessian's scale) tried in turn by :func:`_convexify`
+_SHIFTS = (0.0, 1e-6, 1e-5, 1e-4, 1e-3, 1e-2, 1e-1, 1.0, 10.0)
 
-    ``H`` itself when it is positive definite (tried when ``try_plain``). Otherwise
-    H + gamma (A'A + E'E) over the active constraint rows ``A_active`` and the variables at a
-    bound (``at_bound``, E the unit rows): on their null space (where a local minimum's
-    reduced Hessian is positive) the QP sees the exact curvature, so the iteration keeps its
-    fast local convergence. Where that is not enough, a multiple of the identity is added
-    (the smallest of a ladder that makes the matrix positive definite); as a last resort the
-    negative eigenvalues are clipped.
+
+def _convexify(H: np.ndarray, A_active: np.ndarray, at_bound: np.ndarray, regularization: float, floor: float,
+               first_shift: int = 0, try_plain: bool = True) -> tuple[np.ndarray, int]:
+    """A positive definite stand-in for the condensed Hessian ``H`` of the Lagrangian, and the
+    index of the shift it needed (-1: ``H`` itself was positive definite).
+
+    ``H`` itself when it is positive definite. Otherwise H + gamma (A'A + E'E) over the active
+    constraint rows ``A_active`` and the variables at a bound (``at_bound``, E the unit rows): on
+    their null space (where a local minimum's reduced Hessian is positive) the QP sees the exact
+    curvature, so the iteration keeps its fast local convergence. Where that is not enough, a
+    multiple of the identity is added, the smallest of :data:`_SHIFTS` from ``first_shift`` on
+    (consecutive iterations need similar shifts); as a last resort the negative eigenvalues are
+    clipped.
     """
     n = H.shape[0]
     # relative to the largest curvature: a dual active-set QP solver loses accuracy when the
@@ -1075,28 +1117,26 @@ def _convexify(H: np.ndarray, A_active: np.ndarray, at_bound: np.ndarray, regula
         candidate[diag] += regularization
         try:
             np.linalg.cholesky(candidate)
-            return candidate, True
+            return candidate, -1
         except np.linalg.LinAlgError:
             pass
     scale = max(1.0, float(np.max(np.sum(np.abs(H), axis=1))))
-    G = np.zeros_like(H)
     if A_active.size:
-        A = A_active / np.sqrt(np.maximum(np.sum(A_active ** 2, axis=1, keepdims=True), 1e-300))
-        G = A.T @ A
-    G[diag] += at_bound
-    base = H + 10.0 * scale * G
-    # then a growing multiple of the identity (a modified Cholesky factorisation), cheaper than
-    # an eigenvalue decomposition
-    for shift in (0.0, 1e-6, 1e-5, 1e-4, 1e-3, 1e-2, 1e-1, 1.0, 10.0):
+        A = A_active / np.sqrt(np.maximum(np.einsum("ij,ij->i", A_active, A_active), 1e-300))[:, None]
+        base = H + (10.0 * scale) * (A.T @ A)
+    else:
+        base = H.copy()
+    base[diag] += 10.0 * scale * at_bound + regularization
+    for index in range(max(first_shift, 0), len(_SHIFTS)):
         candidate = base.copy()
-        candidate[diag] += regularization + shift * scale
+        candidate[diag] += _SHIFTS[index] * scale
         try:
             np.linalg.cholesky(candidate)
-            return candidate, False
+            return candidate, index
         except np.linalg.LinAlgError:
             continue
     ev, V = np.linalg.eigh(H)
     ev = np.maximum(ev, floor * max(float(np.max(np.abs(ev))), 1e-300))
     candidate = (V * ev) @ V.T
     candidate[diag] += regularization
-    return candidate, False
+    return candidate, len(_SHIFTS)
