@@ -27,7 +27,14 @@ from .solver import Guess
 
 
 def initial_guesses(scene: Scene, intervals: int, max_starts: int) -> list[Guess]:
-    """Up to ``max_starts`` initial guesses for ``scene``, most promising first."""
+    """Up to ``max_starts`` initial guesses for ``scene``, most promising first.
+
+    Guesses that keep the nominal obstacles at their safe distance come first, in the order
+    they are made; one that crosses an obstacle stands for no homotopy class (it lies on the
+    boundary between two) and a solver climbs out of it slowly, so such guesses follow,
+    least crossing first, and so do detours of more than twice the straight-line time. Those
+    are the ones left out when there are more than ``max_starts``.
+    """
     ag = scene.agent
     start, goal = np.asarray(ag.start, float), np.asarray(ag.goal, float)
     length = float(np.hypot(*(goal - start)))
@@ -45,7 +52,7 @@ def initial_guesses(scene: Scene, intervals: int, max_starts: int) -> list[Guess
     seen: list[np.ndarray] = []
 
     def add(guess: Guess | None) -> None:
-        if guess is None or len(guesses) >= max_starts:
+        if guess is None:
             return
         sig = guess.x[:, :2]
         if any(np.max(np.abs(sig - s)) < 0.25 for s in seen):
@@ -61,7 +68,25 @@ def initial_guesses(scene: Scene, intervals: int, max_starts: int) -> list[Guess
         add(g)
     for combo in _side_combinations(critical, penalised):
         add(_guess_from_sides(scene, intervals, critical, combo))
-    return guesses
+    crossing = [_guess_crossing(scene, g) for g in guesses]
+    detour = [float(g.T) > 2.0 * float(straight.T) for g in guesses]
+    order = sorted(range(len(guesses)), key=lambda i: (crossing[i] > 0.0 or detour[i], crossing[i], detour[i]))
+    return [guesses[i] for i in order[:max_starts]]
+
+
+def _guess_crossing(scene: Scene, guess: Guess) -> float:
+    """How deep a guess enters the safe distance of the nominal obstacles (0: not at all), at its
+    knots and the midpoints between them."""
+    t = np.linspace(0.0, float(guess.T), guess.x.shape[0])
+    xy = guess.x[:, :2] if guess.x.shape[1] >= 2 else np.column_stack([guess.x[:, 0], np.zeros(t.size)])
+    t = np.concatenate([t, 0.5 * (t[1:] + t[:-1])])
+    xy = np.vstack([xy, 0.5 * (xy[1:] + xy[:-1])])
+    pos = np.array([o.position for o in scene.obstacles])
+    vel = np.array([o.velocity for o in scene.obstacles])
+    radius = np.array([scene.safe_distance_of(o) for o in scene.obstacles])
+    centres = pos[None, :, :] + t[:, None, None] * vel[None, :, :]
+    depth = radius[None, :] - np.hypot(*np.moveaxis(xy[:, None, :] - centres, -1, 0))
+    return float(max(np.max(depth), 0.0))
 
 
 # ----------------------------------------------------------------------------- geometry
@@ -148,7 +173,7 @@ def _guess_from_polyline(scene: Scene, intervals: int, pts: np.ndarray) -> Guess
 
 # ----------------------------------------------------------------------------- lattice search
 def lattice_guesses(scene: Scene, intervals: int, inflations: tuple[float, ...], stages: int = 24,
-                    lanes: int = 41, margin: float = 0.25) -> list[Guess | None]:
+                    lanes: int = 41, margin: float = 0.25, max_slope: float = 4.0) -> list[Guess | None]:
     """For each inflation k, the quickest space-time lattice path clear of the obstacles inflated by
     k sigma (None when no lattice path is clear); the searches run side by side in one array pass."""
     start, _goal, length, e, n = _frame(scene)
@@ -170,34 +195,42 @@ def lattice_guesses(scene: Scene, intervals: int, inflations: tuple[float, ...],
     cost[:, centre] = 0.0
     time_at[:, centre] = 0.0
     parent = np.zeros((stages, K, lanes), dtype=int)
-    dl = lateral[None, :] - lateral[:, None]  # (from, to)
-    ds = np.hypot(step, dl)
+    # an edge climbs at most max_slope lateral metres per metre along the path (76 degrees): the
+    # steeper ones are never quick, and leaving them out makes the search several times cheaper
+    spacing = lateral[1] - lateral[0]
+    reach = min(lanes - 1, max(1, int(math.floor(max_slope * step / spacing + 1e-9))))
+    offsets = np.arange(-reach, reach + 1)
     to = np.arange(lanes)
+    frm = to[:, None] - offsets[None, :]  # (to, J): the lane each edge comes from
+    valid = (frm >= 0) & (frm < lanes)
+    frm = np.clip(frm, 0, lanes - 1)
+    dl = lateral[to][:, None] - lateral[frm]  # (to, J)
+    ds = np.hypot(step, dl)
     for k in range(stages):
-        t_end = time_at[:, :, None] + ds / vmax  # (K, from, to)
-        edge_ok = np.isfinite(t_end)
+        t_from = time_at[:, frm]  # (K, to, J)
+        t_end = t_from + ds / vmax
+        edge_ok = np.isfinite(t_end) & valid
         bad = np.zeros(t_end.shape, dtype=bool)
         extra = np.zeros(t_end.shape)
         for frac in (0.5, 1.0):
             a = (k + frac) * step
-            # positions along the edges (from, to), the same for every inflation
-            px = start[0] + a * e[0] + (lateral[:, None] + frac * dl) * n[0]
-            py = start[1] + a * e[1] + (lateral[:, None] + frac * dl) * n[1]
-            tt = time_at[:, :, None] + frac * ds / vmax
-            tt = np.where(np.isfinite(tt), tt, 0.0)[..., None]  # (K, from, to, 1); unreachable: masked
+            # positions along the edges (to, J), the same for every inflation
+            px = start[0] + a * e[0] + (lateral[frm] + frac * dl) * n[0]
+            py = start[1] + a * e[1] + (lateral[frm] + frac * dl) * n[1]
+            tt = t_from + frac * ds / vmax
+            tt = np.where(np.isfinite(tt), tt, 0.0)[..., None]  # (K, to, J, 1); unreachable: masked
             dist = np.hypot(px[None, :, :, None] - (pos0[:, 0] + tt * vel[:, 0]),
-                            py[None, :, :, None] - (pos0[:, 1] + tt * vel[:, 1]))  # (K, from, to, N)
+                            py[None, :, :, None] - (pos0[:, 1] + tt * vel[:, 1]))  # (K, to, J, N)
             need = radius + margin + infl * sigma * tt
             bad |= np.any(dist < need, axis=-1)
             extra += 0.05 * np.sum(np.exp(-(dist - need)), axis=-1)
-        total = np.where(edge_ok & ~bad, cost[:, :, None] + ds / vmax + extra, INF)
+        total = np.where(edge_ok & ~bad, cost[:, frm] + ds / vmax + extra, INF)
         if k == stages - 1:
-            total[:, :, to != centre] = INF
-        best_from = np.argmin(total, axis=1)  # (K, to)
-        new_cost = np.take_along_axis(total, best_from[:, None, :], axis=1)[:, 0, :]
-        new_time = np.where(np.isfinite(new_cost),
-                            np.take_along_axis(t_end, best_from[:, None, :], axis=1)[:, 0, :], INF)
-        parent[k] = best_from
+            total[:, to != centre, :] = INF
+        best = np.argmin(total, axis=2)  # (K, to)
+        new_cost = np.take_along_axis(total, best[:, :, None], axis=2)[:, :, 0]
+        new_time = np.where(np.isfinite(new_cost), np.take_along_axis(t_end, best[:, :, None], axis=2)[:, :, 0], INF)
+        parent[k] = frm[to[None, :], best]
         cost, time_at = new_cost, new_time
     out: list[Guess | None] = []
     for i in range(K):

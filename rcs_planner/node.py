@@ -122,6 +122,11 @@ WARN_THROTTLE_S = 2.0
 DIAGNOSTICS_PERIOD_S = 1.0
 #: the shortest wake-up of the scheduling timer, s
 MIN_WAKE_S = 1e-4
+#: a warm re-solve (a real-time update) stops at this step, relative to each variable's scale,
+#: and this constraint violation (m for the distance constraint): far inside the 1e-3 of the safe
+#: distance that a published plan may lose at a constraint point; the next update goes on from it
+WARM_TOL = 1e-4
+WARM_FEASIBILITY_TOL = 1e-5
 
 #: extra diagnostic keys after DIAGNOSTIC_KEYS
 EXTRA_DIAGNOSTIC_KEYS = ("dropped_obstacles", "rejected_messages", "published_plans", "plan_start_s",
@@ -176,6 +181,7 @@ class RcsPlannerNode(Node):
             method="sqp",
             slots=self._slots,
             sqp=SqpOptions(max_time_s=max_time, codegen=self.get_parameter("solver.codegen").value),
+            warm_tol=WARM_TOL, warm_feasibility_tol=WARM_FEASIBILITY_TOL,
         ))
         self.status_name = self.get_fully_qualified_name().lstrip("/")
 

@@ -77,6 +77,11 @@ class PlannerSettings:
     #: stops there and the next one goes on from it); None: those of ``sqp``
     warm_tol: float | None = None
     warm_feasibility_tol: float | None = None
+    #: the starts of a cold plan with the SQP solver run to this step tolerance and at most
+    #: ``start_max_iter`` iterations (enough to rank the homotopy classes); the best is then
+    #: polished to the full tolerance. None: every start to the full tolerance
+    start_tol: float | None = 1e-4
+    start_max_iter: int = 60
     #: processes for the starts of a cold plan; above 1 the starts are solved in forked
     #: workers (POSIX only; not for processes with threads, such as a ROS node)
     workers: int = 1
@@ -100,7 +105,9 @@ class PlannerSettings:
             raise ValueError(f"method: expected 'auto', 'sqp' or 'ipopt', got {self.method!r}")
         if self.method == "sqp" and self.transcription != "multiple_shooting":
             raise ValueError("method: 'sqp' needs transcription 'multiple_shooting'")
-        for name in ("warm_tol", "warm_feasibility_tol"):
+        if not isinstance(self.start_max_iter, int) or self.start_max_iter < 1:
+            raise ValueError(f"start_max_iter: must be a positive integer, got {self.start_max_iter!r}")
+        for name in ("warm_tol", "warm_feasibility_tol", "start_tol"):
             value = getattr(self, name)
             if value is not None and not (math.isfinite(value) and value > 0):
                 raise ValueError(f"{name}: must be a positive number or None, got {value!r}")
@@ -133,7 +140,8 @@ def _freeze(value):
 
 
 #: settings that do not change the problem (only how plans are made or checked)
-_RUN_SETTINGS = frozenset({"monte_carlo", "max_starts", "workers", "slots", "warm_tol", "warm_feasibility_tol"})
+_RUN_SETTINGS = frozenset({"monte_carlo", "max_starts", "workers", "slots", "warm_tol", "warm_feasibility_tol",
+                           "start_tol", "start_max_iter"})
 
 
 def method_of(settings: PlannerSettings, form: str = "distance") -> str:
@@ -327,9 +335,18 @@ class ScenePlanner:
             starts += 1
         if result is None or (not result.success and cold_fallback):
             candidates = guesses or initial_guesses(scene, N, self.settings.max_starts)
-            cold = _solve_starts(solver, candidates, self.settings.workers, kwargs, interrupt)
+            loose = {}
+            if prob.method == "sqp" and self.settings.start_tol is not None:
+                loose = {"tol": self.settings.start_tol, "max_iter": self.settings.start_max_iter}
+            cold = _solve_starts(solver, candidates, self.settings.workers, {**kwargs, **loose}, interrupt)
             starts += cold.starts
             iterations += cold.iterations
+            if loose and cold.success:
+                # polish the best start to the full tolerance, from its solution and multipliers
+                polished = solver.solve(warm_start=cold, **kwargs)
+                polished.starts = cold.starts
+                iterations += polished.iterations
+                cold = polished
             result = cold
         elapsed = time.perf_counter() - start_clock
         plan = self._to_plan(scene, prob, result, elapsed, iterations, starts)

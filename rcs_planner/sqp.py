@@ -58,6 +58,8 @@ class SqpOptions:
     tol: float = 1e-8
     #: largest constraint violation of a solution
     feasibility_tol: float = 1e-7
+    #: converged also when the Lagrangian's gradient (scaled, relative to the cost's) is this small
+    kkt_tol: float = 1e-8
     #: rows whose value is below -screen times their gradient norm stay out of the QP
     screen: float = 2.0
     #: smallest eigenvalue kept when the Hessian's negative eigenvalues are clipped (relative to the largest)
@@ -85,7 +87,7 @@ class SqpOptions:
             raise ValueError(f"sqp.max_iter: must be a positive integer, got {self.max_iter!r}")
         if self.max_time_s is not None and not (math.isfinite(self.max_time_s) and self.max_time_s > 0):
             raise ValueError(f"sqp.max_time_s: must be positive, got {self.max_time_s!r}")
-        for name in ("tol", "feasibility_tol", "screen", "eig_floor", "regularization", "trust_radius",
+        for name in ("tol", "feasibility_tol", "kkt_tol", "screen", "eig_floor", "regularization", "trust_radius",
                      "warm_trust_radius", "max_trust_radius", "initial_penalty"):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
@@ -372,14 +374,16 @@ class SqpSolver:
         members: dict[str, MemberValues] | None = None,
         tol: float | None = None,
         feasibility_tol: float | None = None,
+        max_iter: int | None = None,
     ) -> Result:
         """Solve for the given data; with several guesses, return the best solved one.
 
         ``warm_start`` is a previous :class:`Result` whose final time and controls start
         the iteration when no ``guess`` is given (and whose multipliers start the Hessian).
-        ``tol`` and ``feasibility_tol`` replace the step and violation tolerances of the
-        options for this solve (a real-time update may stop earlier). Invalid data raises
-        ValueError; solver failures do not.
+        ``tol``, ``feasibility_tol`` and ``max_iter`` replace the step and violation tolerances
+        and the iteration limit of the options for this solve (a real-time update, or a start
+        of a multi-start, may stop earlier). Invalid data raises ValueError; solver failures do
+        not.
         """
         P = self.parameters(data, nominal, variance, weight, members)
         lb, ub = self._bounds(time_bounds)
@@ -391,7 +395,7 @@ class SqpSolver:
         problem = _Instance(self, P, lb, ub)
         duals = warm_start.solver_state if warm_start is not None and isinstance(warm_start.solver_state, dict) \
             else None
-        results = [problem.solve(self._initial_v(g, lb, ub), duals, tol, feasibility_tol) for g in guesses]
+        results = [problem.solve(self._initial_v(g, lb, ub), duals, tol, feasibility_tol, max_iter) for g in guesses]
         best = pick_best(results)
         best.starts = len(results)
         return best
@@ -545,7 +549,7 @@ class _Instance:
 
     # ------------------------------------------------------------ one solve
     def solve(self, v: np.ndarray, duals: dict | None = None, tol: float | None = None,
-              feasibility_tol: float | None = None) -> Result:
+              feasibility_tol: float | None = None, max_iter: int | None = None) -> Result:
         """Trust-region SQP with the l1 merit f + rho * violation, from ``v`` (and the multipliers
         ``duals`` of a previous solve, when they fit), to the step tolerance ``tol`` and the
         violation ``feasibility_tol`` (the options' when None)."""
@@ -575,7 +579,7 @@ class _Instance:
         status, message = Status.ITERATION_LIMIT, "iteration limit"
         iterations = 0
         model = None
-        for it in range(opt.max_iter):
+        for it in range(opt.max_iter if max_iter is None else max_iter):
             if opt.max_time_s is not None and time.perf_counter() - clock > opt.max_time_s:
                 status, message = Status.TIME_LIMIT, "time limit"
                 break
@@ -586,26 +590,34 @@ class _Instance:
             if step is None:
                 status, message = Status.FAILED, "QP failed"
                 break
-            d, lin_viol, lam_new, nu_new = step
-            # the l1 merit is exact when the penalty exceeds every multiplier
-            need = max([float(np.max(x, initial=0.0)) for x in lam_new] +
-                       [float(np.max(np.abs(nu_new), initial=0.0))])
-            if need >= rho:
-                rho = max(2.0 * rho, 1.5 * need)
-            elif need < 0.25 * rho:
-                # multipliers fall as the iterate leaves the obstacles it started in: a penalty
-                # far above them only slows the steps along the constraints
-                rho = max(opt.initial_penalty, 0.5 * rho, 2.0 * need)
-            scaled = float(np.max(np.abs(d) / self.scale, initial=0.0))
+            d, lin_viol, lam_new, nu_new, sigma = step
             viol = cur["viol"]
+            if sigma <= 1e-9:
+                # a consistent QP: the l1 merit is exact when the penalty exceeds every multiplier
+                need = max([float(np.max(x, initial=0.0)) for x in lam_new] +
+                           [float(np.max(np.abs(nu_new), initial=0.0))])
+                if need >= rho:
+                    rho = max(2.0 * rho, 1.5 * need)
+                elif need < 0.25 * rho:
+                    # multipliers fall as the iterate leaves the obstacles it started in: a
+                    # penalty far above them only slows the steps along the constraints
+                    rho = max(opt.initial_penalty, 0.5 * rho, 2.0 * need)
+            elif lin_viol > 0.5 * viol:
+                # an inconsistent QP (its multipliers are the elastic price, not information) that
+                # predicts little progress to feasibility: weigh the violation more
+                rho = 10.0 * rho
+            rho = min(rho, _MAX_PENALTY)
+            scaled = float(np.max(np.abs(d) / self.scale, initial=0.0))
             Hd = model.H @ d
             quad = float(model.c @ d + 0.5 * d @ Hd)
             pred = rho * (viol - lin_viol) - quad
             feasible = max(cur["gmax"], cur["psimax"]) <= feas
             merit0 = cur["f"] + rho * viol
-            # converged: feasible, and the step is below tolerance or the model predicts a decrease
-            # no larger than rounding
-            if feasible and (scaled <= tol or 0.0 <= pred <= 1e-11 * (1.0 + abs(merit0))):
+            # converged: feasible, and the step is below tolerance, or the first-order conditions
+            # hold to kkt_tol (a flat valley can take many small steps to the step tolerance), or
+            # the model predicts a decrease no larger than rounding
+            if feasible and sigma <= 1e-9 and (scaled <= tol or self.kkt <= opt.kkt_tol
+                                               or 0.0 <= pred <= 1e-11 * (1.0 + abs(merit0))):
                 lam, nu = lam_new, nu_new
                 status, message = Status.SOLVED, "converged"
                 break
@@ -625,7 +637,8 @@ class _Instance:
             if opt.verbose:
                 print(f"{it:3d} T={cur['T']:.10f} f={cur['f']:.10f} viol={viol:.1e} |d|={scaled:.1e} "
                       f"radius={radius:.2g} ratio={ratio:.3g} rho={rho:.3g} rows={model.rows} pred={pred:.2e} "
-                      f"trial f={trial.get('f', math.nan):.6f} viol={trial.get('viol', math.nan):.1e}")
+                      f"trial f={trial.get('f', math.nan):.6f} viol={trial.get('viol', math.nan):.1e} "
+                      f"kkt={self.kkt:.1e}")
             if ratio >= 1e-4:
                 v = np.clip(v + d, self.lb, self.ub)
                 cur = trial
@@ -865,12 +878,22 @@ class _Instance:
         # the l1 violation of the linearised rows (the rows left out keep their current violation)
         lin = float(np.sum(np.maximum(model.A_rows @ d - b_rows, 0.0))) + float(np.sum(np.abs(psi + model.A_psi @ d)))
         lin += model.outside
-        return d, lin, lam_new, nu_new
+        # first-order optimality at v with these multipliers: the Lagrangian's gradient, less
+        # what the bounds at which variables sit can take up
+        r = model.c + model.A_rows.T @ np.maximum(lam_a[:nr], 0.0) + model.A_psi.T @ nu_new
+        at_lower, at_upper = v - self.lb <= 1e-9 * self.scale, self.ub - v <= 1e-9 * self.scale
+        r = np.where((at_lower & (r > 0.0)) | (at_upper & (r < 0.0)), 0.0, r)
+        kkt = float(np.max(np.abs(r) * self.scale, initial=0.0)) / (
+            1.0 + float(np.max(np.abs(model.c) * self.scale, initial=0.0)))
+        self.kkt = kkt
+        return d, lin, lam_new, nu_new, float(np.max(x[nv:]))
 
     def _solve_qp(self, model: "_Model", lo, hi, price: float, elastic_terminal: bool, b_rows, psi,
                   extra: float = 0.0):
-        """The elastic QP: min c'd + d'Hd/2 + price sigma, rows + A d <= sigma, terminal rows exact
-        (or within sigma when ``elastic_terminal``); (solution, multipliers, rows used) or None.
+        """The elastic QP: min c'd + d'Hd/2 + price (sigma + sum s), rows + A d <= sigma, terminal
+        rows exact (or within sigma when ``elastic_terminal``); (solution [d; sigma; s], row
+        multipliers, rows used) or None. Each row violated now has a slack s of its own (the l1
+        model of the merit function); the others share sigma.
 
         Variables at a bound that the gradient pushes against it are left out of the QP (most
         controls sit at a bound, and the dense QP's cost grows with the square of its size);
@@ -881,20 +904,25 @@ class _Instance:
         nv, npsi = s.nv, s.npsi
         nr = model.A_rows.shape[0]
         m = nr + (2 if elastic_terminal else 1) * npsi
-        n = nv + 1
+        violated = np.flatnonzero(b_rows < 0.0)
+        k = violated.size
+        n = nv + 1 + k
         Hq = np.zeros((n, n))
         Hq[:nv, :nv] = model.H
         if extra:
             Hq[np.diag_indices(nv)] += extra / self.scale ** 2
-        # curvature of the elastic variable: its price over the largest violation it may take up;
-        # a tiny curvature beside a large price ruins the dual active-set QP's conditioning
-        Hq[nv, nv] = price / (1e-3 + model.viol_max)
-        gq = np.append(model.c, price)
+        # curvature of the elastic variables: their price over the largest violation they may take
+        # up; a tiny curvature beside a large price ruins the dual active-set QP's conditioning
+        elastic_diag = np.arange(nv, n)
+        Hq[elastic_diag, elastic_diag] = price / (1e-3 + model.viol_max)
+        gq = np.concatenate([model.c, np.full(1 + k, price)])
         A = np.zeros((m, n))
         lba = np.full(m, -np.inf)
         uba = np.full(m, np.inf)
         A[:nr, :nv] = model.A_rows
         A[:nr, nv] = -1.0
+        A[violated, nv] = 0.0
+        A[violated, nv + 1 + np.arange(k)] = -1.0
         uba[:nr] = b_rows
         A[nr: nr + npsi, :nv] = model.A_psi
         if elastic_terminal:
@@ -905,7 +933,8 @@ class _Instance:
             lba[nr + npsi:] = -psi
         else:
             lba[nr: nr + npsi] = uba[nr: nr + npsi] = -psi
-        lbx, ubx = np.append(lo, 0.0), np.append(hi, np.inf)
+        lbx = np.concatenate([lo, np.zeros(1 + k)])
+        ubx = np.concatenate([hi, np.full(1 + k, np.inf)])
         # pinned: at the upper bound with a falling cost, or at the lower one with a rising cost
         pinned = np.zeros(n, dtype=bool)
         pinned[:nv] = ((hi <= 0.0) & (model.c < 0.0)) | ((lo >= 0.0) & (model.c > 0.0))
@@ -1089,6 +1118,9 @@ class _Model:
         """Inequality rows in the QP."""
         return int(self.A_rows.shape[0])
 
+
+#: the largest penalty of the violation in the merit function
+_MAX_PENALTY = 1e8
 
 #: multiples of the identity (relative to the Hessian's scale) tried in turn by :func:`_convexify`
 _SHIFTS = (0.0, 1e-6, 1e-5, 1e-4, 1e-3, 1e-2, 1e-1, 1.0, 10.0)
