@@ -1,32 +1,34 @@
-"""``rcs-bench``: how fast the planner is, against peers, at scale and behind the ROS node.
+"""``rcs-bench``: how fast the planner is, which levers pay, against peers, at scale and behind the node.
 
     rcs-bench [--quick] [--out DIR] [--only SECTION ...] [--profile]
-              [--obstacles N ...] [--intervals K ...] [--variants interpreted codegen]
+              [--obstacles N ...] [--intervals K ...] [--variants sqp sqp_compiled ipopt]
 
 Runs, in one process and after a warm-up, on the reference multi-obstacle scenes
 (:func:`multi_scene`, N = 1, 2, 3, 5, 10, 20), and reports medians and 95th percentiles:
 
-``ours``        the one-off NLP build, the cold multi-start plan, the single solve from the
-                best start and the warm re-solve as the node does it, with the interpreted
-                NLP functions (the default) and the compiled ones (``SolverOptions.codegen``);
+``ours``        the one-off build, the cold multi-start plan, the single solve from the best
+                start and the warm re-solve as the node does it, for the SQP solver with
+                interpreted and with compiled functions and for Ipopt on the full NLP;
+``levers``      what was tried to make the solve fast, kept or dropped: Fatrop on a
+                stage-ordered NLP, CasADi's sqpmethod, SQP real-time iterations, row
+                screening, Ipopt options;
 ``peers``       the same NLP from the same start solved by the peers of :mod:`rcs_planner.peers`
                 (CasADi Opti, scipy SLSQP), with speed-ups and a check of the optimum;
 ``scaling``     solve time and iterations against N and against the number of intervals,
                 with power-law exponents;
 ``montecarlo``  collision probability throughput, vectorised against the plain loop;
-``node``        obstacle message to published plan latency of ``rcs_planner.node`` over DDS,
-                and the node's peak memory;
+``node``        ``rcs_planner.node`` over DDS: obstacle message to plan latency, obstacle
+                count cycling, parameter answers during a long solve, memory under churn;
 ``cli``         the ``rcs-plan`` command: process wall time and the planning time it reports;
-``profile``     cProfile of a cold plan and a warm re-solve, and Ipopt's own timing split.
+``profile``     cProfile of a cold plan and a warm re-solve, and the solvers' timing splits.
 
 Prints one summary table (progress goes to stderr) and writes ``BENCHMARKS.md`` to ``--out``
 (default ``docs``). A run of some sections (``--only``, ``--profile``) replaces those sections
 of an existing ``BENCHMARKS.md`` and keeps the others. ``--quick`` is a smoke run: fewer
-repeats, N in {1, 2, 5}, intervals {20, 40}, interpreted functions only. ``--profile`` runs the
+repeats, N in {1, 2, 5}, intervals {20, 40}, the interpreted SQP only. ``--profile`` runs the
 profile section (alone, unless ``--only`` names others) and prints the cProfile tables.
-Compiled functions (for N = 2 only: larger NLPs take gcc many minutes and gigabytes) are built
-into a fresh temporary cache unless ``RCS_PLANNER_CACHE`` names one, so their compile time is the
-one-off cost.
+Compiled functions are built into a fresh temporary cache unless ``RCS_PLANNER_CACHE`` names
+one, so their compile time is the one-off cost.
 Exit status 0, or 2 for bad arguments.
 """
 
@@ -44,12 +46,11 @@ import platform
 import pstats
 import re
 import shutil
-import signal
 import subprocess
 import sys
 import tempfile
 import time
-from dataclasses import dataclass, field, fields, replace
+from dataclasses import dataclass, field, replace
 from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any, Callable, Iterator
@@ -62,30 +63,35 @@ from .demo import stop_processes
 from .guesses import initial_guesses
 from .peers import PEERS, PeerProblem, PeerResult, solve_peer
 from .plan import Plan
-from .planner import PlannerSettings, ScenePlanner
+from .planner import REAL_TIME_FEASIBILITY_TOL, REAL_TIME_TOL, PlannerSettings, ScenePlanner, shifted_guess
 from .risk import check_times, collision_probability, collision_probability_loop, sample_velocities
 from .scene import Agent, MonteCarloConfig, Obstacle, RiskConfig, Scene, scenario_dir, validate_scene
-from .solver import Guess, Result, SolverOptions
+from .solver import Guess, Result
+from .sqp import SqpOptions
 
-SECTIONS = ("ours", "peers", "scaling", "montecarlo", "node", "cli", "profile")
+SECTIONS = ("ours", "levers", "peers", "scaling", "montecarlo", "node", "cli", "profile")
 TITLES = {
-    "ours": "1. Our planner: NLP build, cold multi-start plan, warm re-solve",
-    "peers": "2. Peer formulations on the same NLP",
-    "scaling": "3. Scaling",
-    "montecarlo": "4. Monte Carlo collision probability throughput",
-    "node": "5. Node pipeline latency and memory",
-    "cli": "6. rcs-plan command line",
-    "profile": "7. Where the time goes",
+    "ours": "1. Our planner: build, cold multi-start plan, warm re-solve",
+    "levers": "2. Levers: what was tried, kept and dropped",
+    "peers": "3. Peer formulations on the same NLP",
+    "scaling": "4. Scaling",
+    "montecarlo": "5. Monte Carlo collision probability throughput",
+    "node": "6. Node: latency, count cycling, answers during a solve, memory",
+    "cli": "7. rcs-plan command line",
+    "profile": "8. Where the time goes",
 }
-#: ``interpreted``: CasADi's virtual machine evaluates the NLP functions (the default);
-#: ``codegen``: the functions compiled to C (``SolverOptions.codegen``)
-VARIANTS = ("interpreted", "codegen")
-VARIANT_TITLES = {"interpreted": "Interpreted NLP functions (the default)",
-                  "codegen": "Compiled NLP functions (`SolverOptions(codegen=True)`)"}
+#: ``sqp``: the condensed SQP solver with CasADi's virtual machine evaluating its functions;
+#: ``sqp_compiled``: the same with the functions compiled to C (what the node runs);
+#: ``ipopt``: Ipopt on the full multiple-shooting NLP (exact size), the reference
+VARIANTS = ("sqp", "sqp_compiled", "ipopt")
+VARIANT_TITLES = {"sqp": "SQP solver, interpreted functions (`PlannerSettings()`, the default)",
+                  "sqp_compiled": "SQP solver, compiled functions (`SqpOptions(codegen=True)`, as the node runs)",
+                  "ipopt": "Ipopt on the full NLP (`PlannerSettings(method='ipopt')`, the reference)"}
 
-#: targets on the reference machine, seconds
-LIMITS = {"warm_2": 0.003, "warm_10": 0.020, "cold_2": 0.100, "cold_10": 0.600, "node_2": 0.010,
-          "node_10": 0.030}
+#: targets on the reference machine, seconds (``rss``: MiB)
+LIMITS = {"warm_2": 0.002, "warm_10": 0.008, "warm_20": 0.020, "cold_2": 0.060, "cold_10": 0.300,
+          "cold_20": 1.0, "node_2": 0.008, "node_10": 0.015, "cycle": 0.100, "parameter": 0.050,
+          "cli_2": 0.250, "rss": 400.0}
 
 #: relative difference of t_f under which two solutions count as the same optimum
 SAME_OPTIMUM_RTOL = 1e-3
@@ -239,10 +245,13 @@ def log(text: str) -> None:
     print(f"[rcs-bench {time.strftime('%H:%M:%S')}] {text}", file=sys.stderr, flush=True)
 
 
-def target_row(label: str, median: float, p95: float, limit: float, how: str, section: str) -> list[str]:
-    """A summary row with a target in seconds."""
-    verdict = "-" if not math.isfinite(median) else ("met" if median < limit else "not met")
-    return [label, ms(median), ms(p95), f"< {limit * 1e3:g}", verdict, how, section]
+def target_row(label: str, median: float, p95: float, limit: float, how: str, section: str,
+               met: bool | None = None) -> list[str]:
+    """A summary row with a target in seconds (``met``: the verdict, when more than the median decides)."""
+    if met is None:
+        met = median <= limit if math.isfinite(median) else None
+    verdict = "-" if met is None else ("met" if met else "not met")
+    return [label, ms(median), ms(p95), f"<= {limit * 1e3:g}", verdict, how, section]
 
 
 # ----------------------------------------------------------------------------- configuration
@@ -261,11 +270,7 @@ def cli_defaults() -> dict[str, Any]:
 
 
 def codegen_unavailable() -> str | None:
-    """Why compiled NLP functions cannot be used here, or None."""
-    if "codegen" not in {f.name for f in fields(SolverOptions)}:
-        return "the solver has no codegen option"
-    if importlib.util.find_spec("rcs_planner.codegen") is None:
-        return "rcs_planner.codegen is missing"
+    """Why compiled solver functions cannot be used here, or None."""
     from . import codegen
 
     if codegen.compiler() is None:
@@ -283,18 +288,24 @@ class BenchConfig:
     substeps: int = 4
     #: starts of a cold plan; None: the rcs-plan default
     max_starts: int | None = None
-    #: processes for the starts of a cold plan, measured besides 1; None: the rcs-plan default
-    workers: int | None = None
     variants: tuple[str, ...] = VARIANTS
-    #: obstacle counts measured with compiled functions: gcc needs minutes and (for N = 10) more
-    #: than 18 GB of memory to build larger NLPs
-    codegen_obstacles: tuple[int, ...] = (2,)
+    #: obstacle counts measured with Ipopt on the full NLP (a cold plan takes seconds at N = 20)
+    ipopt_obstacles: tuple[int, ...] = (2, 10)
     #: N of the sweep over the number of intervals
     scaling_obstacles: int = 5
     peer_obstacles: tuple[int, ...] = (1, 2, 3, 5, 10, 20)
     peers: tuple[str, ...] = tuple(PEERS)
-    node_obstacles: tuple[int, ...] = (2, 5, 10)
+    #: obstacle counts of the levers section
+    lever_obstacles: tuple[int, ...] = (2, 10)
+    node_obstacles: tuple[int, ...] = (2, 10)
     node_sources: tuple[str, ...] = ("odometry", "cloud")
+    #: obstacle count cycling 1 -> cycle_max -> 1, one update per count
+    cycle_max: int = 20
+    #: parameter gets while the node plans for this many obstacles
+    parameter_obstacles: int = 20
+    parameter_rounds: int = 20
+    #: updates of the memory run (churning count and uncertainty)
+    churn_updates: int = 1000
     cli_obstacles: tuple[int, ...] = (2, 10)
     mc_obstacles: tuple[int, ...] = (2, 10)
     profile_obstacles: int = 10
@@ -309,7 +320,7 @@ class BenchConfig:
     peer_slow_s: float = 15.0
     node_rounds: int = 40
     node_warmup: int = 5
-    node_rate_hz: float = 50.0
+    node_rate_hz: float = 200.0
     cli_repeats: int = 3
     mc_samples: int = 1000
     mc_loop_samples: int = 200
@@ -323,18 +334,19 @@ class BenchConfig:
     @classmethod
     def quick_config(cls) -> BenchConfig:
         """Settings of ``--quick``."""
-        return cls(obstacles=(1, 2, 5), intervals=(20, 40), variants=("interpreted",), scaling_obstacles=2,
-                   peer_obstacles=(1, 2), node_obstacles=(2,), node_sources=("odometry",), cli_obstacles=(2,),
-                   mc_obstacles=(2,),
-                   profile_obstacles=2, min_repeats=2, max_repeats=3, warm_steps=6, budget_s=3.0,
-                   peer_repeats=1, node_rounds=10, node_warmup=2, cli_repeats=1, mc_loop_samples=50,
-                   mc_repeats=2, quick=True)
+        return cls(obstacles=(1, 2, 5), intervals=(20, 40), variants=("sqp",), ipopt_obstacles=(2,),
+                   scaling_obstacles=2, peer_obstacles=(1, 2), lever_obstacles=(2,), node_obstacles=(2,),
+                   node_sources=("odometry",), cycle_max=4, parameter_obstacles=5, parameter_rounds=3,
+                   churn_updates=20, cli_obstacles=(2,), mc_obstacles=(2,), profile_obstacles=2, min_repeats=2,
+                   max_repeats=3, warm_steps=6, budget_s=3.0, peer_repeats=1, node_rounds=10, node_warmup=2,
+                   cli_repeats=1, mc_loop_samples=50, mc_repeats=2, quick=True)
 
     def with_obstacles(self, ns: tuple[int, ...]) -> BenchConfig:
         """The configuration with every list of obstacle counts replaced by ``ns``."""
         return replace(self, obstacles=ns, peer_obstacles=ns, node_obstacles=ns, cli_obstacles=ns,
-                       mc_obstacles=ns, scaling_obstacles=ns[len(ns) // 2], profile_obstacles=max(ns),
-                       codegen_obstacles=tuple(n for n in self.codegen_obstacles if n in ns))
+                       mc_obstacles=ns, lever_obstacles=ns, scaling_obstacles=ns[len(ns) // 2],
+                       profile_obstacles=max(ns), ipopt_obstacles=tuple(n for n in self.ipopt_obstacles if n in ns),
+                       cycle_max=max(ns), parameter_obstacles=max(ns))
 
 
 @dataclass
@@ -348,7 +360,7 @@ class SectionOutput:
 # ----------------------------------------------------------------------------- our planner
 @dataclass
 class StartRun:
-    """One start of the multi-start, solved alone."""
+    """One start of the multi-start, solved alone as the cold plan solves it."""
 
     status: str
     T: float
@@ -368,7 +380,6 @@ class OursResult:
     compile_s: float
     first_cold_s: float
     cold: Timing
-    cold_workers: Timing | None
     cold_plan: Plan
     guesses: Timing
     starts: list[StartRun]
@@ -382,6 +393,8 @@ class OursResult:
     warm_iterations: list[int]
     warm_fallbacks: int
     warm_failures: int
+    #: largest constraint violation of a warm plan (m)
+    warm_violation: float
     scene: Scene
     split_single: dict | None = None
     split_warm: dict | None = None
@@ -390,6 +403,11 @@ class OursResult:
     def cold_T(self) -> float:
         """t_f of the cold plan."""
         return float(self.cold_plan.travel_time)
+
+    @property
+    def all_starts_solved(self) -> bool:
+        """Whether every start of the multi-start solved."""
+        return all(s.status == "solved" for s in self.starts)
 
 
 class Unavailable(Exception):
@@ -414,6 +432,22 @@ def ipopt_split(rcs_solver: Any, warm: bool, wall_s: float) -> dict | None:
     out["total"] = float(wall_s)
     out["ipopt_rest"] = float(wall_s) - sum(out[k] for k in keys if math.isfinite(out[k]))
     out["iterations"] = int(stats.get("iter_count", 0))
+    out["kind"] = "ipopt"
+    return out
+
+
+def sqp_split(result: Result | None) -> dict | None:
+    """The SQP solver's timing split of ``result`` (None for other solvers)."""
+    timing = getattr(result, "timing", None) or {}
+    if "linearize" not in timing:
+        return None
+    out = {k: float(timing[k]) for k in ("linearize", "qp", "values")}
+    out["total"] = float(result.solve_time)
+    out["rest"] = out["total"] - out["linearize"] - out["qp"] - out["values"]
+    out["iterations"] = int(result.iterations)
+    out["rows"] = int(timing.get("rows", 0))
+    out["qp_rows"] = int(timing.get("qp_rows", 0))
+    out["kind"] = "sqp"
     return out
 
 
@@ -428,6 +462,28 @@ def warm_step(scene: Scene, plan: Plan, dt: float, reference: list[tuple[float, 
         obstacles.append(replace(moved, velocity=vel))
     start = tuple(float(v) for v in plan.position_at(dt))
     return replace(scene, agent=replace(scene.agent, start=start), obstacles=tuple(obstacles))
+
+
+def warm_sequence(planner: ScenePlanner, scene: Scene, plan: Plan, steps: int, dt: float, noise: float,
+                  seed: int, budget_s: float = math.inf, min_steps: int = 1,
+                  **plan_kwargs: Any) -> list[tuple[Scene, Plan, Plan, float]]:
+    """Warm re-solves as the node does them: ``steps`` scenes ``dt`` apart (:func:`warm_step`),
+    each planned from the previous plan; (scene, previous plan, plan, seconds) per step."""
+    rng = np.random.default_rng(seed)
+    reference = [o.velocity for o in scene.obstacles]
+    prev_plan, prev_scene = plan, scene
+    out = []
+    clock = time.perf_counter()
+    for step in range(steps):
+        new_scene = warm_step(prev_scene, prev_plan, dt, reference, noise, rng)
+        c = time.perf_counter()
+        p = planner.plan(new_scene, warm_start=prev_plan, shift=dt, **plan_kwargs)
+        out.append((new_scene, prev_plan, p, time.perf_counter() - c))
+        if p.solved:
+            prev_plan, prev_scene = p, new_scene
+        if step + 1 >= min_steps and time.perf_counter() - clock > budget_s:
+            break
+    return out
 
 
 def _children(pid: int) -> list[int]:
@@ -449,13 +505,18 @@ def _children(pid: int) -> list[int]:
 
 def stop_build(solver: Any) -> None:
     """Stop a compiled-code build of ``solver`` that this process started, compiler included."""
-    process = getattr(getattr(solver, "_compiled", None), "_process", None)
-    kids = _children(process.pid) if process is not None and process.poll() is None else []
     with contextlib.suppress(Exception):  # best effort
         solver.close()
-    for pid in kids:
-        with contextlib.suppress(OSError):
-            os.kill(pid, signal.SIGTERM)
+
+
+def variant_settings(variant: str, intervals: int, substeps: int, max_starts: int) -> PlannerSettings:
+    """The planner settings of a benchmark variant (warm re-solves at the node's real-time tolerances)."""
+    if variant == "ipopt":
+        return PlannerSettings(intervals=intervals, substeps=substeps, max_starts=max_starts, monte_carlo=False,
+                               method="ipopt")
+    return PlannerSettings(intervals=intervals, substeps=substeps, max_starts=max_starts, monte_carlo=False,
+                           method="sqp", sqp=SqpOptions(codegen=variant == "sqp_compiled"),
+                           warm_tol=REAL_TIME_TOL, warm_feasibility_tol=REAL_TIME_FEASIBILITY_TOL)
 
 
 class Bench:
@@ -465,15 +526,11 @@ class Bench:
         defaults = cli_defaults()
         if cfg.max_starts is None:
             cfg = replace(cfg, max_starts=int(defaults["max_starts"]))
-        if cfg.workers is None:
-            cfg = replace(cfg, workers=int(defaults["workers"] or 1))
-        if "workers" not in {f.name for f in fields(PlannerSettings)}:
-            cfg = replace(cfg, workers=1)
         self.cfg = cfg
         self.cli = defaults
         self.unavailable: dict[str, str] = {}
-        if "codegen" in cfg.variants and (reason := codegen_unavailable()):
-            self.unavailable["codegen"] = reason
+        if "sqp_compiled" in cfg.variants and (reason := codegen_unavailable()):
+            self.unavailable["sqp_compiled"] = reason
         self._planners: dict[tuple[int, str], ScenePlanner] = {}
         self._ours: dict[tuple[int, int, str], OursResult | None] = {}
         self._solvers: list[Any] = []
@@ -489,27 +546,40 @@ class Bench:
         """The variants measured (the unavailable ones left out)."""
         return [v for v in self.cfg.variants if v not in self.unavailable]
 
-    def planner(self, intervals: int, variant: str = "interpreted") -> ScenePlanner:
-        """The planner for ``intervals`` and ``variant`` (it caches one NLP per N)."""
+    @property
+    def primary(self) -> str:
+        """The variant the other sections use: the node's (compiled SQP) when measured, else the first."""
+        for v in ("sqp_compiled", "sqp", "ipopt"):
+            if v in self.variants:
+                return v
+        return "sqp"
+
+    def planner(self, intervals: int, variant: str = "sqp") -> ScenePlanner:
+        """The planner for ``intervals`` and ``variant`` (it keeps its problems)."""
         key = (intervals, variant)
         if key not in self._planners:
-            solver = SolverOptions(codegen=True) if variant == "codegen" else SolverOptions()
-            self._planners[key] = ScenePlanner(PlannerSettings(
-                intervals=intervals, substeps=self.cfg.substeps, max_starts=self.cfg.max_starts,
-                monte_carlo=False, solver=solver))
+            self._planners[key] = ScenePlanner(variant_settings(variant, intervals, self.cfg.substeps,
+                                                                self.cfg.max_starts))
         return self._planners[key]
 
-    def measured(self, variant: str = "interpreted") -> set[int]:
+    def obstacles_of(self, variant: str) -> list[int]:
+        """The obstacle counts measured for ``variant``."""
+        if variant == "ipopt":
+            return [n for n in self.cfg.obstacles if n in self.cfg.ipopt_obstacles]
+        return list(self.cfg.obstacles)
+
+    def measured(self, variant: str = "sqp") -> set[int]:
         """The obstacle counts measured so far on the base discretisation."""
         return {n for (n, k, v), r in self._ours.items() if k == self.cfg.base_intervals and v == variant and r}
 
-    def ours(self, n: int, intervals: int | None = None, variant: str = "interpreted") -> OursResult | None:
+    def ours(self, n: int, intervals: int | None = None, variant: str | None = None) -> OursResult | None:
         """Measurements of our planner for N = ``n`` (cached); None when the variant is unavailable
-        or not measured for this N."""
+        or not measured for this N. ``variant`` None: :attr:`primary`."""
+        variant = self.primary if variant is None else variant
         intervals = self.cfg.base_intervals if intervals is None else intervals
         key = (n, intervals, variant)
-        if variant in self.unavailable or (variant == "codegen" and (
-                n not in self.cfg.codegen_obstacles or intervals != self.cfg.base_intervals)):
+        if variant in self.unavailable or (variant == "ipopt" and (
+                n not in self.cfg.ipopt_obstacles or intervals != self.cfg.base_intervals)):
             return None
         if key not in self._ours:
             log(f"ours: N = {n}, {intervals} intervals, {variant}")
@@ -530,7 +600,7 @@ class Bench:
         build = time.perf_counter() - clock
         solver = prob.solver
         compile_s = math.nan
-        if variant == "codegen":
+        if variant == "sqp_compiled":
             self._solvers.append(solver)
             clock = time.perf_counter()
             ready = solver.wait_for_codegen(cfg.codegen_timeout_s)
@@ -543,7 +613,7 @@ class Bench:
         clock = time.perf_counter()
         first = planner.plan(scene)
         first_cold = time.perf_counter() - clock
-        if variant == "codegen" and solver.codegen_status != "active":
+        if variant == "sqp_compiled" and solver.codegen_status != "active":
             raise Unavailable(f"compiled functions not in use: {solver.codegen_status}")
 
         def cold_once() -> tuple[float, Plan]:
@@ -553,73 +623,50 @@ class Bench:
 
         cold_runs = repeat(cold_once, cfg.min_repeats, cfg.max_repeats, cfg.budget_s)
         cold_plan = cold_runs[-1][1] if cold_runs[-1][1].solved else first
-        cold_workers = None
-        if cfg.workers > 1:
-            settings = planner.settings
-            planner.settings = replace(settings, workers=cfg.workers)
-            try:
-                cold_workers = Timing([t for t, _ in repeat(cold_once, cfg.min_repeats, cfg.max_repeats,
-                                                            cfg.budget_s)])
-            finally:
-                planner.settings = settings
-
         guess_times = repeat(timed(initial_guesses, scene, intervals, cfg.max_starts), cfg.min_repeats,
                              3 * cfg.max_repeats, 0.2 * cfg.budget_s)
         guesses = initial_guesses(scene, intervals, cfg.max_starts)
         kwargs = prob.solve_kwargs(scene)
-        bounds = time_bounds(scene)
+        kwargs["time_bounds"] = time_bounds(scene)
+        settings = planner.settings
+        loose = {}
+        if prob.method == "sqp" and settings.start_tol is not None:
+            loose = {"tol": settings.start_tol, "max_iter": settings.start_max_iter}
 
-        def solve(g: Guess) -> tuple[float, Result]:
+        def solve(g: Guess, **extra: Any) -> tuple[float, Result]:
             c = time.perf_counter()
-            r = solver.solve(guess=g, time_bounds=bounds, **kwargs)
+            r = solver.solve(guess=g, **kwargs, **extra)
             return time.perf_counter() - c, r
 
         starts = []
         for g in guesses:
-            seconds, r = solve(g)
+            seconds, r = solve(g, **loose)
             starts.append(StartRun(r.status.value, r.T, r.cost, r.iterations, seconds))
         solved = [i for i, s in enumerate(starts) if s.status == "solved"]
         best = min(solved, key=lambda i: starts[i].cost) if solved else 0
         single_runs = repeat(lambda: solve(guesses[best]), cfg.min_repeats, 3 * cfg.max_repeats, cfg.budget_s)
-        split_single = ipopt_split(solver, False, single_runs[-1][1].solve_time)
         single_result = single_runs[-1][1]
+        split_single = ipopt_split(solver, False, single_result.solve_time) or sqp_split(single_result)
 
         # warm re-solves as the node does them, starting from the cold plan
-        rng = np.random.default_rng(cfg.seed + n)
-        reference = [o.velocity for o in scene.obstacles]
-        prev_plan, prev_scene = cold_plan, scene
-        warm_times: list[float] = []
-        warm_iters: list[int] = []
-        fallbacks = failures = 0
-        first_warm = math.nan
+        seq = warm_sequence(planner, scene, cold_plan, cfg.warm_steps + 1, cfg.dt, cfg.velocity_noise, cfg.seed + n,
+                            cfg.budget_s, cfg.min_repeats + 1)
+        first_warm = seq[0][3]  # Ipopt: builds the warm-start instance
+        rest = seq[1:]
+        warm_plans = [p for _s, _prev, p, _t in rest]
+        last = next((p for p in reversed(warm_plans) if p.starts == 1 and p.result is not None), None)
         split_warm = None
-        clock_all = time.perf_counter()
-        for step in range(cfg.warm_steps + 1):
-            new_scene = warm_step(prev_scene, prev_plan, cfg.dt, reference, cfg.velocity_noise, rng)
-            c = time.perf_counter()
-            p = planner.plan(new_scene, warm_start=prev_plan, shift=cfg.dt)
-            seconds = time.perf_counter() - c
-            if step == 0:
-                first_warm = seconds  # builds the warm-start Ipopt instance
-            else:
-                warm_times.append(seconds)
-                warm_iters.append(p.iterations)
-                fallbacks += p.starts > 1
-                if p.starts == 1 and p.result is not None:
-                    split_warm = ipopt_split(solver, True, p.result.solve_time)
-            if p.solved:
-                prev_plan, prev_scene = p, new_scene
-            else:
-                failures += 1
-            if step >= cfg.min_repeats and time.perf_counter() - clock_all > cfg.budget_s:
-                break
+        if last is not None:
+            split_warm = ipopt_split(solver, True, last.result.solve_time) or sqp_split(last.result)
+        viol = max((p.result.max_violation for p in warm_plans if p.solved and p.result is not None), default=math.nan)
         return OursResult(
             n=n, intervals=intervals, variant=variant, build_s=build, compile_s=compile_s, first_cold_s=first_cold,
-            cold=Timing([t for t, _ in cold_runs]), cold_workers=cold_workers, cold_plan=cold_plan,
+            cold=Timing([t for t, _ in cold_runs]), cold_plan=cold_plan,
             guesses=Timing(guess_times), starts=starts, best_index=best, best_guess=guesses[best],
             single=Timing([t for t, _ in single_runs]), single_iterations=int(single_result.iterations),
-            single_T=float(single_result.T), first_warm_s=first_warm, warm=Timing(warm_times),
-            warm_iterations=warm_iters, warm_fallbacks=int(fallbacks), warm_failures=int(failures), scene=scene,
+            single_T=float(single_result.T), first_warm_s=first_warm, warm=Timing([t for *_x, t in rest]),
+            warm_iterations=[p.iterations for p in warm_plans], warm_fallbacks=sum(p.starts > 1 for p in warm_plans),
+            warm_failures=sum(not p.solved for p in warm_plans), warm_violation=float(viol), scene=scene,
             split_single=split_single, split_warm=split_warm,
         )
 
@@ -629,24 +676,26 @@ def _median_int(values: list[int]) -> str:
 
 
 def section_ours(bench: Bench) -> SectionOutput:
-    """Section 1: NLP build, cold multi-start, single best start, warm re-solve per N and variant."""
+    """Section 1: build, cold multi-start, single best start, warm re-solve per N and variant."""
     cfg = bench.cfg
-    workers = cfg.workers
     out = [
         f"A `ScenePlanner` with {cfg.base_intervals} intervals, {cfg.substeps} RK4 sub-steps, up to "
-        f"{cfg.max_starts} starts (the `rcs-plan` defaults), Monte Carlo check off (section 4). Times are wall "
-        "times in ms. *Build*: the one-off construction of the NLP and its Ipopt instance; *compile*: waiting "
-        "for the compiled functions after that (background C build); *first cold*: the first plan after "
-        "them; *cold*: repeated cold multi-start plans with everything built, starts one after the other"
-        + (f"; *cold, {workers} workers*: the same with the starts in {workers} forked processes (the `rcs-plan` "
-           "default; the node cannot fork)" if workers > 1 else "") + ".",
+        f"{cfg.max_starts} starts (the `rcs-plan` and node defaults), Monte Carlo check off (section 5); the SQP "
+        "problems have 20 obstacle slots (the node's `max_obstacles`), the Ipopt ones are exact-size. Times are "
+        "wall times in ms. *Build*: the one-off construction of the problem (and its Ipopt instance); *compile*: "
+        "waiting for the compiled functions after that (a background C build, about a second per structure, "
+        "cached on disk); *first cold*: the first plan after them; *cold*: repeated cold multi-start plans with "
+        "everything built, the starts one after the other (the SQP solver takes each start to a step tolerance "
+        "of 1e-4 and then polishes the best one to 1e-8).",
         "",
-        "*Single start*: one Ipopt solve from the best start of the multi-start (the one the cold plan's result "
-        "comes from), as `RcsSolver.solve`. *Warm*: `planner.plan(new_scene, warm_start=prev, "
-        f"shift={cfg.dt})` on a sequence of scenes {cfg.dt} s apart (obstacles moved along their velocity, "
-        f"velocity perturbed by N(0, {cfg.velocity_noise}^2) m/s per component, start = the previous plan at "
-        f"{cfg.dt} s), each from the previous plan; *first warm* builds the warm-start Ipopt instance. "
-        "*Fallbacks / failures*: warm solves that fell back to a cold multi-start / did not solve.",
+        "*Starts*: each start alone as the cold plan solves it, and how many solved. *Single start*: a full "
+        "solve (1e-8) from the best start, as `solver.solve`. *Warm*: `planner.plan(new_scene, "
+        f"warm_start=prev, shift={cfg.dt})` on a sequence of scenes {cfg.dt} s apart (obstacles moved along their "
+        f"velocity, velocity perturbed by N(0, {cfg.velocity_noise}^2) m/s per component, start = the previous "
+        f"plan at {cfg.dt} s), each from the previous plan, at the node's real-time tolerances for the SQP solver "
+        f"(step {REAL_TIME_TOL:g}, violation {REAL_TIME_FEASIBILITY_TOL:g} m); *first warm* (Ipopt) builds the "
+        "warm-start instance. *Fallbacks / failures*: warm solves that fell back to a cold multi-start / did not "
+        "solve; *warm violation*: the largest constraint violation of a warm plan, m.",
     ]
     summary: list[list[str]] = []
     for variant in cfg.variants:
@@ -655,57 +704,525 @@ def section_ours(bench: Bench) -> SectionOutput:
             out.append(f"Not available: {bench.unavailable[variant]}.")
             continue
         rows, rows_w = [], []
-        ns = cfg.obstacles if variant == "interpreted" else [n for n in cfg.obstacles if n in cfg.codegen_obstacles]
-        if variant == "codegen":
-            out += [f"Measured for N in {{{', '.join(map(str, ns))}}} only: building the C code of larger NLPs "
-                    "takes gcc many minutes and, for N = 10, more than 18 GB of memory. *Compile*: waiting for the "
-                    "background build into an empty cache, the one-off cost (near 0 when `RCS_PLANNER_CACHE` "
-                    "already holds the library).", ""]
-        for n in ns:
+        if variant == "ipopt":
+            out += [f"Measured for N in {{{', '.join(map(str, bench.obstacles_of(variant)))}}} only: a cold plan "
+                    "takes seconds at N = 20.", ""]
+        for n in bench.obstacles_of(variant):
             r = bench.ours(n, variant=variant)
             if r is None:
                 out.append(f"Not available: {bench.unavailable.get(variant, 'not measured')}.")
                 break
             it = sorted(s.iterations for s in r.starts)
             row = [n, ms(r.build_s, 0)]
-            if variant == "codegen":
+            if variant == "sqp_compiled":
                 row.append(ms(r.compile_s, 0))
-            row += [ms(r.first_cold_s, 0), ms(r.cold.median), ms(r.cold.p95), r.cold.n]
-            if workers > 1:
-                row += [ms(r.cold_workers.median) if r.cold_workers else "-",
-                        ms(r.cold_workers.p95) if r.cold_workers else "-"]
-            row += [f"{len(r.starts)} ({sum(s.status == 'solved' for s in r.starts)} solved)",
+            row += [ms(r.first_cold_s, 0), ms(r.cold.median), ms(r.cold.p95), r.cold.n,
+                    f"{len(r.starts)} ({sum(s.status == 'solved' for s in r.starts)} solved)",
                     f"{sum(it)} ({it[0]}-{it[-1]})" if it else "-", ms(sum(s.seconds for s in r.starts)),
                     ms(r.guesses.median), f"{r.cold_T:.4f}"]
             rows.append(row)
             rel = abs(r.single_T - r.cold_T) / r.cold_T
             rows_w.append([n, r.best_index, ms(r.single.median), ms(r.single.p95), r.single.n, r.single_iterations,
-                           f"{rel:.1e}", ms(r.first_warm_s, 0), ms(r.warm.median), ms(r.warm.p95), r.warm.n,
-                           _median_int(r.warm_iterations), f"{r.warm_fallbacks} / {r.warm_failures}"])
+                           f"{rel:.1e}", ms(r.first_warm_s, 1), ms(r.warm.median), ms(r.warm.p95), r.warm.n,
+                           _median_int(r.warm_iterations), f"{r.warm_fallbacks} / {r.warm_failures}",
+                           f"{r.warm_violation:.1e}"])
         if rows:
-            header = ["N", "build"] + (["compile"] if variant == "codegen" else []) + [
-                "first cold", "cold median", "cold p95", "runs"]
-            if workers > 1:
-                header += [f"cold, {workers} workers, median", "p95"]
-            header += ["starts", "Ipopt iterations (all starts)", "sum of starts alone", "guesses", "t_f [s]"]
+            header = ["N", "build"] + (["compile"] if variant == "sqp_compiled" else []) + [
+                "first cold", "cold median", "cold p95", "runs", "starts", "iterations (all starts)",
+                "sum of starts alone", "guesses", "t_f [s]"]
             out += [*table(header, rows), "",
                     *table(["N", "best start", "single median", "single p95", "runs", "iterations",
                             "t_f rel. diff. to cold", "first warm", "warm median", "warm p95", "runs",
-                            "warm iterations", "fallbacks / failures"], rows_w)]
-        for n in (2, 10):
-            r = bench.ours(n, variant=variant) if n in cfg.obstacles else None
+                            "warm iterations", "fallbacks / failures", "warm violation"], rows_w)]
+        for n in (2, 10, 20):
+            r = bench.ours(n, variant=variant) if n in bench.obstacles_of(variant) else None
             if r is None:
                 continue
-            summary.append(target_row(f"warm re-solve, N = {n}, median ({variant})", r.warm.median, r.warm.p95,
-                                      LIMITS[f"warm_{n}"], "in process", "ours"))
-            summary.append(target_row(f"cold plan with multi-start, N = {n}, median ({variant})", r.cold.median,
-                                      r.cold.p95, LIMITS[f"cold_{n}"], "in process, NLP built, starts in turn",
-                                      "ours"))
-            if r.cold_workers is not None:
-                summary.append(target_row(f"cold plan with multi-start, N = {n}, median ({variant}, {workers} "
-                                          "workers)", r.cold_workers.median, r.cold_workers.p95,
-                                          LIMITS[f"cold_{n}"], "in process, NLP built, forked starts", "ours"))
+            summary.append(target_row(f"warm re-solve, N = {n} ({variant})", r.warm.median, r.warm.p95,
+                                      LIMITS[f"warm_{n}"], "in process, real-time tolerances"
+                                      if variant != "ipopt" else "in process", "ours"))
+            solved = sum(s.status == "solved" for s in r.starts)
+            cold_met = r.cold.median <= LIMITS[f"cold_{n}"] and r.all_starts_solved
+            summary.append(target_row(f"cold plan with multi-start, N = {n} ({variant})", r.cold.median,
+                                      r.cold.p95, LIMITS[f"cold_{n}"], f"in process, NLP built; {solved} of "
+                                      f"{len(r.starts)} starts solved", "ours", met=cold_met))
     return SectionOutput(out, summary)
+
+
+# ----------------------------------------------------------------------------- levers
+@dataclass
+class StageOrderedNlp:
+    """An Ipopt problem's multiple-shooting NLP in stage order, the form Fatrop's structure detection reads.
+
+    Stage k holds the state (z_k, T_k) and the controls u_k: the free final time is a state
+    of every stage with T_{k+1} = T_k. Per stage, the dynamics rows come first, then the path
+    rows of the stage (at k = 0 the initial condition and the path rows at t = 0); the terminal
+    rows close the last stage.
+    """
+
+    nlp: dict
+    lbx: np.ndarray
+    ubx: np.ndarray
+    lbg: np.ndarray
+    ubg: np.ndarray
+    #: per constraint row, whether it is an equality (Fatrop's ``equality`` option)
+    equality: list[bool]
+    nz: int
+    nu: int
+    intervals: int
+
+    def pack(self, T: float, Z: np.ndarray, U: np.ndarray) -> np.ndarray:
+        """The decision vector of final time ``T``, states ``Z`` (N + 1, nz) and controls ``U`` (N, nu)."""
+        parts = []
+        for k in range(self.intervals + 1):
+            parts += [Z[k], [T]] + ([U[k]] if k < self.intervals else [])
+        return np.concatenate([np.asarray(p, float).ravel() for p in parts])
+
+    def final_time(self, x: np.ndarray) -> float:
+        """T of a decision vector."""
+        return float(np.asarray(x).ravel()[self.nz])
+
+
+def stage_ordered_nlp(solver: Any, time_bounds_: tuple[float, float]) -> StageOrderedNlp:
+    """The NLP of an Ipopt :class:`~rcs_planner.solver.RcsSolver` (multiple shooting) in stage order."""
+    from .transcription import path_rows
+
+    model, tr, pf, ocp = solver.model, solver.transcription, solver.problem, solver.ocp
+    N, nz, nu = tr.intervals, model.nz, pf.nu
+    layout = solver.layout
+    P = ca.SX.sym("P", layout.size)
+    d, p0 = P[: pf.nd], P[pf.nd: pf.nd + pf.np_]
+    alpha, qw = P[pf.nd + pf.np_], P[pf.nd + pf.np_ + 1: layout.members_start]
+    members = P[layout.members_start:]
+    interval = tr._interval_function(model)
+    xlb, xub = ocp.bounds("state")
+    ulb, uub = ocp.bounds("control")
+    lo, hi = time_bounds_
+    zlb = np.concatenate([xlb, np.full(model.n_sens, -np.inf), [lo]])
+    zub = np.concatenate([xub, np.full(model.n_sens, np.inf), [hi]])
+    w, lbx, ubx, g, lbg, ubg = [], [], [], [], [], []
+
+    def rows(expr: ca.SX, low: float, high: float) -> None:
+        g.append(expr)
+        lbg.extend([low] * expr.numel())
+        ubg.extend([high] * expr.numel())
+
+    X = ca.SX.sym("X_0", nz + 1)
+    w.append(X)
+    lbx.append(zlb)
+    ubx.append(zub)
+    cost = ca.SX(0)
+    for k in range(N):
+        u = ca.SX.sym(f"U_{k}", nu)
+        w.append(u)
+        lbx.append(ulb)
+        ubx.append(uub)
+        z, T = X[:nz], X[nz]
+        h = T / N
+        z_end, q_nominal, q_penalty, _defects, g_points = interval(z, u, ca.SX(0, 1), k * h, h, p0, d, alpha, qw,
+                                                                   members)
+        cost = cost + q_nominal + q_penalty
+        nxt = ca.SX.sym(f"X_{k + 1}", nz + 1)
+        rows(nxt - ca.vertcat(z_end, T), 0.0, 0.0)
+        if k == 0:
+            rows(z - model.augment_initial(pf.x0(d)), 0.0, 0.0)
+            rows(path_rows(model, z, p0, 0.0, d, members), -np.inf, 0.0)
+        rows(g_points, -np.inf, 0.0)
+        X = nxt
+        w.append(X)
+        lbx.append(zlb)
+        ubx.append(zub)
+    zN, TN = X[:nz], X[nz]
+    rows(pf.psi(zN[: pf.nx], TN, d), 0.0, 0.0)
+    cost = cost + pf.phi(zN[: pf.nx], TN, d)
+    nlp = {"x": ca.vertcat(*w), "p": P, "f": cost, "g": ca.vertcat(*g)}
+    lbg_a, ubg_a = np.array(lbg, float), np.array(ubg, float)
+    return StageOrderedNlp(nlp, np.concatenate(lbx), np.concatenate(ubx), lbg_a, ubg_a,
+                           [bool(a == b) for a, b in zip(lbg_a, ubg_a)], nz, nu, N)
+
+
+def fatrop_solver(stage: StageOrderedNlp, tol: float = 1e-8, max_iter: int = 500) -> ca.Function:
+    """Fatrop on a stage-ordered NLP (structure detection from the sparsity, equality flags)."""
+    opts = {"structure_detection": "auto", "equality": stage.equality, "expand": True, "print_time": False,
+            "fatrop": {"print_level": 0, "tol": tol, "max_iter": max_iter, "mu_init": 0.1}}
+    return ca.nlpsol("fatrop_stage_ordered", "fatrop", stage.nlp, opts)
+
+
+@contextlib.contextmanager
+def _quiet_stdout() -> Iterator[None]:
+    """Standard output of this process, C libraries included (qpOASES prints a banner), discarded."""
+    sys.stdout.flush()
+    saved = os.dup(1)
+    try:
+        with open(os.devnull, "w") as null:
+            os.dup2(null.fileno(), 1)
+            yield
+    finally:
+        sys.stdout.flush()
+        os.dup2(saved, 1)
+        os.close(saved)
+
+
+def _qp_solvers() -> list[str]:
+    return [name for name in ("daqp", "qpoases", "qrqp", "osqp", "hpipm", "proxqp", "piqp", "highs")
+            if ca.has_conic(name)]
+
+
+@contextlib.contextmanager
+def _recording_qps(store: list[tuple]) -> Iterator[None]:
+    """Record the dense QPs the SQP solver solves (H, g, A, lba, uba, lbx, ubx) while active."""
+    from . import sqp as sqp_module
+
+    original = sqp_module._Instance._dense_qp
+
+    def recorded(self, H, g, A, lba, uba, lbx, ubx):
+        store.append(tuple(np.array(a, float, copy=True) for a in (H, g, A, lba, uba, lbx, ubx)))
+        return original(self, H, g, A, lba, uba, lbx, ubx)
+
+    sqp_module._Instance._dense_qp = recorded
+    try:
+        yield
+    finally:
+        sqp_module._Instance._dense_qp = original
+
+
+def _qp_lever(qps: list[tuple], repeats: int) -> list[list[Any]]:
+    """Each available conic plugin on the recorded QPs: median ms per QP and agreement with DAQP."""
+    rows = []
+    reference: list[np.ndarray | None] = []
+    for name in _qp_solvers():
+        times, errors, failures = [], [], 0
+        for i, (H, g, A, lba, uba, lbx, ubx) in enumerate(qps):
+            n, m = H.shape[0], A.shape[0]
+            opts: dict[str, Any] = {"error_on_fail": False}
+            if name == "qpoases":
+                opts["printLevel"] = "none"
+            elif name in ("qrqp",):
+                opts["print_iter"] = False
+                opts["print_header"] = False
+            elif name == "osqp":
+                opts["osqp"] = {"verbose": False, "eps_abs": 1e-9, "eps_rel": 1e-9, "max_iter": 20000}
+            elif name == "highs":
+                opts["highs"] = {"output_flag": False}
+            elif name == "hpipm":  # the dense QP as one stage of states
+                opts.update({"N": 0, "nx": [n], "nu": [0], "ng": [m]})
+            try:
+                with _quiet_stdout():
+                    qp = ca.conic("lever_qp", name, {"h": ca.Sparsity.dense(n, n), "a": ca.Sparsity.dense(m, n)},
+                                  opts)
+            except RuntimeError:
+                failures += 1
+                continue
+            args = {"h": H, "g": g, "a": A, "lba": lba, "uba": uba, "lbx": lbx, "ubx": ubx}
+
+            def once(qp: ca.Function = qp, args: dict = args) -> float:
+                c = time.perf_counter()
+                qp(**args)
+                return time.perf_counter() - c
+
+            with _quiet_stdout():
+                try:
+                    sol = qp(**args)
+                    times += [min(once() for _ in range(repeats))]
+                except RuntimeError:
+                    failures += 1
+                    continue
+            x = np.asarray(sol["x"]).ravel()
+            ok = bool(qp.stats().get("success", True)) and np.all(np.isfinite(x))
+            if name == "daqp":
+                reference.append(x if ok else None)
+            elif i < len(reference) and reference[i] is not None:
+                errors.append(float(np.max(np.abs(x - reference[i])) / (1.0 + np.max(np.abs(reference[i])))))
+            failures += not ok
+        rows.append([name, len(times), ms(float(np.median(times)), 3) if times else "-",
+                     ms(float(np.max(times)), 3) if times else "-",
+                     f"{max(errors):.1e}" if errors else ("reference" if name == "daqp" else "-"), failures])
+    return rows
+
+
+def section_levers(bench: Bench) -> SectionOutput:
+    """Section 2: the levers of the issue measured side by side, kept or dropped."""
+    cfg = bench.cfg
+    base = bench.primary
+    lines = [
+        "Each lever measured on the reference scenes (section 1's discretisation) against what the planner "
+        f"ships, the {base} variant of section 1. Times in ms; *t_f diff.*: relative to the shipped solve from "
+        "the same point.",
+    ]
+    summary: list[list[str]] = []
+
+    # ---- Fatrop, Ipopt and the SQP solver per start
+    rows_f = []
+    for n in cfg.lever_obstacles:
+        ours = bench.ours(n, variant=base)
+        ipopt_planner = bench.planner(cfg.base_intervals, "ipopt")
+        if ours is None:
+            continue
+        scene = ours.scene
+        log(f"levers: Fatrop, N = {n}")
+        prob = ipopt_planner.problem(scene)
+        kwargs = prob.solve_kwargs(scene)
+        P = np.asarray(prob.solver.parameters(kwargs["data"], None, None, kwargs["weight"],
+                                              kwargs["members"])).ravel()
+        bounds = time_bounds(scene)
+        stage = stage_ordered_nlp(prob.solver, bounds)
+        guesses = initial_guesses(scene, cfg.base_intervals, cfg.max_starts)
+        x0s = []
+        for g in guesses:
+            out = prob.solver.tp.outputs(prob.solver.pack_guess(g, P), P)
+            x0s.append(stage.pack(float(out[0]), np.asarray(out[1]).T, np.asarray(out[2]).T))
+        ipopt_opts = {"expand": True, "print_time": False,
+                      "ipopt": {"print_level": 0, "sb": "yes", "tol": 1e-8, "max_iter": 3000}}
+        contenders = [("fatrop", lambda st=stage: fatrop_solver(st)),
+                      ("ipopt", lambda st=stage, o=ipopt_opts: ca.nlpsol("ipopt_stage_ordered", "ipopt", st.nlp, o))]
+        for name, make in contenders:
+            clock = time.perf_counter()
+            try:
+                fn = make()
+            except RuntimeError as exc:
+                rows_f.append([n, f"{name} (stage-ordered NLP)", f"build failed: {str(exc)[:80]}"] + [""] * 6)
+                continue
+            build = time.perf_counter() - clock
+            secs, its, Ts, ok = [], [], [], 0
+            for x0 in x0s:
+                c = time.perf_counter()
+                sol = fn(x0=x0, p=P, lbx=stage.lbx, ubx=stage.ubx, lbg=stage.lbg, ubg=stage.ubg)
+                secs.append(time.perf_counter() - c)
+                st = fn.stats()
+                its.append(int(st.get("iter_count", 0)))
+                Ts.append(stage.final_time(np.asarray(sol["x"])))
+                ok += bool(st.get("success", False))
+            best = min(Ts)
+            rows_f.append([n, f"{name} (stage-ordered NLP)", ms(build, 0), f"{ok}/{len(x0s)}",
+                           ms(float(np.median(secs))), ms(sum(secs)), sum(its), ms(sum(secs) / max(sum(its), 1), 2),
+                           f"{abs(best - ours.single_T) / ours.single_T:.1e}"])
+        solver = bench.planner(cfg.base_intervals, base).problem(scene).solver
+        kw = bench.planner(cfg.base_intervals, base).problem(scene).solve_kwargs(scene)
+        secs, its, Ts, ok = [], [], [], 0
+        for g in guesses:
+            c = time.perf_counter()
+            r = solver.solve(guess=g, time_bounds=bounds, **kw)
+            secs.append(time.perf_counter() - c)
+            its.append(r.iterations)
+            Ts.append(r.T if r.success else math.inf)
+            ok += r.success
+        rows_f.append([n, f"our SQP ({base}), full tolerance", "see section 1", f"{ok}/{len(guesses)}",
+                       ms(float(np.median(secs))), ms(sum(secs)), sum(its), ms(sum(secs) / max(sum(its), 1), 2),
+                       f"{abs(min(Ts) - ours.single_T) / ours.single_T:.1e}"])
+        # CasADi's own SQP on the full NLP, from the best start (the smallest N only: it is slow)
+        if n != min(cfg.lever_obstacles):
+            continue
+        log(f"levers: sqpmethod, N = {n}")
+        max_iter = 50
+        try:
+            fn = ca.nlpsol("sqpmethod_full", "sqpmethod", prob.solver.tp.nlp,
+                           {"expand": True, "qpsol": "qrqp", "max_iter": max_iter, "print_time": False,
+                            "print_header": False, "print_iteration": False, "print_status": False,
+                            "error_on_fail": False, "convexify_strategy": "regularize",
+                            "qpsol_options": {"print_iter": False, "print_header": False, "error_on_fail": False}})
+            w0 = prob.solver.pack_guess(ours.best_guess, P)
+            lbw, ubw = prob.solver.tp.lbw.copy(), prob.solver.tp.ubw.copy()
+            lbw[0], ubw[0] = bounds
+            c = time.perf_counter()
+            with contextlib.redirect_stdout(io.StringIO()):
+                sol = fn(x0=w0, p=P, lbx=lbw, ubx=ubw, lbg=prob.solver.tp.lbg, ubg=prob.solver.tp.ubg)
+            sec = time.perf_counter() - c
+            try:
+                st = fn.stats()
+                status = "1/1" if st.get("success") else f"0/1 ({st.get('return_status')})"
+                iters = int(st.get("iter_count", 0))
+            except RuntimeError:  # sqpmethod's stats fail after some QP failures
+                status, iters = "0/1 (no statistics)", 0
+            T = float(np.asarray(sol["x"]).ravel()[0])
+            rows_f.append([n, f"CasADi sqpmethod + qrqp, regularized Hessian (full NLP, best start, at most "
+                              f"{max_iter} iterations)", "-", status, ms(sec), ms(sec), iters,
+                           ms(sec / max(iters, 1), 2), f"{abs(T - ours.single_T) / ours.single_T:.1e}"])
+        except RuntimeError as exc:
+            rows_f.append([n, "CasADi sqpmethod + qrqp", f"failed: {str(exc)[:80]}"] + [""] * 6)
+    lines += [
+        "",
+        "### Fatrop, Ipopt and the SQP solver, per start",
+        "",
+        "Every start of the cold multi-start solved to 1e-8 by Fatrop and by Ipopt on the stage-ordered NLP "
+        "(`rcs_planner.bench.stage_ordered_nlp`: stage k holds (z_k, T_k) and u_k with T_{k+1} = T_k, dynamics "
+        "rows first, then the stage's path rows; `structure_detection: 'auto'` and the `equality` flags), by "
+        "our SQP solver, and by CasADi's `sqpmethod` (exact Hessian, qrqp) on the full NLP from the best start. "
+        "*t_f diff.*: the best start's t_f against section 1's single start. `sqpmethod` needs a convexified "
+        "Hessian: without one qrqp does not return from the first indefinite QP, and `eigen-clip` / "
+        "`eigen-reflect` stop at iteration 0 with a failed QP.",
+        "",
+        *table(["N", "solver", "build", "solved", "per start median", "all starts", "iterations", "ms per iteration",
+                "t_f diff."], rows_f),
+    ]
+
+    # ---- real-time iterations
+    rows_r = []
+    for n in cfg.lever_obstacles:
+        ours = bench.ours(n, variant=base)
+        if ours is None:
+            continue
+        log(f"levers: real-time iterations, N = {n}")
+        planner = bench.planner(cfg.base_intervals, base)
+        prob = planner.problem(ours.scene)
+        for label, extra in (("converged (1e-8)", {"tol": 1e-8, "feasibility_tol": 1e-7}),
+                             (f"real-time tolerances ({REAL_TIME_TOL:g}, shipped)",
+                              {"tol": REAL_TIME_TOL, "feasibility_tol": REAL_TIME_FEASIBILITY_TOL}),
+                             ("2 iterations", {"max_iter": 2}), ("1 iteration (RTI)", {"max_iter": 1})):
+            rng = np.random.default_rng(cfg.seed + n)
+            reference = [o.velocity for o in ours.scene.obstacles]
+            prev, prev_scene = ours.cold_plan, ours.scene
+            secs, errs, viols, iters = [], [], [], []
+            for _ in range(cfg.warm_steps):
+                scene = warm_step(prev_scene, prev, cfg.dt, reference, cfg.velocity_noise, rng)
+                kw = prob.solve_kwargs(scene)
+                kw["time_bounds"] = time_bounds(scene)
+                guess = shifted_guess(prev, cfg.dt, cfg.base_intervals, prob.model)
+                c = time.perf_counter()
+                r = prob.solver.solve(guess=guess, warm_start=prev.result, **kw, **extra)
+                secs.append(time.perf_counter() - c)
+                exact = prob.solver.solve(guess=guess, warm_start=prev.result, **kw)
+                errs.append(abs(r.T - exact.T) / exact.T)
+                viols.append(r.max_violation)
+                iters.append(r.iterations)
+                if not np.all(np.isfinite(r.u)):
+                    break
+                prev = planner._to_plan(scene, prob, r, secs[-1], r.iterations, 1)
+                prev_scene = scene
+            rows_r.append([n, label, len(secs), ms(float(np.median(secs))), ms(float(np.percentile(secs, 95))),
+                           f"{np.median(iters):.0f}", f"{max(errs):.1e}", f"{max(viols):.1e}"])
+    lines += [
+        "",
+        "### SQP real-time iterations",
+        "",
+        f"Warm updates of section 1's kind ({cfg.dt} s apart) where each update goes on from the previous "
+        "update's iterate, solved or not (as acados' RTI does), with at most 1 or 2 SQP iterations, to the "
+        "node's real-time tolerances, or to convergence. *t_f diff.* and *violation* (m, the largest over the "
+        "constraint points): each update against a converged solve from the same point, worst over the "
+        "sequence. A plan that gives up more than 1e-3 of the safe distance cannot be published.",
+        "",
+        *table(["N", "update", "updates", "median", "p95", "iterations", "worst t_f diff.", "worst violation"],
+               rows_r),
+    ]
+
+    # ---- fewer inequality rows: screening
+    rows_s = []
+    for n in cfg.lever_obstacles:
+        ours = bench.ours(n, variant=base)
+        if ours is None:
+            continue
+        log(f"levers: screening, N = {n}")
+        settings = bench.planner(cfg.base_intervals, base).settings
+        for label, screen in (("screened (shipped, 2 gradient lengths)", settings.sqp.screen),
+                              ("every row in every QP", 1e9)):
+            planner = ScenePlanner(replace(settings, sqp=replace(settings.sqp, screen=screen)))
+            prob = planner.problem(ours.scene)
+            if settings.sqp.codegen:
+                prob.solver.wait_for_codegen(cfg.codegen_timeout_s)
+            planner.plan(ours.scene)
+            kw = prob.solve_kwargs(ours.scene)
+            single = repeat(timed(prob.solver.solve, guess=ours.best_guess, time_bounds=time_bounds(ours.scene),
+                                  **kw), cfg.min_repeats, cfg.max_repeats, 0.25 * cfg.budget_s)
+            r = prob.solver.solve(guess=ours.best_guess, time_bounds=time_bounds(ours.scene), **kw)
+            seq = warm_sequence(planner, ours.scene, planner.plan(ours.scene), cfg.warm_steps, cfg.dt,
+                                cfg.velocity_noise, cfg.seed + n, 0.25 * cfg.budget_s, cfg.min_repeats)
+            rows_s.append([n, label, r.timing.get("rows", "-"), r.timing.get("qp_rows", "-"),
+                           ms(float(np.median(single))), r.iterations, ms(float(np.median([t for *_x, t in seq]))),
+                           f"{abs(r.T - ours.single_T) / ours.single_T:.1e}"])
+            stop_build(prob.solver)
+    lines += [
+        "",
+        "### Fewer inequality rows",
+        "",
+        "The SQP solver leaves out of each QP the rows whose value is more than `SqpOptions.screen` gradient "
+        "lengths from their bound (obstacle-time pairs that cannot come near within the trust region); they "
+        "are still evaluated, so a step that breaks one is rejected. Ipopt's NLP keeps every row. *Rows*: "
+        "inequality rows of the solve; *QP rows*: the most any QP held.",
+        "",
+        *table(["N", "QP rows", "inequality rows", "most in one QP", "single start median", "iterations",
+                "warm median", "t_f diff."], rows_s),
+    ]
+
+    # ---- QP solvers on the SQP solver's QPs
+    qps: list[tuple] = []
+    n_qp = max(cfg.lever_obstacles) if cfg.lever_obstacles else 2
+    ours = bench.ours(n_qp, variant=base)
+    if ours is not None:
+        log(f"levers: QP solvers, N = {n_qp}")
+        planner = bench.planner(cfg.base_intervals, base)
+        with _recording_qps(qps):
+            plan = planner.plan(ours.scene)
+            warm_sequence(planner, ours.scene, plan, 5, cfg.dt, cfg.velocity_noise, cfg.seed)
+    rows_q = _qp_lever(qps[:: max(1, len(qps) // 40)], 3) if qps else []
+    size = f"{qps[0][0].shape[0]} variables, {min(q[2].shape[0] for q in qps)}-{max(q[2].shape[0] for q in qps)} " \
+        "rows" if qps else "-"
+    lines += [
+        "",
+        "### QP solvers",
+        "",
+        f"The dense condensed QPs of one cold plan and 5 warm updates at N = {n_qp} ({size}), recorded and "
+        "solved again by every conic plugin of the CasADi wheel (best of 3 per QP). *Difference*: the largest "
+        "relative difference of the solution from DAQP's (the shipped one); HPIPM gets the dense QP as one "
+        "stage of states (`N = 0`; the condensed QP has no stage structure left), which is what CasADi's "
+        "interface allows for it.",
+        "",
+        *table(["QP solver", "QPs", "median per QP", "largest", "difference to DAQP", "failures"], rows_q),
+    ]
+
+    # ---- Ipopt options
+    rows_i = []
+    for n in cfg.lever_obstacles:
+        ours = bench.ours(n, variant=base)
+        ref = bench.ours(n, variant="ipopt")
+        if ours is None or ref is None:
+            continue
+        for label, ipopt in (("defaults of the planner", {}), ("mu_strategy adaptive", {"mu_strategy": "adaptive"}),
+                             ("limited-memory Hessian", {"hessian_approximation": "limited-memory"})):
+            log(f"levers: Ipopt {label}, N = {n}")
+            settings = bench.planner(cfg.base_intervals, "ipopt").settings
+            planner = ScenePlanner(replace(settings, solver=replace(settings.solver, ipopt=ipopt)))
+            prob = planner.problem(ours.scene)
+            kw = prob.solve_kwargs(ours.scene)
+            runs = [prob.solver.solve(guess=ours.best_guess, time_bounds=time_bounds(ours.scene), **kw)
+                    for _ in range(2)]
+            r = runs[-1]
+            rows_i.append([n, label, "solved" if r.success else r.return_status, ms(r.solve_time), r.iterations,
+                           f"{abs(r.T - ours.single_T) / ours.single_T:.1e}"])
+    lines += [
+        "",
+        "### Ipopt options",
+        "",
+        "Ipopt on the full NLP from the best start with changed options (MUMPS is the only linear solver in the "
+        "wheel).",
+        "",
+        *table(["N", "options", "status", "solve", "iterations", "t_f diff."], rows_i),
+    ]
+
+    # ---- compiled functions
+    rows_c = []
+    for n in cfg.obstacles:
+        a, b = bench.ours(n, variant="sqp"), bench.ours(n, variant="sqp_compiled")
+        if a is None or b is None:
+            continue
+        rows_c.append([n, ms(a.warm.median), ms(b.warm.median), ratio(a.warm.median, b.warm.median),
+                       ms(a.cold.median), ms(b.cold.median), ratio(a.cold.median, b.cold.median),
+                       ms(b.compile_s, 0)])
+    lines += [
+        "",
+        "### Compiled functions",
+        "",
+        "From section 1: the SQP solver with its per-interval and per-member functions interpreted by CasADi's "
+        "virtual machine and compiled to C (`-O2`; built in a background process and cached on disk by "
+        "structure, so a second process, or `rcs-plan --codegen`, loads them; *compile*: the one-off build "
+        "into an empty cache).",
+        "",
+        *table(["N", "warm, interpreted", "warm, compiled", "speed-up", "cold, interpreted", "cold, compiled",
+                "speed-up", "compile"], rows_c),
+    ]
+    for row in rows_f:
+        if row[1].startswith("fatrop") and row[4] not in ("", None):
+            summary.append([f"Fatrop per start, N = {row[0]}", row[4], "", "", "",
+                            f"stage-ordered NLP; {row[3]} solved, {row[7]} ms per iteration", "levers"])
+    return SectionOutput(lines, summary)
 
 
 # ----------------------------------------------------------------------------- peers
@@ -844,18 +1361,19 @@ def section_scaling(bench: Bench) -> SectionOutput:
                         "scaling"])
     n_k = cfg.scaling_obstacles
     ks = list(cfg.intervals)
-    rk = [bench.ours(n_k, k) for k in ks]
+    k_variant = "sqp" if "sqp" in bench.variants else bench.primary
+    rk = [bench.ours(n_k, k, variant=k_variant) for k in ks]
     rk = [r for r in rk if r is not None]
     if rk:
         ks = [r.intervals for r in rk]
         rows_k = [[r.intervals, ms(r.single.median), r.single_iterations, ms(r.cold.median), ms(r.warm.median),
                    _median_int(r.warm_iterations), ms(r.build_s, 0), f"{r.cold_T:.4f}"] for r in rk]
         fits_k = _fits(ks, rk)
-        lines += ["", f"### Against the number of intervals K (N = {n_k}, interpreted)", "",
+        lines += ["", f"### Against the number of intervals K (N = {n_k}, {k_variant})", "",
                   *table(["K", "single start", "iterations", "cold multi-start", "warm", "warm iterations", "build",
                           "t_f [s]"], rows_k),
                   "", f"Observed over K = {ks[0]}..{ks[-1]}: {_growth(fits_k, 'K')}."]
-        summary.append(["growth with intervals K (interpreted)", "", "", "", "",
+        summary.append([f"growth with intervals K ({k_variant})", "", "", "", "",
                         f"single solve ~ K^{exponent(fits_k['single'])}, warm ~ K^{exponent(fits_k['warm'])}",
                         "scaling"])
     return SectionOutput(lines, summary)
@@ -1008,6 +1526,10 @@ class _Harness:
         self.plans: list[tuple[float, float]] = []
         #: plan stamp (microseconds) -> the planning time the node reported, ms
         self.solve_ms: dict[int, float] = {}
+        #: plan stamp (microseconds) -> the obstacles the node reported for it
+        self.plan_obstacles: dict[int, int] = {}
+        #: (arrival, system clock; key-value pairs) of every diagnostic status received
+        self.statuses: list[tuple[float, dict[str, str]]] = []
         self.obstacle_pub = self.node.create_publisher(Odometry, "obstacles", reliable)
         self.cloud_pub = self.node.create_publisher(PointCloud2, "obstacles_cloud", reliable)
         self.goal_pub = self.node.create_publisher(PoseStamped, "goal_pose", reliable)
@@ -1019,8 +1541,10 @@ class _Harness:
         self.plans.append((now, msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec))
 
     def _on_diagnostics(self, msg: Any) -> None:
+        now = time.time()
         for status in msg.status:
             values = {kv.key: kv.value for kv in status.values}
+            self.statuses.append((now, values))
             try:
                 start = float(values.get("plan_start_s", "nan"))
                 solve = float(values.get("solve_time_ms", "nan"))
@@ -1028,6 +1552,17 @@ class _Harness:
                 continue
             if math.isfinite(start) and math.isfinite(solve):
                 self.solve_ms[round(start * 1e6)] = solve
+                with contextlib.suppress(ValueError):
+                    self.plan_obstacles[round(start * 1e6)] = int(values.get("obstacles", "-1"))
+
+    def diagnostics_gap(self, since: float) -> float:
+        """The longest time without a /diagnostics message after ``since`` (system clock), s."""
+        times = [since] + [t for t, _v in self.statuses if t >= since] + [time.time()]
+        return float(max(np.diff(times))) if len(times) > 1 else math.nan
+
+    def status(self) -> str:
+        """The ``status`` value of the last diagnostic received."""
+        return self.statuses[-1][1].get("status", "") if self.statuses else ""
 
     def spin_for(self, seconds: float) -> None:
         """Process callbacks for ``seconds``."""
@@ -1107,15 +1642,72 @@ def _choose_domain(context_factory: Callable[[int], Any], candidates: list[int])
     raise RuntimeError(f"no free ROS domain id among {candidates}: {last_error}")
 
 
-def measure_node(cfg: BenchConfig, folder: Path) -> tuple[list[NodeRun], dict[str, Any]]:
-    """Latency rounds against one node process per obstacle count (see section 5)."""
+@dataclass
+class CycleRun:
+    """Obstacle count cycling against one node process."""
+
+    counts: list[int] = field(default_factory=list)
+    #: publishing each update to receiving its plan, s (nan: no plan)
+    latency: list[float] = field(default_factory=list)
+    #: the obstacle count the node reported for that plan
+    planned: list[int] = field(default_factory=list)
+    builds_before: str = ""
+    builds_after: str = ""
+    error: str = ""
+
+
+@dataclass
+class ParameterRun:
+    """Parameter gets sent while the node plans for many obstacles."""
+
+    n: int = 0
+    #: request to answer, s
+    answers: list[float] = field(default_factory=list)
+    #: rounds whose answer came before the plan being solved
+    before_plan: int = 0
+    rounds: int = 0
+    #: the longest silence of /diagnostics over the run, s
+    diagnostics_gap: float = math.nan
+    #: planning time the node reported for the plans, s
+    planning: list[float] = field(default_factory=list)
+    error: str = ""
+
+
+@dataclass
+class ChurnRun:
+    """Resident memory of one node process over many updates that churn count and uncertainty."""
+
+    updates: int = 0
+    #: (update index, VmRSS KiB) checkpoints
+    rss: list[tuple[int, int]] = field(default_factory=list)
+    vm_hwm_kib: int | None = None
+    latency: list[float] = field(default_factory=list)
+    lost: int = 0
+    builds: str = ""
+    error: str = ""
+
+
+@dataclass
+class NodeResults:
+    """Everything the node section measured."""
+
+    runs: list[NodeRun] = field(default_factory=list)
+    cycle: CycleRun | None = None
+    parameters: ParameterRun | None = None
+    churn: ChurnRun | None = None
+    info: dict[str, Any] = field(default_factory=dict)
+
+
+def measure_node(cfg: BenchConfig, folder: Path) -> NodeResults:
+    """Latency rounds against one node process per obstacle count and input, then the cycling, parameter
+    and memory runs (see section 6)."""
     import rclpy
     from rclpy.context import Context
 
     params = node_parameters()
     upper = params.get("replan_rate_hz", (None, None))[1]
     rate = min(cfg.node_rate_hz, upper) if upper else cfg.node_rate_hz
-    info: dict[str, Any] = {"rate_hz": rate, "parameters": params}
+    out = NodeResults(info={"rate_hz": rate, "parameters": params})
     candidates = [1 + (os.getpid() + 17 * k) % 101 for k in range(8)]
 
     def make_context(domain: int) -> Context:
@@ -1124,73 +1716,124 @@ def measure_node(cfg: BenchConfig, folder: Path) -> tuple[list[NodeRun], dict[st
         rclpy.init(context=context, domain_id=domain)
         return context
 
-    runs = []
     with ros_environment(candidates[0], folder) as env:
         domain, context = _choose_domain(make_context, candidates)
         env["ROS_DOMAIN_ID"] = str(domain)
-        info["domain_id"] = domain
+        out.info["domain_id"] = domain
         try:
             for source in cfg.node_sources:
                 for n in cfg.node_obstacles:
                     log(f"node: N = {n}, {source}")
-                    runs.append(_node_rounds(cfg, n, rate, context, env, folder, source))
+                    out.runs.append(_node_rounds(cfg, n, rate, context, env, folder, source))
+            log(f"node: count cycling 1 -> {cfg.cycle_max} -> 1")
+            out.cycle = _cycle_run(cfg, rate, context, env, folder)
+            log(f"node: parameter gets while planning N = {cfg.parameter_obstacles}")
+            out.parameters = _parameter_run(cfg, rate, context, env, folder)
+            log(f"node: memory over {cfg.churn_updates} churning updates")
+            out.churn = _churn_run(cfg, rate, context, env, folder)
         finally:
             context.try_shutdown()
-    return runs, info
+    return out
+
+
+class _NodeProcess:
+    """One ``rcs_planner.node`` subprocess and the benchmark's harness node talking to it."""
+
+    def __init__(self, cfg: BenchConfig, name: str, rate: float, context: Any, env: dict, folder: Path,
+                 start: tuple[float, float], extra: tuple[str, ...] = ()) -> None:
+        self.logfile = folder / f"{name}.log"
+        cmd = [sys.executable, "-m", "rcs_planner.node", "--ros-args", "-p", f"replan_rate_hz:={rate}",
+               "-p", f"start:=[{start[0]}, {start[1]}]", "-p", "obstacle_timeout_s:=86400.0", *extra,
+               "--log-level", "warn"]
+        self.harness = _Harness(context, f"rcs_bench_{name}")
+        with open(self.logfile, "w") as out:
+            self.proc = subprocess.Popen(cmd, env=env, stdout=out, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL)
+
+    def wait_up(self, source: str, timeout: float = 120.0) -> str:
+        """Wait until the node's topics are matched, it reports ``ready`` and its compiled functions are
+        built (steady state); an error text or ''."""
+        h, proc = self.harness, self.proc
+        pub = h.cloud_pub if source == "cloud" else h.obstacle_pub
+
+        def codegen() -> str:
+            return h.statuses[-1][1].get("codegen", "") if h.statuses else ""
+
+        up = h.spin_until(lambda: proc.poll() is not None or (
+            pub.get_subscription_count() > 0 and h.goal_pub.get_subscription_count() > 0
+            and h.node.count_publishers("plan") > 0 and h.status() not in ("", "building")
+            and codegen() != "building"), timeout)
+        if not up or proc.poll() is not None:
+            return "the node did not come up: " + _tail(self.logfile)
+        return ""
+
+    def first_plan(self, obstacles: list[Obstacle], goal: tuple[float, float], source: str,
+                   timeout: float = 300.0) -> tuple[float, str]:
+        """Publish obstacles and the goal and wait for the first plan: (seconds, error text or '')."""
+        h = self.harness
+        t0 = h.publish_obstacles(obstacles, source)
+        h.spin_for(0.05)
+        h.publish_goal(goal)
+        if not h.spin_until(lambda: len(h.plans) > 0 or self.proc.poll() is not None, timeout) or not h.plans:
+            return math.nan, "no first plan: " + _tail(self.logfile)
+        return h.plans[0][0] - t0, ""
+
+    def await_quiet(self, t_pub: float, rate: float) -> None:
+        """Spin until no plan came for a while (a set planned in parts plans again after the rest)."""
+        h = self.harness
+        quiet = 0.05 + 2.0 / rate + 1.5 * (h.plans[-1][0] - t_pub)
+        while True:
+            seen = len(h.plans)
+            h.spin_for(quiet)
+            if len(h.plans) == seen:
+                return
+
+    def builds(self) -> str:
+        """The node's reported problem builds (from /diagnostics), or '' when it does not report them."""
+        for _t, values in reversed(self.harness.statuses):
+            if "builds" in values:
+                return values["builds"]
+        return ""
+
+    def close(self) -> None:
+        """Stop the node process and destroy the harness node."""
+        self.harness.close()
+        stop_processes([self.proc], timeout=10.0)
+
+
+def _jittered(obstacles: list[Obstacle], rng: np.random.Generator, noise: float) -> list[Obstacle]:
+    return [replace(o, position=(o.position[0] + 0.02 * float(rng.standard_normal()),
+                                 o.position[1] + 0.02 * float(rng.standard_normal())),
+                    velocity=(o.velocity[0] + noise * float(rng.standard_normal()),
+                              o.velocity[1] + noise * float(rng.standard_normal())))
+            for o in obstacles]
 
 
 def _node_rounds(cfg: BenchConfig, n: int, rate: float, context: Any, env: dict, folder: Path,
                  source: str) -> NodeRun:
     scene = multi_scene(n)
     rng = np.random.default_rng(cfg.seed + 100 + n)
-    logfile = folder / f"node_n{n}_{source}.log"
-    cmd = [sys.executable, "-m", "rcs_planner.node", "--ros-args", "-p", f"replan_rate_hz:={rate}",
-           "-p", f"start:=[{scene.agent.start[0]}, {scene.agent.start[1]}]",
-           "-p", f"max_obstacles:={max(10, n)}", "-p", "obstacle_timeout_s:=86400.0", "--log-level", "warn"]
-    harness = _Harness(context, f"rcs_bench_n{n}_{source}")
+    node = _NodeProcess(cfg, f"node_n{n}_{source}", rate, context, env, folder, scene.agent.start)
+    harness = node.harness
     empty = NodeRun(n, source, Timing([]), Timing([]), math.nan, Timing([]), Timing([]), Timing([]), [], 0, None,
                     None)
-    with open(logfile, "w") as out:
-        proc = subprocess.Popen(cmd, env=env, stdout=out, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL)
     try:
-        pub = harness.cloud_pub if source == "cloud" else harness.obstacle_pub
-        up = harness.spin_until(lambda: proc.poll() is not None or (
-            pub.get_subscription_count() > 0 and harness.goal_pub.get_subscription_count() > 0
-            and harness.node.count_publishers("plan") > 0), 60.0)
-        if not up or proc.poll() is not None:
-            return replace(empty, error="the node did not come up: " + _tail(logfile))
-
-        def jittered() -> list[Obstacle]:
-            return [replace(o, position=(o.position[0] + 0.02 * float(rng.standard_normal()),
-                                         o.position[1] + 0.02 * float(rng.standard_normal())),
-                            velocity=(o.velocity[0] + cfg.velocity_noise * float(rng.standard_normal()),
-                                      o.velocity[1] + cfg.velocity_noise * float(rng.standard_normal())))
-                    for o in scene.obstacles]
-
-        t0 = harness.publish_obstacles(jittered(), source)
-        harness.spin_for(0.05)
-        harness.publish_goal(scene.agent.goal)
-        if not harness.spin_until(lambda: len(harness.plans) > 0 or proc.poll() is not None, 300.0) \
-                or not harness.plans:
-            return replace(empty, error="no first plan: " + _tail(logfile))
-        first = harness.plans[0][0] - t0
+        error = node.wait_up(source)
+        if error:
+            return replace(empty, error=error)
+        first, error = node.first_plan(_jittered(list(scene.obstacles), rng, cfg.velocity_noise), scene.agent.goal,
+                                       source)
+        if error:
+            return replace(empty, error=error)
         harness.spin_for(0.2)
         latencies, complete, waits, planning, rest, counts = [], [], [], [], [], []
         lost = 0
         for k in range(cfg.node_warmup + cfg.node_rounds):
             harness.plans.clear()
-            t_pub = harness.publish_obstacles(jittered(), source)
+            t_pub = harness.publish_obstacles(_jittered(list(scene.obstacles), rng, cfg.velocity_noise), source)
             if not harness.spin_until(lambda: len(harness.plans) > 0, 30.0):
                 lost += 1
                 continue
-            # a timer tick between two messages of the set plans with part of it, and plans again
-            # after the rest: wait until no plan came for a while
-            quiet = 0.05 + 2.0 / rate + 1.5 * (harness.plans[-1][0] - t_pub)
-            while True:
-                seen = len(harness.plans)
-                harness.spin_for(quiet)
-                if len(harness.plans) == seen:
-                    break
+            node.await_quiet(t_pub, rate)
             if k < cfg.node_warmup:
                 continue
             arrival, stamp = harness.plans[0]
@@ -1202,12 +1845,140 @@ def _node_rounds(cfg: BenchConfig, n: int, rate: float, context: Any, env: dict,
             if solve is not None:
                 planning.append(solve * 1e-3)
                 rest.append(arrival - stamp - solve * 1e-3)
-        status = _proc_status(proc.pid)
+        status = _proc_status(node.proc.pid)
         return NodeRun(n, source, Timing(latencies), Timing(complete), first, Timing(waits), Timing(planning),
                        Timing(rest), counts, lost, status.get("VmHWM"), status.get("VmRSS"))
     finally:
-        harness.close()
-        stop_processes([proc], timeout=10.0)
+        node.close()
+
+
+def _cycle_run(cfg: BenchConfig, rate: float, context: Any, env: dict, folder: Path) -> CycleRun:
+    """One update per obstacle count, 1 -> cycle_max -> 1, as one cloud each."""
+    scene = multi_scene(cfg.cycle_max)
+    rng = np.random.default_rng(cfg.seed + 7)
+    run = CycleRun()
+    node = _NodeProcess(cfg, "node_cycle", rate, context, env, folder, scene.agent.start)
+    harness = node.harness
+    try:
+        run.error = node.wait_up("cloud")
+        if run.error:
+            return run
+        _first, run.error = node.first_plan(list(scene.obstacles[:1]), scene.agent.goal, "cloud")
+        if run.error:
+            return run
+        node.await_quiet(harness.plans[0][0], rate)
+        run.builds_before = node.builds()
+        counts = list(range(2, cfg.cycle_max + 1)) + list(range(cfg.cycle_max - 1, 0, -1))
+        for c in counts:
+            harness.plans.clear()
+            t_pub = harness.publish_obstacles(_jittered(list(scene.obstacles[:c]), rng, cfg.velocity_noise), "cloud")
+            run.counts.append(c)
+            if not harness.spin_until(lambda: len(harness.plans) > 0, 10.0):
+                run.latency.append(math.nan)
+                run.planned.append(-1)
+                continue
+            arrival, stamp = harness.plans[0]
+            run.latency.append(arrival - t_pub)
+            harness.spin_until(lambda stamp=stamp: round(stamp * 1e6) in harness.plan_obstacles, 2.0)
+            run.planned.append(harness.plan_obstacles.get(round(stamp * 1e6), -1))
+            node.await_quiet(t_pub, rate)
+        harness.spin_for(0.1)
+        run.builds_after = node.builds()
+        return run
+    finally:
+        node.close()
+
+
+def _parameter_run(cfg: BenchConfig, rate: float, context: Any, env: dict, folder: Path) -> ParameterRun:
+    """Parameter gets sent while the node solves cold plans for ``parameter_obstacles`` obstacles (each round
+    moves the goal, which makes the next plan a cold multi-start)."""
+    from rcl_interfaces.srv import GetParameters
+
+    scene = multi_scene(cfg.parameter_obstacles)
+    run = ParameterRun(n=cfg.parameter_obstacles)
+    node = _NodeProcess(cfg, "node_parameters", rate, context, env, folder, scene.agent.start)
+    harness = node.harness
+    client = harness.node.create_client(GetParameters, "/rcs_planner/get_parameters")
+    try:
+        run.error = node.wait_up("cloud")
+        if run.error:
+            return run
+        if not harness.spin_until(client.service_is_ready, 30.0):
+            run.error = "the parameter service did not come up"
+            return run
+        _first, run.error = node.first_plan(list(scene.obstacles), scene.agent.goal, "cloud")
+        if run.error:
+            return run
+        node.await_quiet(harness.plans[0][0], rate)
+        since = time.time()
+        goal_x, goal_y = scene.agent.goal
+        for k in range(cfg.parameter_rounds):
+            harness.plans.clear()
+            mark = len(harness.statuses)
+            harness.publish_goal((goal_x, goal_y + (0.5 if k % 2 == 0 else 0.0)))
+            planning = harness.spin_until(lambda mark=mark: any(
+                v.get("status") == "planning" for _t, v in harness.statuses[mark:]) or harness.plans, 10.0)
+            if not planning or harness.plans:
+                continue  # the plan came before the planning status was seen: no measurement
+            c = time.perf_counter()
+            future = client.call_async(GetParameters.Request(names=["max_speed", "max_obstacles"]))
+            if not harness.spin_until(future.done, 10.0):
+                run.answers.append(math.nan)
+                continue
+            run.answers.append(time.perf_counter() - c)
+            run.rounds += 1
+            run.before_plan += not harness.plans
+            if harness.spin_until(lambda: len(harness.plans) > 0, 30.0):
+                stamp = harness.plans[0][1]
+                harness.spin_until(lambda stamp=stamp: round(stamp * 1e6) in harness.solve_ms, 2.0)
+                if round(stamp * 1e6) in harness.solve_ms:
+                    run.planning.append(harness.solve_ms[round(stamp * 1e6)] * 1e-3)
+                node.await_quiet(harness.plans[0][0], rate)
+        run.diagnostics_gap = harness.diagnostics_gap(since)
+        return run
+    finally:
+        harness.node.destroy_client(client)
+        node.close()
+
+
+def _churn_run(cfg: BenchConfig, rate: float, context: Any, env: dict, folder: Path) -> ChurnRun:
+    """``churn_updates`` clouds, each with a random count (1 to 20) and random certain velocity components."""
+    scene = multi_scene(20)
+    rng = np.random.default_rng(cfg.seed + 11)
+    run = ChurnRun()
+    node = _NodeProcess(cfg, "node_churn", rate, context, env, folder, scene.agent.start)
+    harness = node.harness
+    try:
+        run.error = node.wait_up("cloud")
+        if run.error:
+            return run
+        _first, run.error = node.first_plan(list(scene.obstacles), scene.agent.goal, "cloud")
+        if run.error:
+            return run
+        checkpoint = max(1, cfg.churn_updates // 10)
+        for k in range(cfg.churn_updates):
+            count = int(rng.integers(1, 21))
+            chosen = [scene.obstacles[i] for i in sorted(rng.choice(20, count, replace=False))]
+            # each component certain (0) or not (0.1); both 0 reads as "no covariance given" (the default)
+            obstacles = [replace(o, velocity_variance=tuple(0.1 * float(rng.integers(0, 2)) for _ in range(2)))
+                         for o in _jittered(chosen, rng, cfg.velocity_noise)]
+            harness.plans.clear()
+            t_pub = harness.publish_obstacles(obstacles, "cloud")
+            if harness.spin_until(lambda: len(harness.plans) > 0, 10.0):
+                run.latency.append(harness.plans[0][0] - t_pub)
+            else:
+                run.lost += 1
+            run.updates += 1
+            if (k + 1) % checkpoint == 0:
+                rss = _proc_status(node.proc.pid).get("VmRSS")
+                if rss is not None:
+                    run.rss.append((k + 1, rss))
+        harness.spin_for(0.1)
+        run.vm_hwm_kib = _proc_status(node.proc.pid).get("VmHWM")
+        run.builds = node.builds()
+        return run
+    finally:
+        node.close()
 
 
 def _tail(path: Path, lines: int = 3) -> str:
@@ -1219,14 +1990,14 @@ def _tail(path: Path, lines: int = 3) -> str:
 
 
 def section_node(bench: Bench) -> SectionOutput:
-    """Section 5: node latency and node memory."""
+    """Section 6: node latency, count cycling, parameter answers during a solve, memory under churn."""
     cfg = bench.cfg
     reason = node_unavailable()
-    info: dict[str, Any] = {}
+    res = NodeResults()
     if reason is None:
         folder = Path(tempfile.mkdtemp(prefix="rcs_bench_"))
         try:
-            runs, info = measure_node(cfg, folder)
+            res = measure_node(cfg, folder)
         except Exception as exc:  # report it and keep the other sections
             reason = f"{type(exc).__name__}: {exc}"
         finally:
@@ -1235,81 +2006,149 @@ def section_node(bench: Bench) -> SectionOutput:
     if reason is not None:
         for n in (2, 10):
             if n in cfg.node_obstacles:
-                summary.append([f"node latency, N = {n}, p50", "-", "-", f"< {LIMITS[f'node_{n}'] * 1e3:g}",
+                summary.append([f"node latency, N = {n}, p50", "-", "-", f"<= {LIMITS[f'node_{n}'] * 1e3:g}",
                                 "not available", reason[:80], "node"])
         return SectionOutput([f"Not available: {reason}."], summary)
-    rate = info["rate_hz"]
-    params = info.get("parameters", {})
+    rate = res.info["rate_hz"]
+    params = res.info.get("parameters", {})
 
     def default(name: str, fallback: Any) -> Any:
         return params.get(name, (fallback, None))[0]
 
-    rows, rows_m = [], []
-    for r in runs:
+    rows = []
+    for r in res.runs:
         where = "one Odometry per track" if r.source == "odometry" else "one PointCloud2"
         if r.error:
-            rows.append([r.n, r.source, r.error] + [""] * 10)
-            if r.n in (2, 10) and r.source == "odometry":
-                summary.append([f"node latency, N = {r.n}, p50", "-", "-", f"< {LIMITS[f'node_{r.n}'] * 1e3:g}",
-                                "not available", r.error[:80], "node"])
+            rows.append([r.n, r.source, r.error] + [""] * 11)
+            if r.n in (2, 10):
+                summary.append([f"node latency, N = {r.n}, p50 ({r.source})", "-", "-",
+                                f"<= {LIMITS[f'node_{r.n}'] * 1e3:g}", "not available", r.error[:80], "node"])
             continue
         counts = r.plans_per_round
         rows.append([r.n, r.source, ms(r.latency.median), ms(r.latency.p95), r.latency.n, ms(r.wait.median),
                      ms(r.wait.p95), ms(r.planning.median), ms(r.rest.median), ms(r.complete.median),
                      ms(r.complete.p95), f"{np.median(counts):.0f} / {max(counts)}" if counts else "-",
                      f"{r.lost_rounds}", ms(r.first_plan_s, 0)])
-        if r.source == "odometry":
-            rows_m.append([r.n, f"{r.vm_hwm_kib / 1024:.0f}" if r.vm_hwm_kib else "-",
-                           f"{r.vm_rss_kib / 1024:.0f}" if r.vm_rss_kib else "-"])
         if r.n in (2, 10):
-            summary.append(target_row(f"node latency, N = {r.n}, p50, next plan ({r.source})", r.latency.median,
-                                      r.latency.p95, LIMITS[f"node_{r.n}"],
-                                      f"{where} to the next plan over DDS; wait p50 {ms(r.wait.median)}, "
-                                      f"planning p50 {ms(r.planning.median)}", "node"))
-            if r.source == "odometry":
-                summary.append(target_row(f"node latency, N = {r.n}, p50, plan with the whole set ({r.source})",
-                                          r.complete.median, r.complete.p95, LIMITS[f"node_{r.n}"],
-                                          f"{where} to the last plan it causes; median "
-                                          f"{np.median(counts):.0f} plans per update" if counts else where,
-                                          "node"))
-        if r.n == 10 and r.vm_hwm_kib and r.source == "odometry":
-            summary.append(["node peak RSS, N = 10 [MiB]", f"{r.vm_hwm_kib / 1024:.0f}", "", "", "", "VmHWM",
-                            "node"])
-    period = 1.0 / rate
+            limit = LIMITS[f"node_{r.n}"]
+            met = r.latency.median <= limit and r.latency.p95 <= 2.0 * r.latency.median
+            summary.append(target_row(f"node latency, N = {r.n}, p50 ({r.source})", r.latency.median,
+                                      r.latency.p95, limit,
+                                      f"{where} to the next plan over DDS, p95 <= 2 p50 too; wait p50 "
+                                      f"{ms(r.wait.median)}, planning p50 {ms(r.planning.median)}", "node", met=met))
     lines = [
-        "`python -m rcs_planner.node` in a subprocess (one per N) on a private ROS domain limited to localhost, "
-        f"with `replan_rate_hz:={rate:g}` (the highest the node accepts), the `start` parameter, "
-        "`obstacle_timeout_s` raised (no track expires between rounds) and otherwise its defaults (warm-started "
-        f"re-solves, up to {default('multistart.max_starts', '?')} starts when cold, "
-        f"{default('monte_carlo.samples', '?')}-sample P_c of every plan, {default('intervals', '?')} intervals). "
-        "The benchmark process (rclpy, `SingleThreadedExecutor`, own context) publishes the goal on `goal_pose`, "
-        "then per round the changed obstacle set (positions jittered by 2 cm, velocities perturbed by "
-        f"N(0, {cfg.velocity_noise}^2) m/s), as one `obstacles` Odometry per track (*odometry*) or, in another "
-        "node process, as one `obstacles_cloud` PointCloud2 (*cloud*), and receives `plan` (nav_msgs/Path, "
-        f"reliable, transient local); {cfg.node_warmup} warm-up rounds, then {cfg.node_rounds} rounds, each "
-        "ending when no plan came for a while.",
+        "`python -m rcs_planner.node` in a subprocess per run, on a private ROS domain limited to localhost, "
+        f"with `replan_rate_hz:={rate:g}` (the highest it accepts, so that the rate cap does not add to the "
+        "latency), the `start` parameter, `obstacle_timeout_s` raised (no track expires between rounds) and "
+        f"otherwise its defaults: {default('max_obstacles', '?')} obstacle slots built at start-up, compiled "
+        f"functions (`solver.codegen`), warm-started real-time re-solves on a planning thread, up to "
+        f"{default('multistart.max_starts', '?')} starts when cold, a {default('monte_carlo.samples', '?')}-sample "
+        f"P_c of every plan, {default('intervals', '?')} intervals. The benchmark process (rclpy, "
+        "`SingleThreadedExecutor`, own context) waits for the node's `ready` status, publishes the goal on "
+        "`goal_pose`, then per round the changed obstacle set (positions jittered by 2 cm, velocities perturbed by "
+        f"N(0, {cfg.velocity_noise}^2) m/s), as one `obstacles` Odometry per track (*odometry*) or as one "
+        "`obstacles_cloud` PointCloud2 (*cloud*), and receives `plan` (nav_msgs/Path, reliable, transient "
+        f"local); {cfg.node_warmup} warm-up rounds, then {cfg.node_rounds} rounds, each ending when no plan came "
+        "for a while.",
         "",
         "*Next plan*: publishing the set to receiving the next plan. *Wait*: that plan's header stamp (the "
-        "node's clock when it starts planning) minus the publish time: DDS delivery, the node taking the "
-        "messages, and the settle time: a cloud snapshot plans with the next executor turn, track messages "
-        f"wait `replan.settle_s` = {default('replan.settle_s', '?')} s after the last one for the rest of the "
-        f"update (the rate limit, one plan per {period * 1e3:.0f} ms at {rate:g} Hz, does not bind here: a round "
-        "starts after the previous plan). *Planning*: the solve time the node reports for it on `/diagnostics`; "
-        "*rest*: the remainder (building and publishing the path and trajectory, DDS; the P_c follows with the "
-        "markers and diagnostics). *Whole set*: to the last plan the set causes, in case the node planned with "
-        "part of an update and again after the rest (*plans per update*, median / largest). Times in ms.",
+        "node's clock when it starts planning) minus the publish time: DDS delivery, the callback storing the "
+        "data, and the settle time: a cloud snapshot plans at once, track messages wait `replan.settle_s` = "
+        f"{default('replan.settle_s', '?')} s after the last one for the rest of the update. *Planning*: the "
+        "solve time the node reports for it on `/diagnostics`; *rest*: the remainder (the path and trajectory "
+        "messages, DDS; the P_c follows with the markers and diagnostics). *Whole set*: to the last plan the set "
+        "causes (*plans per update*, median / largest). Times in ms.",
         "",
         *table(["N", "input", "next plan p50", "p95", "rounds", "wait p50", "wait p95", "planning p50",
                 "rest p50", "whole set p50", "whole set p95", "plans per update", "lost", "first plan (cold)"],
                rows),
-        "",
-        "### Memory",
-        "",
-        "Peak resident memory (`VmHWM` of `/proc/<pid>/status`) of each node process at the end of its rounds, "
-        "and its resident memory then, in MiB; each process planned with one N only.",
-        "",
-        *table(["N", "VmHWM [MiB]", "VmRSS [MiB]"], rows_m),
     ]
+
+    cyc = res.cycle
+    lines += ["", "### Obstacle count cycling", ""]
+    if cyc is None or cyc.error:
+        lines.append(f"Not available: {cyc.error if cyc else 'not run'}.")
+    else:
+        lat = np.array(cyc.latency, float)
+        finite = lat[np.isfinite(lat)]
+        worst = float(np.max(finite)) if finite.size else math.nan
+        right = sum(c == p for c, p in zip(cyc.counts, cyc.planned))
+        within = int(np.sum(finite <= LIMITS["cycle"]))
+        lines += [
+            f"One node; after a first plan with 1 obstacle, one cloud per count 2, 3, ..., {cfg.cycle_max}, "
+            f"..., 2, 1 ({len(cyc.counts)} updates), each after the previous plan: every count plans in the same "
+            "problem (inactive slots), nothing is built.",
+            "",
+            *table(["updates", "plans", "with the update's count", "p50", "p95", "largest", "within 100 ms",
+                    "problem builds (before / after)"],
+                   [[len(cyc.counts), int(finite.size), right, ms(float(np.median(finite)) if finite.size else
+                                                                  math.nan), ms(float(np.percentile(finite, 95))
+                                                                                if finite.size else math.nan),
+                     ms(worst), f"{within} / {len(cyc.counts)}",
+                     f"{cyc.builds_before or '-'} / {cyc.builds_after or '-'}"]]),
+            "",
+            "Per update (count: latency ms): " + ", ".join(f"{c}: {ms(t, 0)}" for c, t in zip(cyc.counts,
+                                                                                                cyc.latency)) + ".",
+        ]
+        summary.append(target_row(f"count cycling 1 -> {cfg.cycle_max} -> 1, slowest plan", worst,
+                                  float(np.percentile(finite, 95)) if finite.size else math.nan, LIMITS["cycle"],
+                                  f"one cloud per count; {within} of {len(cyc.counts)} within 100 ms, builds "
+                                  f"{cyc.builds_before or '-'} -> {cyc.builds_after or '-'}", "node",
+                                  met=within == len(cyc.counts) and finite.size == len(cyc.counts)))
+
+    par = res.parameters
+    lines += ["", "### Parameter answers during a solve", ""]
+    if par is None or par.error:
+        lines.append(f"Not available: {par.error if par else 'not run'}.")
+    else:
+        ans = Timing([a for a in par.answers if math.isfinite(a)])
+        plan_t = Timing(par.planning)
+        lines += [
+            f"One node with {par.n} obstacles (one cloud). Each round moves the goal (which makes the next plan "
+            "a cold multi-start), waits for the node's `planning` status and sends `GetParameters` on "
+            "`/rcs_planner/get_parameters`; *before the plan*: answers that arrived before the plan being "
+            "solved; *diagnostics gap*: the longest silence of `/diagnostics` over the run (its heartbeat is "
+            "1 s).",
+            "",
+            *table(["rounds", "answers", "before the plan", "answer p50", "answer p95", "answer largest",
+                    "plan solve p50", "diagnostics gap"],
+                   [[cfg.parameter_rounds, ans.n, par.before_plan, ms(ans.median), ms(ans.p95),
+                     ms(max(ans.values) if ans.values else math.nan), ms(plan_t.median),
+                     ms(par.diagnostics_gap, 0)]]),
+        ]
+        largest = max(ans.values) if ans.values else math.nan
+        summary.append(target_row(f"parameter get while solving N = {par.n}, largest", largest, ans.p95,
+                                  LIMITS["parameter"], f"{par.before_plan} of {ans.n} answered before the plan; "
+                                  f"plan solve p50 {ms(plan_t.median)}", "node",
+                                  met=math.isfinite(largest) and largest <= LIMITS["parameter"]))
+
+    ch = res.churn
+    lines += ["", "### Memory under churn", ""]
+    if ch is None or ch.error:
+        lines.append(f"Not available: {ch.error if ch else 'not run'}.")
+    else:
+        first_rss = ch.rss[0][1] / 1024 if ch.rss else math.nan
+        last_rss = ch.rss[-1][1] / 1024 if ch.rss else math.nan
+        peak = ch.vm_hwm_kib / 1024 if ch.vm_hwm_kib else math.nan
+        growth = last_rss / first_rss - 1.0 if ch.rss else math.nan
+        lat = Timing(ch.latency)
+        lines += [
+            f"One node, {ch.updates} clouds back to back (each after the previous plan), each with a random "
+            "count of 1 to 20 of the N = 20 layout and each velocity component certain (variance 0) or not at "
+            "random. Resident memory (`VmRSS`) every "
+            f"{max(1, cfg.churn_updates // 10)} updates and the peak (`VmHWM`), MiB.",
+            "",
+            *table(["updates", "plans", "lost", "latency p50", "latency p95", "VmRSS first checkpoint",
+                    "VmRSS last", "growth", "VmHWM", "problem builds"],
+                   [[ch.updates, lat.n, ch.lost, ms(lat.median), ms(lat.p95), f"{first_rss:.0f}", f"{last_rss:.0f}",
+                     f"{100 * growth:+.1f} %", f"{peak:.0f}", ch.builds or "-"]]),
+            "",
+            "Checkpoints (update: VmRSS MiB): " + ", ".join(f"{k}: {v / 1024:.0f}" for k, v in ch.rss) + ".",
+        ]
+        summary.append([f"node peak RSS, 20 slots, {ch.updates} churning updates [MiB]", f"{peak:.0f}", "",
+                        f"<= {LIMITS['rss']:g}", "met" if peak <= LIMITS["rss"] and abs(growth) <= 0.10 else
+                        "not met", f"VmHWM; VmRSS {first_rss:.0f} -> {last_rss:.0f} ({100 * growth:+.1f} %, "
+                        "target within 10 %)", "node"])
     return SectionOutput(lines, summary)
 
 
@@ -1340,8 +2179,9 @@ def section_cli(bench: Bench) -> SectionOutput:
     """Section 6: the cold ``rcs-plan`` command as a subprocess."""
     cfg = bench.cfg
     variants = [("defaults", [])]
-    if bench.cli.get("codegen") and "codegen" in bench.variants:
+    if "sqp_compiled" in bench.variants:
         variants.append(("--codegen", ["--codegen"]))
+    variants.append(("--solver ipopt", ["--solver", "ipopt"]))
     rows, summary = [], []
     with tempfile.TemporaryDirectory(prefix="rcs_bench_cli_") as tmp:
         for n in cfg.cli_obstacles:
@@ -1350,11 +2190,11 @@ def section_cli(bench: Bench) -> SectionOutput:
                 path = Path(tmp) / f"multi_n{n}.yaml"
                 path.write_text(yaml.safe_dump(scene_to_dict(multi_scene(n)), sort_keys=False))
             for label, extra in variants:
-                if extra and n not in cfg.codegen_obstacles:
+                if "ipopt" in extra and n not in cfg.ipopt_obstacles:
                     continue
                 log(f"cli: N = {n}, {label}")
                 first = ""
-                if extra:  # the first run compiles the functions into the cache
+                if "--codegen" in extra:  # the first run compiles the functions into the cache
                     wall, _solve, status, _build = _run_cli(path, Path(tmp) / "first.json", extra)
                     first = f"first run {ms(wall, 0)} ms (compiles unless the cache holds the library)"
                 walls, solves, builds, status = [], [], [], ""
@@ -1369,22 +2209,22 @@ def section_cli(bench: Bench) -> SectionOutput:
                 wall_t, solve_t, build_t = Timing(walls), Timing(solves), Timing(builds)
                 rows.append([n, label, status, len(walls), ms(wall_t.median, 0), ms(wall_t.p95, 0),
                              ms(solve_t.median, 0), ms(solve_t.p95, 0), ms(build_t.median, 0), first])
-                if n in (2, 10):
-                    limit = LIMITS[f"cold_{n}"]
-                    summary.append(target_row(f"rcs-plan solve_time_s, N = {n}, median ({label})", solve_t.median,
-                                              solve_t.p95, limit, "reported by the command; includes the NLP "
-                                              "build", "cli"))
-                    summary.append(target_row(f"rcs-plan process wall time, N = {n}, median ({label})",
-                                              wall_t.median, wall_t.p95, limit, "subprocess", "cli"))
-    workers = bench.cli.get("workers")
+                if n == 2:
+                    summary.append(target_row(f"rcs-plan solve_time_s, N = {n} ({label})", solve_t.median,
+                                              solve_t.p95, LIMITS["cli_2"], "fresh process, reported by the "
+                                              "command; includes the build", "cli"))
+                    summary.append([f"rcs-plan process wall time, N = {n} ({label})", ms(wall_t.median),
+                                    ms(wall_t.p95), "", "", "subprocess: interpreter, imports, plan, P_c, JSON",
+                                    "cli"])
     lines = [
         f"`rcs-plan --scenario multi_n<N>.yaml --json OUT` ({cfg.cli_repeats} runs each, its defaults: "
-        f"{bench.cli['intervals']} intervals, up to {bench.cli['max_starts']} starts"
-        + (f", {workers} worker processes" if workers else "") + "): the process wall time (interpreter start, "
-        "imports, NLP build, cold multi-start plan, 1000-sample P_c, JSON) and the planning time the command "
-        "reports (`solve_time_s`: building the NLP in this fresh process, and the cold multi-start plan; "
-        "`build_time_s` of it is the build). With `--codegen` the compiled functions come from the cache filled "
-        "by a first run (its compile is not counted). Times in ms.",
+        f"{bench.cli['intervals']} intervals, up to {bench.cli['max_starts']} starts, the SQP solver with "
+        "interpreted functions, the starts in turn): the process wall time (interpreter start, imports, build, "
+        "cold multi-start plan, 1000-sample P_c, JSON) and the planning time the command reports (`solve_time_s`: "
+        "building the problem in this fresh process, and the cold multi-start plan; `build_time_s` of it is the "
+        "build). With `--codegen` the compiled functions come from the on-disk cache filled by a first run (its "
+        "compile is not counted): the solver kept across processes. `--solver ipopt` is Ipopt on the full NLP "
+        "with its starts in 2 forked processes. Times in ms.",
         "",
         *table(["N", "options", "status", "runs", "wall median", "wall p95", "solve_time_s median",
                 "solve_time_s p95", "of which build_time_s, median", "note"], rows),
@@ -1419,25 +2259,34 @@ def _split_rows(split: dict | None) -> list[list[Any]]:
         return [["not available", "", "", ""]]
     total = split["total"]
     rows = []
-    for key, label in (("nlp_f", "nlp_f (objective)"), ("nlp_g", "nlp_g (constraints)"),
-                       ("nlp_grad_f", "nlp_grad_f (gradient)"), ("nlp_jac_g", "nlp_jac_g (Jacobian)"),
-                       ("nlp_hess_l", "nlp_hess_l (Hessian of the Lagrangian)"),
-                       ("ipopt_rest", "Ipopt itself (linear algebra, line search) and call overhead")):
+    if split.get("kind") == "sqp":
+        parts = (("linearize", "linearise: derivatives, condensing, convexified Hessian"),
+                 ("qp", "QPs (DAQP) and their checks"), ("values", "trial points: rollout and values"),
+                 ("rest", "the rest: result, sensitivities, bookkeeping"))
+    else:
+        parts = (("nlp_f", "nlp_f (objective)"), ("nlp_g", "nlp_g (constraints)"),
+                 ("nlp_grad_f", "nlp_grad_f (gradient)"), ("nlp_jac_g", "nlp_jac_g (Jacobian)"),
+                 ("nlp_hess_l", "nlp_hess_l (Hessian of the Lagrangian)"),
+                 ("ipopt_rest", "Ipopt itself (linear algebra, line search) and call overhead"))
+    for key, label in parts:
         value = split[key]
         rows.append([label, ms(value, 2), f"{100 * value / total:.0f} %" if total > 0 else "-",
                      split.get(f"n_{key}", "")])
     rows.append(["total (wall time of the solver call)", ms(total, 2), "100 %", split["iterations"]])
+    if split.get("kind") == "sqp":
+        rows.append(["inequality rows / most in one QP", f"{split['rows']} / {split['qp_rows']}", "", ""])
     return rows
 
 
 def section_profile(bench: Bench, echo: bool = False) -> SectionOutput:
-    """Section 7: cProfile of a cold plan and a warm re-solve, and Ipopt's timing split."""
+    """Section 8: cProfile of a cold plan and a warm re-solve, and the solvers' timing splits."""
     cfg = bench.cfg
     n = cfg.profile_obstacles
-    r = bench.ours(n)
+    variant = "sqp" if "sqp" in bench.variants else bench.primary
+    r = bench.ours(n, variant=variant)
     if r is None:
-        return SectionOutput([f"Not available: {bench.unavailable.get('interpreted', 'unknown')}."])
-    planner = bench.planner(cfg.base_intervals)
+        return SectionOutput([f"Not available: {bench.unavailable.get(variant, 'unknown')}."])
+    planner = bench.planner(cfg.base_intervals, variant)
     scene = r.scene
     log(f"profile: N = {n}")
     prof_cold = cProfile.Profile()
@@ -1446,7 +2295,7 @@ def section_profile(bench: Bench, echo: bool = False) -> SectionOutput:
     prof_cold.disable()
     nxt = warm_step(scene, cold, cfg.dt, [o.velocity for o in scene.obstacles], cfg.velocity_noise,
                     np.random.default_rng(cfg.seed))
-    planner.plan(nxt, warm_start=cold, shift=cfg.dt)  # one more warm-up of the warm instance
+    planner.plan(nxt, warm_start=cold, shift=cfg.dt)  # one more warm-up
     prof_warm = cProfile.Profile()
     prof_warm.enable()
     warm = planner.plan(nxt, warm_start=cold, shift=cfg.dt)
@@ -1455,33 +2304,38 @@ def section_profile(bench: Bench, echo: bool = False) -> SectionOutput:
     rows_warm, text_warm = _profile_table(prof_warm, 12)
     splits: list[str] = []
     echoed: list[str] = []
-    for variant in bench.variants:
-        for m in sorted(({2} & bench.measured(variant)) | {n}):
-            rm = bench.ours(m, variant=variant)
+    for v in bench.variants:
+        for m in sorted(({2} & bench.measured(v)) | ({n} & set(bench.obstacles_of(v)))):
+            rm = bench.ours(m, variant=v)
             if rm is None:
                 continue
-            for label, split in ((f"single-start cold solve, {rm.single_iterations} iterations", rm.split_single),
+            for label, split in ((f"single-start solve, {rm.single_iterations} iterations", rm.split_single),
                                  ("warm re-solve", rm.split_warm)):
-                title = f"N = {m}, {variant}: {label}"
+                title = f"N = {m}, {v}: {label}"
                 splits += [f"#### {title}", "", *table(["part", "ms", "share", "calls (total: iterations)"],
                                                         _split_rows(split)), ""]
-                echoed += [f"Ipopt split, {title}:"] + ["  " + " | ".join(str(c) for c in row)
-                                                         for row in _split_rows(split)]
+                echoed += [f"split, {title}:"] + ["  " + " | ".join(str(c) for c in row)
+                                                  for row in _split_rows(split)]
     if echo:
         print(f"cProfile, cold plan, N = {n} ({cold.solve_time * 1e3:.0f} ms):\n{text_cold}")
         print(f"cProfile, warm re-solve, N = {n} ({warm.solve_time * 1e3:.1f} ms):\n{text_warm}")
         print("\n".join(echoed) + "\n")
     summary = []
-    split = r.split_single
-    if split:
-        hess = split["nlp_hess_l"] / split["total"] if split["total"] > 0 else math.nan
-        rest = split["ipopt_rest"] / split["total"] if split["total"] > 0 else math.nan
-        summary.append([f"Ipopt split, N = {n}, single solve (interpreted)", ms(split["total"]), "", "", "",
-                        f"Hessian {100 * hess:.0f} %, Ipopt itself {100 * rest:.0f} %", "profile"])
+    for v in ("sqp_compiled", "ipopt"):
+        rm = bench.ours(n, variant=v) if n in bench.obstacles_of(v) and v in bench.variants else None
+        split = rm.split_warm if rm is not None else None
+        if split and split["total"] > 0:
+            if split["kind"] == "sqp":
+                how = (f"linearise {100 * split['linearize'] / split['total']:.0f} %, QPs "
+                       f"{100 * split['qp'] / split['total']:.0f} %, {split['iterations']} iterations")
+            else:
+                how = (f"Hessian {100 * split['nlp_hess_l'] / split['total']:.0f} %, Ipopt itself "
+                       f"{100 * split['ipopt_rest'] / split['total']:.0f} %")
+            summary.append([f"warm re-solve split, N = {n} ({v})", ms(split["total"]), "", "", "", how, "profile"])
     lines = [
         f"`rcs-bench --profile` prints these. cProfile of one cold multi-start plan ({cold.solve_time * 1e3:.0f} "
         f"ms under the profiler) and one warm re-solve ({warm.solve_time * 1e3:.1f} ms) for N = {n} with the "
-        "interpreted functions; the top entries by cumulative time (ms):",
+        f"{variant} variant; the top entries by cumulative time (ms):",
         "",
         "Cold plan:",
         "",
@@ -1491,10 +2345,11 @@ def section_profile(bench: Bench, echo: bool = False) -> SectionOutput:
         "",
         *table(["cumulative", "own", "calls", "function"], rows_warm),
         "",
-        "### Ipopt's timing split",
+        "### Timing splits",
         "",
-        "From the Ipopt instance's `stats()` after the solve (`t_wall_nlp_*` and the call counts) of section 1; "
-        "*Ipopt itself* is the solver call's wall time minus the function evaluations.",
+        "The SQP solver's own split (`Result.timing`) and, for Ipopt, the instance's `stats()` after the solve "
+        "(`t_wall_nlp_*` and the call counts) of section 1; *Ipopt itself* is the solver call's wall time minus "
+        "the function evaluations.",
         "",
         *splits,
     ]
@@ -1588,7 +2443,7 @@ def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``rcs-bench``."""
     p = argparse.ArgumentParser(prog="rcs-bench", description="Benchmark the planner and write BENCHMARKS.md.")
     p.add_argument("--quick", action="store_true",
-                   help="smoke run: fewer repeats, N in {1, 2, 5}, intervals {20, 40}, interpreted only")
+                   help="smoke run: fewer repeats, N in {1, 2, 5}, intervals {20, 40}, the interpreted SQP only")
     p.add_argument("--out", type=Path, default=Path("docs"), help="folder of BENCHMARKS.md (default docs)")
     p.add_argument("--only", nargs="+", choices=SECTIONS, metavar="SECTION",
                    help=f"run only these sections ({', '.join(SECTIONS)}); the others are kept from the file")
@@ -1598,7 +2453,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--obstacles", type=int, nargs="+", metavar="N", help="obstacle counts (replaces every N list)")
     p.add_argument("--intervals", type=int, nargs="+", metavar="K", help="interval counts of the scaling sweep")
     p.add_argument("--variants", nargs="+", choices=VARIANTS, metavar="VARIANT",
-                   help="NLP function variants to measure (interpreted, codegen)")
+                   help="solver variants to measure (sqp, sqp_compiled, ipopt)")
     return p
 
 
@@ -1644,6 +2499,7 @@ def main(argv: list[str] | None = None) -> int:
     bench = Bench(cfg)
     runners: dict[str, Callable[[], SectionOutput]] = {
         "ours": lambda: section_ours(bench),
+        "levers": lambda: section_levers(bench),
         "peers": lambda: section_peers(bench),
         "scaling": lambda: section_scaling(bench),
         "montecarlo": lambda: section_montecarlo(bench),
@@ -1653,7 +2509,7 @@ def main(argv: list[str] | None = None) -> int:
     }
     clock = time.perf_counter()
     parts: dict[str, SectionOutput] = {}
-    with _codegen_cache("codegen" in cfg.variants):
+    with _codegen_cache(True):
         try:
             for key in SECTIONS:
                 if key in sections:

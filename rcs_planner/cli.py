@@ -2,6 +2,7 @@
 
     rcs-plan --scenario FILE [--weight A] [--mode none|rcs|constraint_sensitivity|doc]
              [--relevance NAME] [--constraint-power L] [--samples N] [--seed S]
+             [--intervals K] [--max-starts M] [--solver auto|sqp|ipopt] [--codegen]
              [--json OUT] [--plot OUT.png]
 
 Exit status: 0 when solved, 1 when not solved, 2 for a bad scenario or bad arguments.
@@ -21,11 +22,12 @@ from pathlib import Path
 import numpy as np
 
 from .plan import Plan
-from .planner import PlannerSettings, ScenePlanner
+from .planner import PlannerSettings, ScenePlanner, constraint_form_of, method_of
 from .relevance import RELEVANCE
 from .scene import Scene, SceneError, load_scene, resolve_scenario
 from .sensitivity import PENALTY_MODES
 from .solver import SolverOptions, Status
+from .sqp import SqpOptions
 
 EXIT_SOLVED, EXIT_NOT_SOLVED, EXIT_BAD_INPUT = 0, 1, 2
 
@@ -72,11 +74,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--max-starts", type=_positive_int, default=PlannerSettings.max_starts,
                    help=f"most initial guesses (default {PlannerSettings.max_starts})")
     p.add_argument("--transcription", choices=("multiple_shooting", "collocation"), default="multiple_shooting")
-    p.add_argument("--max-time", type=_positive_float, help="Ipopt wall-time limit per start, seconds")
-    p.add_argument("--workers", type=_positive_int, default=min(2, os.cpu_count() or 1),
-                   help="processes for the starts (default: 2 where there are 2 cores)")
+    p.add_argument("--solver", choices=("auto", "sqp", "ipopt"), default="auto",
+                   help="auto (default): the SQP solver for multiple shooting with the distance constraint, "
+                        "Ipopt otherwise")
+    p.add_argument("--max-time", type=_positive_float, help="wall-time limit per start, seconds")
+    p.add_argument("--workers", type=_positive_int, default=None,
+                   help="processes for the starts (default: 1 with the SQP solver, whose starts take "
+                        "milliseconds; 2 with Ipopt where there are 2 cores)")
     p.add_argument("--codegen", action="store_true",
-                   help="use compiled NLP functions (built once per problem structure and cached)")
+                   help="use compiled solver functions (built once per problem structure and cached on disk)")
     p.add_argument("--json", type=Path, metavar="OUT", help="write the plan as JSON")
     p.add_argument("--plot", type=Path, metavar="OUT.png", help="draw the plan and the obstacles' spread")
     return p
@@ -194,8 +200,13 @@ def main(argv: list[str] | None = None) -> int:
     try:
         scene = apply_overrides(load_scene(resolve_scenario(args.scenario)), args)
         settings = PlannerSettings(intervals=args.intervals, max_starts=args.max_starts,
-                                   transcription=args.transcription, workers=args.workers,
-                                   solver=SolverOptions(max_time_s=args.max_time, codegen=args.codegen))
+                                   transcription=args.transcription, method=args.solver,
+                                   solver=SolverOptions(max_time_s=args.max_time, codegen=args.codegen),
+                                   sqp=SqpOptions(max_time_s=args.max_time, codegen=args.codegen))
+        if args.workers is not None:
+            settings = replace(settings, workers=args.workers)
+        elif method_of(settings, constraint_form_of(scene, settings.constraint_form)) == "ipopt":
+            settings = replace(settings, workers=min(2, os.cpu_count() or 1))
     except (SceneError, ValueError) as exc:
         print(f"rcs-plan: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT

@@ -17,9 +17,11 @@ The executor never waits on a solve. Callbacks only validate, adapt (:mod:`msg_a
 and store (:mod:`rcs_planner.tracks`), and tell the :class:`~rcs_planner.scheduler.ReplanScheduler`
 what changed; the scheduler decides when a plan is due (settle time, rate cap, start-up
 wait); the node then builds the scene of the newest data and hands it to the
-:class:`~rcs_planner.worker.PlanningWorker`, a thread that owns the planner. Its results come
-back through a guard condition and are published from the executor. So subscriptions,
-parameter services and ``/diagnostics`` are served while a solve runs.
+:class:`~rcs_planner.worker.PlanningWorker`, a thread that owns the planner. The worker
+publishes each solved path and trajectory at once (rclpy publishers are thread-safe); the
+rest of its results (collision probability, markers, diagnostics) come back through a guard
+condition to the executor. So subscriptions, parameter services and ``/diagnostics`` are
+served while a solve runs.
 
 The problem is built once, in the worker at start-up, for ``max_obstacles`` obstacle slots
 (``/diagnostics`` says ``building`` until then): a change in obstacle count, ids or
@@ -43,6 +45,13 @@ optimisation problem are read-only.
 """
 
 from __future__ import annotations
+
+import os
+
+# The solver's matrices are small (tens to hundreds of rows): BLAS threads only compete with the
+# executor and DDS threads, which doubled the solve time on 2 cores. Set before NumPy loads
+# OpenBLAS (a value the caller set is kept).
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import math
 import queue
@@ -79,7 +88,7 @@ from msg_adapters import (
 )
 from rcs_planner.parameters import NODE_AGENT_MODELS, PARAMETERS, REPLAN_PARAMETERS, check_parameter
 from rcs_planner.plan import Plan
-from rcs_planner.planner import PlannerSettings, ScenePlanner
+from rcs_planner.planner import REAL_TIME_FEASIBILITY_TOL, REAL_TIME_TOL, PlannerSettings, ScenePlanner
 from rcs_planner.scene import Agent, MonteCarloConfig, RiskConfig, Scene, validate_scene
 from rcs_planner.scheduler import ReplanScheduler, Ticket
 from rcs_planner.sqp import SqpOptions
@@ -122,15 +131,10 @@ WARN_THROTTLE_S = 2.0
 DIAGNOSTICS_PERIOD_S = 1.0
 #: the shortest wake-up of the scheduling timer, s
 MIN_WAKE_S = 1e-4
-#: a warm re-solve (a real-time update) stops at this step, relative to each variable's scale,
-#: and this constraint violation (m for the distance constraint): far inside the 1e-3 of the safe
-#: distance that a published plan may lose at a constraint point; the next update goes on from it
-WARM_TOL = 1e-4
-WARM_FEASIBILITY_TOL = 1e-5
 
 #: extra diagnostic keys after DIAGNOSTIC_KEYS
 EXTRA_DIAGNOSTIC_KEYS = ("dropped_obstacles", "rejected_messages", "published_plans", "plan_start_s",
-                         "min_clearance_m", "trigger", "codegen")
+                         "min_clearance_m", "trigger", "codegen", "builds")
 
 _OK, _WARN, _ERROR = DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR
 
@@ -181,7 +185,7 @@ class RcsPlannerNode(Node):
             method="sqp",
             slots=self._slots,
             sqp=SqpOptions(max_time_s=max_time, codegen=self.get_parameter("solver.codegen").value),
-            warm_tol=WARM_TOL, warm_feasibility_tol=WARM_FEASIBILITY_TOL,
+            warm_tol=REAL_TIME_TOL, warm_feasibility_tol=REAL_TIME_FEASIBILITY_TOL,
         ))
         self.status_name = self.get_fully_qualified_name().lstrip("/")
 
@@ -223,6 +227,7 @@ class RcsPlannerNode(Node):
         self._events: queue.SimpleQueue[PlanEvent | tuple] = queue.SimpleQueue()
         self._guard = self.create_guard_condition(self._on_events)
         self._worker = PlanningWorker(self.planner, self._post, lambda: self._scheduler.generation,
+                                      publish=self._publish_plan,
                                       name=f"{node_name}_planner")
 
         self.create_subscription(Odometry, "obstacles", self._on_obstacle, OBSTACLE_QOS)
@@ -382,6 +387,8 @@ class RcsPlannerNode(Node):
                 self._worker.submit(job)
                 if self.last_plan is None:
                     self._report_state(_OK, "planning", f"planning the first plan ({ticket.trigger})", now)
+                elif job.warm is None:
+                    self._report_state(_OK, "planning", f"cold multi-start ({ticket.trigger})", now)
                 return
             self._scheduler.finish(ticket, "skipped")
 
@@ -473,6 +480,15 @@ class RcsPlannerNode(Node):
                        samples=s.samples, stamp=now, info=info)
 
     # ------------------------------------------------------------------ results (from the worker)
+    def _publish_plan(self, job: PlanJob, plan: Plan) -> bool:
+        """Called by the worker thread with a solved plan: publish it at once (rclpy publishers are
+        thread-safe), unless it is a background cold plan that newer data superseded."""
+        if not self._scheduler.publishable(job.ticket):
+            return False
+        self._plan_pub.publish(path_from_plan(plan, self.frame_id, job.stamp))
+        self._trajectory_pub.publish(trajectory_from_plan(plan, self.frame_id, job.stamp))
+        return True
+
     def _post(self, event) -> None:
         """Called by the worker thread: queue ``event`` and wake the executor."""
         self._events.put(event)
@@ -509,13 +525,11 @@ class RcsPlannerNode(Node):
         now = job.stamp
         info = job.info
         if event.kind == "path":
-            if not self._scheduler.publishable(ticket):
+            if not event.published:
                 # newer data arrived while the cold plan ran: it seeds the next plan instead
                 self._seed = (plan, job.stamp, job.scene.agent.goal)
                 return
             self._seed = None
-            self._plan_pub.publish(path_from_plan(plan, self.frame_id, now))
-            self._trajectory_pub.publish(trajectory_from_plan(plan, self.frame_id, now))
             if self._plan_goal != job.scene.agent.goal:
                 goal = job.scene.agent.goal
                 self.get_logger().info(f"first plan to goal ({goal[0]:.2f}, {goal[1]:.2f}): "
@@ -581,6 +595,7 @@ class RcsPlannerNode(Node):
             "min_clearance_m": f"{self._last_clearance:.6g}" if self._last_clearance is not None else "nan",
             "trigger": self._last_trigger,
             "codegen": self._codegen(),
+            "builds": str(self.planner.builds),
         }
 
     def _publish(self, level: bytes, key: str, message: str, values: dict[str, str], now: float) -> None:

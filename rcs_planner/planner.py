@@ -44,6 +44,13 @@ from .transcription import DirectCollocation, MultipleShooting
 
 CONSTRAINT_FORMS = ("auto", "distance", "track")
 
+#: tolerances of a real-time warm update (the node's ``warm_tol`` and ``warm_feasibility_tol``):
+#: the re-solve stops at this step, relative to each variable's scale, and this constraint
+#: violation (m for the distance constraint), far inside the 1e-3 of the safe distance that a
+#: published plan may lose at a constraint point; the next update goes on from it
+REAL_TIME_TOL = 1e-4
+REAL_TIME_FEASIBILITY_TOL = 1e-5
+
 
 @dataclass
 class PlannerSettings:

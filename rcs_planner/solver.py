@@ -148,6 +148,9 @@ class Result:
     names: dict = field(default_factory=dict, repr=False)
     #: solver-specific data for a warm start (the SQP solver's multipliers)
     solver_state: object = field(default=None, repr=False)
+    #: where the time went (the SQP solver: seconds in ``linearize``, ``qp``, ``values``, and the
+    #: inequality ``rows`` of the problem and ``qp_rows``, the most any QP held)
+    timing: dict = field(default_factory=dict, repr=False)
 
     @property
     def success(self) -> bool:

@@ -483,6 +483,13 @@ class _Instance:
                 call.inputs[10][:] = mq.reshape(-1)
             self.fam_calls.append(calls)
 
+    @property
+    def rows(self) -> int:
+        """Inequality rows of this solve: every path constraint of the active members at every sub-step."""
+        s = self.s
+        per_point = s.problem.ng + sum(fam.ng * active.shape[0] for fam, active in self.members)
+        return int(s.N * s.ns * per_point)
+
     # ------------------------------------------------------------ evaluation
     def _set_point(self, calls: Sequence[_Call], Z: np.ndarray, U: np.ndarray, T: float, repeat: int = 1) -> None:
         zs = Z[:-1].reshape(-1)
@@ -579,14 +586,22 @@ class _Instance:
         status, message = Status.ITERATION_LIMIT, "iteration limit"
         iterations = 0
         model = None
+        spent = {"linearize": 0.0, "qp": 0.0, "values": 0.0}
+        qp_rows = 0
+        tick = time.perf_counter
         for it in range(opt.max_iter if max_iter is None else max_iter):
             if opt.max_time_s is not None and time.perf_counter() - clock > opt.max_time_s:
                 status, message = Status.TIME_LIMIT, "time limit"
                 break
             iterations = it + 1
             if model is None:
+                t0 = tick()
                 model = self._linearize(v, cur, lam, nu, radius)
+                spent["linearize"] += tick() - t0
+                qp_rows = max(qp_rows, model.rows)
+            t0 = tick()
             step = self._step(model, v, radius, rho)
+            spent["qp"] += tick() - t0
             if step is None:
                 status, message = Status.FAILED, "QP failed"
                 break
@@ -621,7 +636,9 @@ class _Instance:
                 lam, nu = lam_new, nu_new
                 status, message = Status.SOLVED, "converged"
                 break
+            t0 = tick()
             trial = self.values(np.clip(v + d, self.lb, self.ub))
+            spent["values"] += tick() - t0
             ratio = self._ratio(merit0, trial, rho, pred)
             if trial["ok"] and ratio < 1e-4 and trial["viol"] > lin_viol + 1e-9:
                 # second-order correction: the step broke the constraints that the QP met, by their
@@ -655,6 +672,7 @@ class _Instance:
                 radius = max(0.25 * scaled, 2.5e-7)
         res = self._result(v, cur, status, message, iterations, clock)
         res.solver_state = {"lam": lam, "nu": nu}
+        res.timing = {**spent, "rows": self.rows, "qp_rows": qp_rows}
         return res
 
     @staticmethod

@@ -5,7 +5,9 @@ data, the plan to warm-start from) and hands it to :meth:`PlanningWorker.submit`
 waits. The worker plans and reports through the ``post`` callback (thread-safe on the
 node's side), in order:
 
-1. ``path``: the plan is solved; publish it now;
+1. ``path``: the plan is solved; publish it now (or, with a ``publish`` callable, it was
+   already published from the worker thread, before the collision probability is computed:
+   ``PlanEvent.published`` says whether);
 2. ``risk``: the same plan with its Monte Carlo collision probability (the job's last event);
 
 or, when the solve fails, one of
@@ -67,6 +69,8 @@ class PlanEvent:
     message: str = ""
     #: True for the last event of the job (the worker is free again)
     final: bool = False
+    #: ``path`` events with a ``publish`` callable: whether it published the plan (None: no callable)
+    published: bool | None = None
 
 
 def still_safe(plan: Plan, shift: float, scene: Scene, substeps: int = 1,
@@ -95,9 +99,12 @@ class PlanningWorker:
     """A thread that owns ``planner``; see the module docstring."""
 
     def __init__(self, planner: ScenePlanner, post: Callable[[PlanEvent], None],
-                 generation: Callable[[], int], name: str = "rcs_planner_worker") -> None:
+                 generation: Callable[[], int], name: str = "rcs_planner_worker",
+                 publish: Callable[[PlanJob, Plan], bool] | None = None) -> None:
         self.planner = planner
         self._post = post
+        #: called on the worker thread with each solved plan; returns whether it published it
+        self._publish = publish
         self._generation = generation
         self._lock = threading.Condition()
         self._job: PlanJob | None = None
@@ -183,7 +190,15 @@ class PlanningWorker:
             else:
                 self._post(PlanEvent(job, "failed", plan, f"solve {plan.status.value}", final=True))
             return
-        self._post(PlanEvent(job, "path", plan))
+        published = None
+        if self._publish is not None:
+            try:
+                published = bool(self._publish(job, plan))
+            except Exception as exc:  # a failed publish is reported with the path event
+                detail = traceback.format_exception_only(type(exc), exc)[-1].strip()
+                self._post(PlanEvent(job, "error", None, f"publishing the plan failed: {detail}", final=True))
+                return
+        self._post(PlanEvent(job, "path", plan, published=published))
         message = ""
         if job.samples > 0:
             try:

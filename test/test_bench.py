@@ -149,17 +149,7 @@ def test_peer_problem_refuses_what_it_does_not_model():
         PeerProblem.from_scene(scene.with_risk(mode="doc"), 40, 4)
 
 
-EXPECTED_HEADERS = [
-    "# Benchmarks",
-    "## Summary",
-    "## 1. Our planner: NLP build, cold multi-start plan, warm re-solve",
-    "## 2. Peer formulations on the same NLP",
-    "## 3. Scaling",
-    "## 4. Monte Carlo collision probability throughput",
-    "## 5. Node pipeline latency and memory",
-    "## 6. rcs-plan command line",
-    "## 7. Where the time goes",
-]
+EXPECTED_HEADERS = ["# Benchmarks", "## Summary"] + [f"## {title}" for title in bench.TITLES.values()]
 
 
 def test_quick_run_writes_the_report(tmp_path, capsys):
@@ -170,7 +160,7 @@ def test_quick_run_writes_the_report(tmp_path, capsys):
     lines = text.splitlines()
     for header in EXPECTED_HEADERS:
         assert header in lines, header
-    assert "### Interpreted NLP functions (the default)" in lines
+    assert f"### {bench.VARIANT_TITLES['sqp']}" in lines
     assert "| N | check times | P_c |" in text
     assert "Not run yet." in text  # the sections left out
     printed = capsys.readouterr().out
@@ -182,8 +172,28 @@ def test_quick_run_writes_the_report(tmp_path, capsys):
     assert code == 0
     merged = (out / "BENCHMARKS.md").read_text()
     assert "| N | check times | P_c |" in merged
-    assert "### Against the number of intervals K (N = 1, interpreted)" in merged
+    assert "### Against the number of intervals K (N = 1, sqp)" in merged
     assert merged.count("## 1. Our planner") == 1
+
+
+def test_stage_ordered_nlp_is_the_same_problem_for_fatrop():
+    """The stage-ordered NLP of the Fatrop lever has the optimum of the planner's Ipopt NLP, and Fatrop's
+    structure detection accepts it."""
+    scene = bench.multi_scene(1)
+    planner = ScenePlanner(PlannerSettings(intervals=12, substeps=2, max_starts=1, monte_carlo=False, method="ipopt"))
+    plan = planner.plan(scene)
+    assert plan.solved
+    prob = planner.problem(scene)
+    kwargs = prob.solve_kwargs(scene)
+    P = np.asarray(prob.solver.parameters(kwargs["data"], None, None, kwargs["weight"], kwargs["members"])).ravel()
+    stage = bench.stage_ordered_nlp(prob.solver, bench.time_bounds(scene))
+    res = plan.result
+    x0 = stage.pack(res.T, np.asarray(prob.solver.tp.outputs(res.w, P)[1]).T, res.u)
+    fatrop = bench.fatrop_solver(stage)
+    sol = fatrop(x0=x0, p=P, lbx=stage.lbx, ubx=stage.ubx, lbg=stage.lbg, ubg=stage.ubg)
+    assert fatrop.stats()["success"]
+    assert stage.final_time(np.asarray(sol["x"])) == pytest.approx(plan.travel_time, rel=1e-6)
+    assert float(sol["f"]) == pytest.approx(res.cost, rel=1e-6)
 
 
 def test_bad_arguments_exit_2(tmp_path):

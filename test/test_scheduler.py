@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 import queue
+import threading
 
 import pytest
 
@@ -181,6 +182,37 @@ def test_worker_reports_the_path_then_its_risk_and_replaces_jobs_not_started():
                 seen.append(event)
         assert len(seen) < len(jobs)
         assert all(e.kind == "risk" for e in seen)
+    finally:
+        assert worker.stop(timeout=60.0)
+
+
+def test_worker_publishes_from_its_thread_before_the_risk_and_says_whether():
+    """With a publish callable the worker publishes each solved plan itself, on its own thread and
+    before the collision probability; a refused publish (a superseded cold plan) is reported."""
+    planner = ScenePlanner(PlannerSettings(intervals=10, substeps=2, max_starts=2, monte_carlo=False, slots=4))
+    events: queue.SimpleQueue = queue.SimpleQueue()
+    calls: list[tuple] = []
+    answer = [True]
+
+    def publish(job: PlanJob, plan) -> bool:
+        calls.append((threading.current_thread().name, job, plan.collision_probability))
+        return answer[0]
+
+    sched = scheduler(Clock())
+    worker = PlanningWorker(planner, events.put, lambda: sched.generation, name="test_worker", publish=publish)
+    try:
+        sched.changed("goal", complete=True, obstacles=True)
+        ticket = sched.start()
+        job = PlanJob(ticket=ticket, scene=small_scene(1), samples=100)
+        worker.submit(job)
+        path, risk = collect(events, 2)
+        assert (path.kind, risk.kind, path.published) == ("path", "risk", True)
+        assert calls == [("test_worker", job, None)]  # published on the worker, before P_c existed
+        assert risk.plan.collision_probability is not None
+        answer[0] = False
+        worker.submit(PlanJob(ticket=ticket, scene=small_scene(1, y=2.2)))
+        path, _risk = collect(events, 2)
+        assert path.kind == "path" and path.published is False and len(calls) == 2
     finally:
         assert worker.stop(timeout=60.0)
 
