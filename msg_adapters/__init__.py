@@ -27,6 +27,7 @@ from .plan import (
 )
 from .pointcloud import (
     obstacle_arrays_from_pointcloud,
+    obstacle_columns_from_pointcloud,
     obstacles_from_pointcloud,
     pointcloud_from_obstacles,
 )
@@ -41,6 +42,7 @@ __all__ = [
     "diagnostics_status",
     "markers_from_plan",
     "obstacle_arrays_from_pointcloud",
+    "obstacle_columns_from_pointcloud",
     "obstacle_from_odometry",
     "obstacles_from_pointcloud",
     "odometry_from_obstacle",

@@ -27,6 +27,7 @@ import numpy as np
 from sensor_msgs.msg import PointCloud2, PointField
 
 from rcs_planner.scene import Obstacle
+from rcs_planner.tracks import ObstacleArrays
 
 from .stamps import seconds_to_stamp, stamp_to_seconds
 
@@ -164,6 +165,17 @@ def obstacle_arrays_from_pointcloud(msg: PointCloud2, default_velocity_variance:
     id_array = np.array(ids if ids is not None else [f"cloud_{i}" for i in range(n)], dtype=str)
     return {"x": cols["x"], "y": cols["y"], "vx": cols["vx"], "vy": cols["vy"],
             "var_vx": var_vx, "var_vy": var_vy, "radius": radius, "id": id_array.reshape(n)}
+
+
+def obstacle_columns_from_pointcloud(msg: PointCloud2, default_velocity_variance: float,
+                                     expected_frame: str | None = None) -> tuple[ObstacleArrays, float]:
+    """The obstacles of a cloud as :class:`~rcs_planner.tracks.ObstacleArrays` (no per-point objects)
+    and its stamp in seconds; see :func:`obstacle_arrays_from_pointcloud`."""
+    c = obstacle_arrays_from_pointcloud(msg, default_velocity_variance, expected_frame)
+    arrays = ObstacleArrays(ids=c["id"], position=np.column_stack([c["x"], c["y"]]),
+                            velocity=np.column_stack([c["vx"], c["vy"]]),
+                            variance=np.column_stack([c["var_vx"], c["var_vy"]]), radius=c["radius"])
+    return arrays, stamp_to_seconds(msg.header.stamp)
 
 
 def obstacles_from_pointcloud(msg: PointCloud2, default_velocity_variance: float,

@@ -948,6 +948,36 @@ def section_levers(bench: Bench) -> SectionOutput:
         "Each lever measured on the reference scenes (section 1's discretisation) against what the planner "
         f"ships, the {base} variant of section 1. Times in ms; *t_f diff.*: relative to the shipped solve from "
         "the same point.",
+        "",
+        "What was kept, and what was dropped and why (the tables below are the evidence):",
+        "",
+        "- **Kept: a condensed SQP solver** (`rcs_planner/sqp.py`) instead of Ipopt on the full NLP: exact "
+        "Hessians of small per-interval and per-obstacle functions, a dense QP per iteration of 1 + N_u x K "
+        "variables, warm starts from the previous plan and its multipliers. It reaches Ipopt's t_f (section 1, "
+        "and a test to 1e-5) at a fraction of the time per start.",
+        "- **Kept: compiled functions** (C, `-O2`, built in a background process, cached on disk by "
+        "structure): 2-4x on every solve; the on-disk cache is the solver kept across processes (`rcs-plan "
+        "--codegen`, and every node start after the first).",
+        "- **Kept: fewer inequality rows** by screening: rows far from their bound stay out of the QP (still "
+        "evaluated), no structure change; the QPs hold a few percent of the rows.",
+        "- **Kept: DAQP** for the dense QPs; the other conic plugins are slower on these QPs or less accurate.",
+        "- **Kept: real-time tolerances** for warm updates (a step of 1e-4, a violation of 1e-5 m; the next "
+        "update goes on from there). **Dropped: 1-2 SQP iterations per update** (acados-style RTI): fastest, "
+        "but the plans then violate the safe distance by millimetres to centimetres, beyond the 1e-3 of r a "
+        "published plan may lose.",
+        "- **Dropped: Fatrop** on the stage-ordered NLP: it solves every start, faster than Ipopt on the same "
+        "NLP, but each iteration evaluates the full NLP's exact Hessian through CasADi and costs several times "
+        "an SQP iteration here; as an interior-point method it cannot use a warm start well either.",
+        "- **Dropped: CasADi's `sqpmethod`** with qrqp: it needs a regularised Hessian and then converges "
+        "slowly (it stops at its iteration limit, seconds per start).",
+        "- **Dropped: HPIPM** as the QP solver: the condensed QP has no stage structure left, and as one dense "
+        "stage HPIPM is slower than DAQP; a sparse multiple-shooting QP for HPIPM would mean the sensitivity "
+        "states as QP variables, many times the variables of the condensed QP.",
+        "- **Ipopt options:** `mu_strategy adaptive` saves 15-35 % of Ipopt's iterations and time; Ipopt now "
+        "plans only the collocation and track forms, which keep the default (the monotone strategy the "
+        "experiments were run with). A limited-memory Hessian needs more iterations and time.",
+        "- **Dropped for the SQP solver: forked workers** for the starts: a start takes milliseconds, a fork "
+        "and its result pickling more (`rcs-plan --workers 2` is kept for Ipopt).",
     ]
     summary: list[list[str]] = []
 
@@ -1138,7 +1168,7 @@ def section_levers(bench: Bench) -> SectionOutput:
         "are still evaluated, so a step that breaks one is rejected. Ipopt's NLP keeps every row. *Rows*: "
         "inequality rows of the solve; *QP rows*: the most any QP held.",
         "",
-        *table(["N", "QP rows", "inequality rows", "most in one QP", "single start median", "iterations",
+        *table(["N", "QPs", "inequality rows", "most in one QP", "single start median", "iterations",
                 "warm median", "t_f diff."], rows_s),
     ]
 

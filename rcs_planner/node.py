@@ -80,8 +80,8 @@ from msg_adapters import (
     diagnostics_from_plan,
     diagnostics_status,
     markers_from_plan,
+    obstacle_columns_from_pointcloud,
     obstacle_from_odometry,
-    obstacles_from_pointcloud,
     path_from_plan,
     robot_state_from_odometry,
     trajectory_from_plan,
@@ -94,11 +94,12 @@ from rcs_planner.scheduler import ReplanScheduler, Ticket
 from rcs_planner.sqp import SqpOptions
 from rcs_planner.tracks import (
     CloudSnapshot,
+    ObstacleArrays,
     TrackTable,
     drift,
     inside_safe_distance,
     reference_path,
-    select_relevant,
+    select_relevant_index,
 )
 from rcs_planner.worker import PlanEvent, PlanJob, PlanningWorker
 
@@ -323,13 +324,13 @@ class RcsPlannerNode(Node):
 
     def _on_cloud(self, msg: PointCloud2) -> None:
         try:
-            obstacles, stamp = obstacles_from_pointcloud(
+            arrays, stamp = obstacle_columns_from_pointcloud(
                 msg, self.get_parameter("default_velocity_variance").value, self.frame_id)
         except ValueError as exc:
             self._reject(f"obstacles_cloud: {exc}")
             return
         now = self._now()
-        self._cloud = CloudSnapshot.of(obstacles, stamp if stamp > 0.0 else now, now)
+        self._cloud = CloudSnapshot.of(arrays, stamp if stamp > 0.0 else now, now)
         self._scheduler.changed("obstacles", complete=True, obstacles=True)
         self._kick()
 
@@ -438,16 +439,19 @@ class RcsPlannerNode(Node):
         if s.goal_tolerance > 0.0 and math.dist(robot, goal) <= s.goal_tolerance:
             self._report_state(_OK, "goal_reached", f"goal {goal} reached", now, s)
             return None
-        estimates = self._tracks.estimates() + (list(self._cloud.estimates) if self._cloud else [])
-        obstacles = [e.at(now) for e in estimates]
+        parts = [ObstacleArrays.of([e.at(now) for e in self._tracks.estimates()])]
+        if self._cloud is not None:
+            parts.append(self._cloud.at(now))
+        candidates = ObstacleArrays.concat(parts)
         warm, shift = self._warm_start(now)
         ref_t, ref_xy = reference_path(robot, goal, s.max_speed, warm, shift)
-        kept, dropped = select_relevant(obstacles, s.safe_distance, s.max_obstacles, ref_t, ref_xy)
+        kept_index, dropped = select_relevant_index(candidates, s.safe_distance, s.max_obstacles, ref_t, ref_xy)
+        kept = candidates.take(kept_index).obstacles()
         self.dropped_obstacles = len(dropped)
-        if dropped:
-            self._warn("dropped_obstacles", f"{len(obstacles)} obstacles exceed max_obstacles = {s.max_obstacles}: "
+        if len(dropped):
+            self._warn("dropped_obstacles", f"{len(candidates)} obstacles exceed max_obstacles = {s.max_obstacles}: "
                                             f"dropped the {len(dropped)} least relevant "
-                                            f"({', '.join(o.id for o in dropped[:10])})")
+                                            f"({', '.join(candidates.ids[dropped[:10]].tolist())})")
         info = {"obstacles": len(kept), "mode": s.mode, "weight": s.weight, "trigger": ticket.trigger}
         blocker = inside_safe_distance(robot, kept, s.safe_distance)
         if blocker is not None:
@@ -637,7 +641,7 @@ class RcsPlannerNode(Node):
         self._last_state = key
         s = s or self._settings()
         values = dict.fromkeys(DIAGNOSTIC_KEYS, "nan")
-        values.update(status=key, obstacles=str(len(self._tracks) + len(self._cloud.estimates if self._cloud else ())),
+        values.update(status=key, obstacles=str(len(self._tracks) + (len(self._cloud) if self._cloud else 0)),
                       mode=s.mode, weight=f"{s.weight:.6g}")
         self._last_trigger = ""
         self._publish(level, key, message, values, now)

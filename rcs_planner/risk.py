@@ -36,6 +36,7 @@ __all__ = [
     "clearance_profile",
     "collision_probability",
     "collision_probability_loop",
+    "clearances",
     "min_clearance",
     "plan_collision_probability",
     "plan_min_clearance",
@@ -300,33 +301,47 @@ def collision_probability_loop(
 
 
 # ----------------------------------------------------------------------------- clearance
-def min_clearance(t_knots, xy_knots, obstacles: Sequence[Obstacle], safe_distances) -> float:
-    """Exact minimum over the plan of (distance to a nominal obstacle centre - its safe distance).
+def clearances(t_knots, xy_knots, positions, velocities, safe_distances) -> np.ndarray:
+    """Exact minimum over the plan of (distance to each nominal obstacle centre - its safe distance), shape (N,).
 
-    On each segment agent and obstacle move linearly, so the relative position is
-    ``a + b s`` for s in [0, dt]; its smallest norm is taken in closed form. ``inf``
-    without obstacles.
+    ``positions`` and ``velocities`` are (N, 2) arrays at the plan's time 0. On each segment
+    agent and obstacle move linearly, so the relative position is ``a + b s`` for s in [0, dt];
+    its smallest norm is taken in closed form, for every obstacle and segment at once.
     """
     t, xy = _knots(t_knots, xy_knots)
-    p0, v, r = _obstacles(obstacles, safe_distances)
-    if r.size == 0:
-        return math.inf
+    p0 = np.asarray(positions, dtype=float).reshape(-1, 2)
+    v = np.asarray(velocities, dtype=float).reshape(-1, 2)
+    r = np.broadcast_to(np.asarray(safe_distances, dtype=float), (p0.shape[0],))
+    if p0.shape[0] == 0:
+        return np.zeros(0)
     # relative position obstacle - agent at every knot: (K, N, 2)
     rel = p0[None] + t[:, None, None] * v[None] - xy[:, None, :]
+    end = np.hypot(rel[-1, :, 0], rel[-1, :, 1])  # the last knot, for round-off at s = dt
     if t.size == 1:
-        return float(np.min(np.hypot(rel[0, :, 0], rel[0, :, 1]) - r))
+        return end - r
     dt = np.diff(t)[:, None, None]
     a = rel[:-1]                                  # (K-1, N, 2)
     b = (rel[1:] - rel[:-1]) / dt                 # relative velocity on each segment
-    bb = np.sum(b * b, axis=-1)
-    ab = np.sum(a * b, axis=-1)
+    bb = np.einsum("knd,knd->kn", b, b)
+    ab = np.einsum("knd,knd->kn", a, b)
     with np.errstate(divide="ignore", invalid="ignore"):
         s = np.where(bb > 0.0, -ab / bb, 0.0)
     s = np.clip(s, 0.0, dt[..., 0])
     closest = a + b * s[..., None]
     dist = np.hypot(closest[..., 0], closest[..., 1])
-    end = np.hypot(rel[-1, :, 0], rel[-1, :, 1])  # the last knot, for round-off at s = dt
-    return float(min(np.min(dist - r[None]), np.min(end - r)))
+    return np.minimum(np.min(dist, axis=0), end) - r
+
+
+def min_clearance(t_knots, xy_knots, obstacles: Sequence[Obstacle], safe_distances) -> float:
+    """Exact minimum over the plan of (distance to a nominal obstacle centre - its safe distance).
+
+    See :func:`clearances`; ``inf`` without obstacles.
+    """
+    t, xy = _knots(t_knots, xy_knots)
+    p0, v, r = _obstacles(obstacles, safe_distances)
+    if r.size == 0:
+        return math.inf
+    return float(np.min(clearances(t, xy, p0, v, r)))
 
 
 def clearance_profile(t, t_knots, xy_knots, obstacles: Sequence[Obstacle], safe_distances) -> np.ndarray:

@@ -129,18 +129,26 @@ def _matrix_out(flat: np.ndarray, m: int, rows: int, cols: int) -> np.ndarray:
 class _Family:
     """The interval functions of one family's member, and their maps by member count."""
 
+    #: maps kept (the least recently used is dropped): a churning member count re-creates a map
+    #: (a fraction of a millisecond) instead of holding the buffers of every count at once
+    MAPS_KEPT = 12
+
     def __init__(self, name: str, count: int, block: int, nmd: int, nmp: int, ng: int,
                  deriv: ca.Function, val: ca.Function, knot: ca.Function) -> None:
         self.name, self.count, self.block, self.nmd, self.nmp, self.ng = name, count, block, nmd, nmp, ng
         self.deriv, self.val, self.knot = deriv, val, knot
-        self._maps: dict[tuple[str, int], _Call] = {}
+        self._maps: OrderedDict[tuple[str, int], _Call] = OrderedDict()
 
     def call(self, kind: str, columns: int) -> _Call:
         """The buffered map of ``kind`` (deriv, val, knot) over ``columns`` columns."""
         key = (kind, columns)
-        if key not in self._maps:
-            self._maps[key] = _Call(getattr(self, kind).map(columns))
-        return self._maps[key]
+        call = self._maps.get(key)
+        if call is None:
+            call = self._maps[key] = _Call(getattr(self, kind).map(columns))
+            while len(self._maps) > self.MAPS_KEPT:
+                self._maps.popitem(last=False)
+        self._maps.move_to_end(key)
+        return call
 
 
 class SqpSolver:

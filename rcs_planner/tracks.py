@@ -11,23 +11,118 @@ from __future__ import annotations
 
 import math
 from collections.abc import Iterable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
 from .plan import Plan
-from .risk import min_clearance
+from .risk import clearances
 from .scene import Obstacle
 
 __all__ = [
     "CloudSnapshot",
     "Estimate",
+    "ObstacleArrays",
     "TrackTable",
     "drift",
+    "implausible",
     "inside_safe_distance",
     "reference_path",
+    "relevance_gaps",
     "select_relevant",
+    "select_relevant_index",
 ]
+
+
+@dataclass(frozen=True)
+class ObstacleArrays:
+    """Obstacles as columns: ids (N,), positions, velocities and velocity variances (N, 2), safe
+    distances (N,) with NaN where an obstacle has none of its own (the scene's applies).
+
+    A cloud of thousands of points stays in this form through conversion and selection; only
+    the obstacles kept for a plan become :class:`~rcs_planner.scene.Obstacle` objects.
+    """
+
+    ids: np.ndarray
+    position: np.ndarray
+    velocity: np.ndarray
+    variance: np.ndarray
+    radius: np.ndarray
+
+    @classmethod
+    def empty(cls) -> ObstacleArrays:
+        """No obstacles."""
+        return cls(np.zeros(0, dtype=str), np.zeros((0, 2)), np.zeros((0, 2)), np.zeros((0, 2)), np.zeros(0))
+
+    @classmethod
+    def of(cls, obstacles: Sequence[Obstacle]) -> ObstacleArrays:
+        """The columns of ``obstacles``."""
+        if not obstacles:
+            return cls.empty()
+        return cls(
+            ids=np.array([o.id for o in obstacles], dtype=str),
+            position=np.array([o.position for o in obstacles], dtype=float).reshape(-1, 2),
+            velocity=np.array([o.velocity for o in obstacles], dtype=float).reshape(-1, 2),
+            variance=np.array([o.velocity_variance for o in obstacles], dtype=float).reshape(-1, 2),
+            radius=np.array([math.nan if o.radius is None else o.radius for o in obstacles], dtype=float),
+        )
+
+    @classmethod
+    def concat(cls, parts: Sequence[ObstacleArrays]) -> ObstacleArrays:
+        """The obstacles of every part, in order."""
+        parts = [p for p in parts if len(p)]
+        if not parts:
+            return cls.empty()
+        if len(parts) == 1:
+            return parts[0]
+        return cls(np.concatenate([p.ids for p in parts]), np.vstack([p.position for p in parts]),
+                   np.vstack([p.velocity for p in parts]), np.vstack([p.variance for p in parts]),
+                   np.concatenate([p.radius for p in parts]))
+
+    def __len__(self) -> int:
+        return int(self.position.shape[0])
+
+    def propagated(self, dt) -> ObstacleArrays:
+        """Positions moved ``dt`` seconds (a number, or one per obstacle) along the velocities."""
+        dt = np.asarray(dt, dtype=float).reshape(-1, 1)
+        return replace(self, position=self.position + dt * self.velocity)
+
+    def take(self, index) -> ObstacleArrays:
+        """The obstacles at ``index`` (an index array or a boolean mask), in that order."""
+        return ObstacleArrays(self.ids[index], self.position[index], self.velocity[index], self.variance[index],
+                              self.radius[index])
+
+    def safe_distances(self, default: float) -> np.ndarray:
+        """Each obstacle's safe distance, ``default`` where it has none."""
+        return np.where(np.isnan(self.radius), float(default), self.radius)
+
+    def obstacles(self) -> list[Obstacle]:
+        """:class:`~rcs_planner.scene.Obstacle` objects, one per row."""
+        return [Obstacle(position=(px, py), velocity=(vx, vy), velocity_variance=(a, b), id=i,
+                         radius=None if r != r else r)  # r != r: NaN, no radius of its own
+                for (px, py), (vx, vy), (a, b), r, i in zip(self.position.tolist(), self.velocity.tolist(),
+                                                            self.variance.tolist(), self.radius.tolist(),
+                                                            self.ids.tolist())]
+
+
+def implausible(arrays: ObstacleArrays, max_speed: float, max_variance: float) -> str | None:
+    """Why the first physically implausible obstacle is (a speed above ``max_speed`` or a velocity
+    variance above ``max_variance``), naming its track, or None when all are plausible."""
+    if not len(arrays):
+        return None
+    speed = np.hypot(arrays.velocity[:, 0], arrays.velocity[:, 1])
+    bad = np.flatnonzero(~(speed <= max_speed))
+    if bad.size:
+        i = int(bad[0])
+        return (f"track {str(arrays.ids[i])!r}: speed {speed[i]:.6g} m/s is above max_obstacle_speed = "
+                f"{max_speed:g} m/s")
+    worst = np.max(arrays.variance, axis=1)
+    bad = np.flatnonzero(~(worst <= max_variance))
+    if bad.size:
+        i = int(bad[0])
+        return (f"track {str(arrays.ids[i])!r}: velocity variance {worst[i]:.6g} m^2/s^2 is above "
+                f"max_velocity_variance = {max_variance:g} m^2/s^2")
+    return None
 
 
 
@@ -76,15 +171,25 @@ class TrackTable:
 
 @dataclass(frozen=True)
 class CloudSnapshot:
-    """All obstacles of one point cloud; a newer snapshot replaces it as a whole."""
+    """All obstacles of one point cloud (as columns, observed at ``stamp``); a newer snapshot
+    replaces it as a whole."""
 
-    estimates: tuple[Estimate, ...]
+    arrays: ObstacleArrays
+    stamp: float
     received: float
 
     @classmethod
-    def of(cls, obstacles: Iterable[Obstacle], stamp: float, received: float) -> CloudSnapshot:
+    def of(cls, obstacles: Iterable[Obstacle] | ObstacleArrays, stamp: float, received: float) -> CloudSnapshot:
         """A snapshot of ``obstacles`` that were observed at ``stamp``."""
-        return cls(tuple(Estimate(ob, float(stamp), float(received)) for ob in obstacles), float(received))
+        arrays = obstacles if isinstance(obstacles, ObstacleArrays) else ObstacleArrays.of(list(obstacles))
+        return cls(arrays, float(stamp), float(received))
+
+    def __len__(self) -> int:
+        return len(self.arrays)
+
+    def at(self, t: float) -> ObstacleArrays:
+        """The obstacles propagated along their nominal velocities from the stamp to time ``t``."""
+        return self.arrays.propagated(float(t) - self.stamp)
 
     def expired(self, now: float, timeout: float) -> bool:
         """True when the snapshot is older than ``timeout`` seconds at ``now``."""
@@ -112,6 +217,27 @@ def reference_path(start: Sequence[float], goal: Sequence[float], max_speed: flo
     return np.array([0.0, duration]), np.vstack([a, b])
 
 
+def relevance_gaps(arrays: ObstacleArrays, safe_distance: float, t: np.ndarray, xy: np.ndarray) -> np.ndarray:
+    """Each obstacle's closest approach (nominal motion, exact between knots) to the reference path
+    ``(t, xy)`` minus its safe distance: the smaller, the more relevant."""
+    return clearances(t, xy, arrays.position, arrays.velocity, arrays.safe_distances(safe_distance))
+
+
+def select_relevant_index(arrays: ObstacleArrays, safe_distance: float, max_count: int,
+                          t: np.ndarray, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Indices of the ``max_count`` most relevant obstacles (see :func:`relevance_gaps`) and of the
+    rest, each in input order (ties keep the earlier obstacle)."""
+    if max_count < 0:
+        raise ValueError(f"max_obstacles: must be >= 0, got {max_count}")
+    n = len(arrays)
+    if n <= max_count:
+        return np.arange(n), np.zeros(0, dtype=int)
+    order = np.argsort(relevance_gaps(arrays, safe_distance, t, xy), kind="stable")
+    keep = np.zeros(n, dtype=bool)
+    keep[order[:max_count]] = True
+    return np.flatnonzero(keep), np.flatnonzero(~keep)
+
+
 def select_relevant(obstacles: Sequence[Obstacle], safe_distance: float, max_count: int,
                     t: np.ndarray, xy: np.ndarray) -> tuple[list[Obstacle], list[Obstacle]]:
     """Split ``obstacles`` into the ``max_count`` most relevant and the rest.
@@ -120,16 +246,8 @@ def select_relevant(obstacles: Sequence[Obstacle], safe_distance: float, max_cou
     path ``(t, xy)``, minus the obstacle's safe distance: the smaller, the more relevant. Both
     lists keep the input order.
     """
-    if max_count < 0:
-        raise ValueError(f"max_obstacles: must be >= 0, got {max_count}")
-    if len(obstacles) <= max_count:
-        return list(obstacles), []
-    gaps = [min_clearance(t, xy, [ob], [safe_distance if ob.radius is None else ob.radius]) for ob in obstacles]
-    order = np.argsort(np.asarray(gaps), kind="stable")
-    keep = set(order[:max_count].tolist())
-    kept = [ob for i, ob in enumerate(obstacles) if i in keep]
-    dropped = [ob for i, ob in enumerate(obstacles) if i not in keep]
-    return kept, dropped
+    kept, dropped = select_relevant_index(ObstacleArrays.of(list(obstacles)), safe_distance, max_count, t, xy)
+    return [obstacles[i] for i in kept], [obstacles[i] for i in dropped]
 
 
 def inside_safe_distance(point: Sequence[float], obstacles: Sequence[Obstacle],

@@ -122,8 +122,13 @@ def test_track_table_keeps_latest_estimate_and_expires_by_receive_time():
 
 
 def test_cloud_snapshot_propagates_and_expires():
-    snap = CloudSnapshot.of([Obstacle((0.0, 1.0), (0.0, -1.0), id="1")], stamp=5.0, received=6.0)
-    assert snap.estimates[0].at(7.0).position == pytest.approx((0.0, -1.0))
+    snap = CloudSnapshot.of([Obstacle((0.0, 1.0), (0.0, -1.0), id="1", radius=0.5),
+                             Obstacle((2.0, 0.0), (1.0, 0.0), (0.1, 0.2), id="2")], stamp=5.0, received=6.0)
+    assert len(snap) == 2
+    later = snap.at(7.0)
+    np.testing.assert_allclose(later.position, [[0.0, -1.0], [4.0, 0.0]])
+    assert later.obstacles() == [Obstacle((0.0, -1.0), (0.0, -1.0), id="1", radius=0.5),
+                                 Obstacle((4.0, 0.0), (1.0, 0.0), (0.1, 0.2), id="2")]
     assert not snap.expired(7.9, 2.0) and snap.expired(8.1, 2.0)
 
 
