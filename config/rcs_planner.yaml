@@ -12,7 +12,7 @@
     agent_model: unicycle         # (ro) unicycle | constant_speed
     max_speed: 1.0                # m/s, [0.01, 100]
     safe_distance: 1.0            # m, [0.01, 100]
-    start: [0.0, 0.0]             # m, robot position while no odom has arrived
+    start: [0.0, 0.0]             # m, robot position while no odom has arrived; |x|, |y| <= 1e7
     goal_tolerance: 0.2           # m, goal reached (no more plans) within this distance; 0 never
     risk:
       weight: 0.33                # penalty weight alpha, [0, 1000]; 0 is time-optimal
@@ -36,6 +36,12 @@
                                   # are kept), [0, 64]; can be lowered at run time, not raised
     startup:
       wait_for_obstacles_s: 0.5   # s, the first plan waits this long for obstacle data
+    workspace_radius_m: 1000.0    # m, a goal farther than this from the robot is refused
+    max_travel_time_s: 3600.0     # s, a goal not reachable (and a plan not done) within this is refused
+    max_future_s: 0.5             # s, estimates stamped further ahead of the node's clock are rejected
+    max_obstacle_speed: 20.0      # m/s, faster estimates are rejected as implausible
+    max_velocity_variance: 100.0  # m^2/s^2, larger velocity variances are rejected as implausible
+    max_cloud_points: 10000       # a PointCloud2 with more points is rejected whole
     monte_carlo:
       samples: 1000               # samples of the collision probability of each plan; 0 skips it
       seed: 0

@@ -19,6 +19,10 @@ Runs, in one process and after a warm-up, on the reference multi-obstacle scenes
 ``montecarlo``  collision probability throughput, vectorised against the plain loop;
 ``node``        ``rcs_planner.node`` over DDS: obstacle message to plan latency, obstacle
                 count cycling, parameter answers during a long solve, memory under churn;
+``hostile``     a 5 000-point cloud converted and selected, and the node's largest
+                ``/diagnostics`` gap per hostile input;
+``hostile``     a 5 000-point cloud converted and selected, and the node's largest
+                ``/diagnostics`` gap per hostile input;
 ``cli``         the ``rcs-plan`` command: process wall time and the planning time it reports;
 ``profile``     cProfile of a cold plan and a warm re-solve, and the solvers' timing splits.
 
@@ -69,7 +73,7 @@ from .scene import Agent, MonteCarloConfig, Obstacle, RiskConfig, Scene, scenari
 from .solver import Guess, Result
 from .sqp import SqpOptions
 
-SECTIONS = ("ours", "levers", "peers", "scaling", "montecarlo", "node", "cli", "profile")
+SECTIONS = ("ours", "levers", "peers", "scaling", "montecarlo", "node", "hostile", "cli", "profile")
 TITLES = {
     "ours": "1. Our planner: build, cold multi-start plan, warm re-solve",
     "levers": "2. Levers: what was tried, kept and dropped",
@@ -77,8 +81,9 @@ TITLES = {
     "scaling": "4. Scaling",
     "montecarlo": "5. Monte Carlo collision probability throughput",
     "node": "6. Node: latency, count cycling, answers during a solve, memory",
-    "cli": "7. rcs-plan command line",
-    "profile": "8. Where the time goes",
+    "hostile": "7. Hostile input: the cloud pipeline and the node's responsiveness",
+    "cli": "8. rcs-plan command line",
+    "profile": "9. Where the time goes",
 }
 #: ``sqp``: the condensed SQP solver with CasADi's virtual machine evaluating its functions;
 #: ``sqp_compiled``: the same with the functions compiled to C (what the node runs);
@@ -91,7 +96,7 @@ VARIANT_TITLES = {"sqp": "SQP solver, interpreted functions (`PlannerSettings()`
 #: targets on the reference machine, seconds (``rss``: MiB)
 LIMITS = {"warm_2": 0.002, "warm_10": 0.008, "warm_20": 0.020, "cold_2": 0.060, "cold_10": 0.300,
           "cold_20": 1.0, "node_2": 0.008, "node_10": 0.015, "cycle": 0.100, "parameter": 0.050,
-          "cli_2": 0.250, "rss": 400.0}
+          "cli_2": 0.250, "rss": 400.0, "cloud": 0.005, "gap": 0.5}
 
 #: relative difference of t_f under which two solutions count as the same optimum
 SAME_OPTIMUM_RTOL = 1e-3
@@ -306,6 +311,10 @@ class BenchConfig:
     parameter_rounds: int = 20
     #: updates of the memory run (churning count and uncertainty)
     churn_updates: int = 1000
+    #: points of the cloud pipeline measurement, its runs, and the length of the flood case
+    hostile_points: int = 5000
+    hostile_repeats: int = 20
+    hostile_flood_s: float = 5.0
     cli_obstacles: tuple[int, ...] = (2, 10)
     mc_obstacles: tuple[int, ...] = (2, 10)
     profile_obstacles: int = 10
@@ -337,7 +346,8 @@ class BenchConfig:
         return cls(obstacles=(1, 2, 5), intervals=(20, 40), variants=("sqp",), ipopt_obstacles=(2,),
                    scaling_obstacles=2, peer_obstacles=(1, 2), lever_obstacles=(2,), node_obstacles=(2,),
                    node_sources=("odometry",), cycle_max=4, parameter_obstacles=5, parameter_rounds=3,
-                   churn_updates=20, cli_obstacles=(2,), mc_obstacles=(2,), profile_obstacles=2, min_repeats=2,
+                   churn_updates=20, hostile_repeats=3, hostile_flood_s=0.5, cli_obstacles=(2,), mc_obstacles=(2,),
+                   profile_obstacles=2, min_repeats=2,
                    max_repeats=3, warm_steps=6, budget_s=3.0, peer_repeats=1, node_rounds=10, node_warmup=2,
                    cli_repeats=1, mc_loop_samples=50, mc_repeats=2, quick=True)
 
@@ -2182,6 +2192,194 @@ def section_node(bench: Bench) -> SectionOutput:
     return SectionOutput(lines, summary)
 
 
+# ----------------------------------------------------------------------------- hostile input
+def _cloud_of(n: int, stamp: float, seed: int = 0) -> Any:
+    """A PointCloud2 of ``n`` obstacles scattered over 100 m x 100 m, moving slowly."""
+    from msg_adapters import pointcloud_from_obstacles
+
+    rng = np.random.default_rng(seed)
+    pos = rng.uniform(-50.0, 50.0, (n, 2))
+    vel = rng.normal(0.0, 0.3, (n, 2))
+    obstacles = [Obstacle((float(p[0]), float(p[1])), (float(v[0]), float(v[1])), (0.05, 0.05), id=str(i))
+                 for i, (p, v) in enumerate(zip(pos, vel))]
+    return pointcloud_from_obstacles(obstacles, stamp, "map")
+
+
+def measure_cloud_pipeline(points: int, repeats: int) -> dict[str, Timing]:
+    """In process: a cloud of ``points`` points converted to columns, the 20 most relevant selected
+    against a straight reference path, and those 20 made obstacles (what the node does per cloud)."""
+    from msg_adapters import obstacle_columns_from_pointcloud
+
+    from .tracks import reference_path, select_relevant_index
+
+    msg = _cloud_of(points, 100.0)
+    t, xy = reference_path((0.0, 0.0), (30.0, 0.0), 1.0)
+    conv, sel = [], []
+    for _ in range(repeats):
+        c = time.perf_counter()
+        arrays, _stamp = obstacle_columns_from_pointcloud(msg, 0.05, "map")
+        m = time.perf_counter()
+        kept, _dropped = select_relevant_index(arrays, 1.0, 20, t, xy)
+        arrays.take(kept).obstacles()
+        e = time.perf_counter()
+        conv.append(m - c)
+        sel.append(e - m)
+    return {"convert": Timing(conv), "select": Timing(sel), "total": Timing([a + b for a, b in zip(conv, sel)])}
+
+
+def _hostile_cases(cfg: BenchConfig) -> list[tuple[str, Callable[[_Harness], None]]]:
+    """The hostile cases of the benchmark: (name, publish the case through the harness)."""
+    from sensor_msgs.msg import PointField
+
+    from msg_adapters import odometry_from_obstacle, pointcloud_from_obstacles
+
+    def nonfinite(h: _Harness) -> None:
+        msg = odometry_from_obstacle(Obstacle((5.0, 5.0), (0.0, 0.0), (0.0, 0.1), id="nan"), time.time(), "map")
+        msg.pose.pose.position.x = math.nan
+        h.obstacle_pub.publish(msg)
+        msg = odometry_from_obstacle(Obstacle((5.0, 5.0), (1e30, 0.0), (0.0, 0.1), id="fast"), time.time(), "map")
+        h.obstacle_pub.publish(msg)
+
+    def malformed(h: _Harness) -> None:
+        from sensor_msgs.msg import PointCloud2
+
+        msg = PointCloud2()
+        msg.header.frame_id = "map"
+        msg.height, msg.width, msg.point_step, msg.row_step = 1, 1000, 16, 16000
+        msg.fields = [PointField(name=n, offset=4 * i, datatype=PointField.FLOAT32, count=1)
+                      for i, n in enumerate(("x", "y", "vx", "vy"))]
+        msg.data = bytes(100)  # truncated
+        h.cloud_pub.publish(msg)
+
+    def oversized(h: _Harness) -> None:
+        h.cloud_pub.publish(_cloud_of(12_000, time.time(), 1))
+
+    def large(h: _Harness) -> None:
+        h.cloud_pub.publish(_cloud_of(5_000, time.time(), 2))
+
+    def burst(h: _Harness) -> None:
+        now = time.time()
+        for i in range(500):
+            ob = Obstacle((float(i % 50), 60.0 + float(i // 50)), (0.0, 0.0), (0.0, 0.01), id=f"burst{i}")
+            h.obstacle_pub.publish(odometry_from_obstacle(ob, now, "map"))
+
+    def flood(h: _Harness) -> None:
+        ob = Obstacle((10.0, 40.0), (0.0, 0.0), (0.0, 0.05), id="flood")
+        end = time.perf_counter() + cfg.hostile_flood_s
+        nxt = time.perf_counter()
+        while time.perf_counter() < end:
+            if time.perf_counter() >= nxt:
+                h.obstacle_pub.publish(odometry_from_obstacle(ob, time.time(), "map"))
+                nxt += 1e-3
+            h.executor.spin_once(timeout_sec=0.0)
+
+    def stale(h: _Harness) -> None:
+        old = Obstacle((9.0, 0.5), (0.0, 0.0), (0.0, 0.05), id="old")
+        h.obstacle_pub.publish(odometry_from_obstacle(old, time.time() - 3600.0, "map"))
+        h.cloud_pub.publish(pointcloud_from_obstacles([old], time.time() + 3600.0, "map"))
+
+    def goals(h: _Harness) -> None:
+        h.publish_goal((3e9, 0.0))
+        h.publish_goal((900.0, 0.0))
+
+    return [("non-finite and implausible values", nonfinite), ("truncated cloud", malformed),
+            ("cloud of 12 000 points (rejected whole)", oversized), ("cloud of 5 000 points (planned)", large),
+            ("burst of 500 tracks", burst), (f"flood: one track at 1 kHz for {cfg.hostile_flood_s:g} s", flood),
+            ("stale and future stamps", stale), ("absurd goals (3e9 m, 900 m)", goals)]
+
+
+def measure_hostile(cfg: BenchConfig, folder: Path) -> tuple[list[list[Any]], str]:
+    """Each hostile case against one node process: the largest /diagnostics gap from the case's start to
+    one second after it, whether the node stayed alive and planned again."""
+    import rclpy
+    from rclpy.context import Context
+
+    scene = multi_scene(2)
+    rows: list[list[Any]] = []
+    candidates = [1 + (os.getpid() + 23 * k) % 101 for k in range(8)]
+
+    def make_context(domain: int) -> Context:
+        os.environ["ROS_DOMAIN_ID"] = str(domain)
+        context = Context()
+        rclpy.init(context=context, domain_id=domain)
+        return context
+
+    with ros_environment(candidates[0], folder) as env:
+        domain, context = _choose_domain(make_context, candidates)
+        env["ROS_DOMAIN_ID"] = str(domain)
+        node = _NodeProcess(cfg, "node_hostile", 20.0, context, env, folder, scene.agent.start,
+                            ("-p", "max_travel_time_s:=600.0"))
+        h = node.harness
+        try:
+            error = node.wait_up("cloud")
+            if not error:
+                _t, error = node.first_plan(list(scene.obstacles), scene.agent.goal, "cloud")
+            if error:
+                return [], error
+            for name, case in _hostile_cases(cfg):
+                log(f"hostile: {name}")
+                since = time.time()
+                case(h)
+                h.spin_for(1.0)
+                gap = h.diagnostics_gap(since)
+                before = len(h.plans)
+                t_pub = h.publish_obstacles(list(scene.obstacles), "cloud")
+                planned = h.spin_until(lambda before=before: len(h.plans) > before, 30.0)
+                rows.append([name, ms(gap, 0), "yes" if node.proc.poll() is None else "no",
+                             ms(h.plans[-1][0] - t_pub, 0) if planned else "no plan"])
+                h.publish_goal(scene.agent.goal)
+        finally:
+            node.close()
+            context.try_shutdown()
+    return rows, ""
+
+
+def section_hostile(bench: Bench) -> SectionOutput:
+    """Section 7: the cloud pipeline at 5 000 points, and the largest /diagnostics gap per hostile case."""
+    cfg = bench.cfg
+    log(f"hostile: cloud pipeline, {cfg.hostile_points} points")
+    pipe = measure_cloud_pipeline(cfg.hostile_points, cfg.hostile_repeats)
+    summary = [target_row(f"cloud of {cfg.hostile_points} points converted and selected", pipe["total"].median,
+                          pipe["total"].p95, LIMITS["cloud"], "in process: PointCloud2 to columns, 20 most relevant "
+                          "kept, made obstacles", "hostile")]
+    lines = [
+        f"In process: a PointCloud2 of {cfg.hostile_points} points (x, y, vx, vy, variances, radius, id) converted "
+        "to columns (`msg_adapters.obstacle_columns_from_pointcloud`), the 20 most relevant to a straight "
+        "reference path selected (`tracks.select_relevant_index`, closest approach in closed form, every "
+        f"obstacle and segment at once) and made obstacles; {pipe['total'].n} runs, ms.",
+        "",
+        *table(["step", "median", "p95"], [[k, ms(v.median, 2), ms(v.p95, 2)] for k, v in pipe.items()]),
+    ]
+    reason = node_unavailable()
+    rows: list[list[Any]] = []
+    if reason is None:
+        folder = Path(tempfile.mkdtemp(prefix="rcs_bench_hostile_"))
+        try:
+            rows, reason = measure_hostile(cfg, folder)
+            reason = reason or None
+        except Exception as exc:  # report it and keep the other sections
+            reason = f"{type(exc).__name__}: {exc}"
+        finally:
+            shutil.rmtree(folder, ignore_errors=True)
+    lines += ["", "### The largest /diagnostics gap per hostile case", ""]
+    if reason is not None:
+        lines.append(f"Not available: {reason}.")
+        return SectionOutput(lines, summary)
+    lines += [
+        "One node process (its defaults, `max_travel_time_s:=600`, a 2-obstacle cloud and a goal), then each "
+        "case in turn: the longest silence of `/diagnostics` (published at least every 0.25 s) from the case's "
+        "start to one second after it (the rule: at most 500 ms), whether the process is alive, and the "
+        "latency of the plan for the next valid cloud.",
+        "",
+        *table(["case", "largest diagnostics gap", "alive", "next valid cloud to plan"], rows),
+    ]
+    gaps = [float(r[1].replace(",", "")) for r in rows if r[1] != "-"]
+    worst = max(gaps) * 1e-3 if gaps else math.nan
+    summary.append(target_row("largest /diagnostics gap over the hostile cases", worst, worst, LIMITS["gap"],
+                              f"{len(rows)} cases, node alive after {sum(r[2] == 'yes' for r in rows)}", "hostile"))
+    return SectionOutput(lines, summary)
+
+
 # ----------------------------------------------------------------------------- command line
 def _rcs_plan_command() -> list[str]:
     script = Path(sys.executable).parent / "rcs-plan"
@@ -2534,6 +2732,7 @@ def main(argv: list[str] | None = None) -> int:
         "scaling": lambda: section_scaling(bench),
         "montecarlo": lambda: section_montecarlo(bench),
         "node": lambda: section_node(bench),
+        "hostile": lambda: section_hostile(bench),
         "cli": lambda: section_cli(bench),
         "profile": lambda: section_profile(bench, echo=args.profile),
     }

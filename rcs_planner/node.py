@@ -97,6 +97,7 @@ from rcs_planner.tracks import (
     ObstacleArrays,
     TrackTable,
     drift,
+    implausible,
     inside_safe_distance,
     reference_path,
     select_relevant_index,
@@ -106,10 +107,12 @@ from rcs_planner.worker import PlanEvent, PlanJob, PlanningWorker
 __all__ = ["NODE_AGENT_MODELS", "PARAMETERS", "RcsPlannerNode", "check_parameter", "main"]
 
 # ----------------------------------------------------------------------------- QoS
+#: queue of the ``obstacles`` subscription: a tracker's burst of this many tracks is kept whole
+OBSTACLE_QUEUE_DEPTH = 1000
 #: tracked obstacles: best effort (matches reliable and best-effort trackers); deep enough to
 #: keep the latest message of every track of a large update
-OBSTACLE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.BEST_EFFORT,
-                          durability=DurabilityPolicy.VOLATILE)
+OBSTACLE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=OBSTACLE_QUEUE_DEPTH,
+                          reliability=ReliabilityPolicy.BEST_EFFORT, durability=DurabilityPolicy.VOLATILE)
 #: obstacle clouds: only the newest snapshot matters
 CLOUD_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=2, reliability=ReliabilityPolicy.BEST_EFFORT,
                        durability=DurabilityPolicy.VOLATILE)
@@ -129,13 +132,18 @@ DIAGNOSTICS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliabil
 #: seconds between two warnings of one kind
 WARN_THROTTLE_S = 2.0
 #: the last diagnostic status is republished (with current counters) at this period, s
-DIAGNOSTICS_PERIOD_S = 1.0
+DIAGNOSTICS_PERIOD_S = 0.25
 #: the shortest wake-up of the scheduling timer, s
 MIN_WAKE_S = 1e-4
 
+#: what a rejection text names, for throttling its warnings per kind (the rest are bad values)
+_REJECTION_KINDS = ("frame_id", "max_obstacle_speed", "max_velocity_variance", "max_cloud_points",
+                    "workspace_radius_m", "max_travel_time_s", "pointcloud:")
+
 #: extra diagnostic keys after DIAGNOSTIC_KEYS
 EXTRA_DIAGNOSTIC_KEYS = ("dropped_obstacles", "rejected_messages", "published_plans", "plan_start_s",
-                         "min_clearance_m", "trigger", "codegen", "builds")
+                         "min_clearance_m", "trigger", "codegen", "builds", "stale_messages", "internal_errors",
+                         "last_rejection")
 
 _OK, _WARN, _ERROR = DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR
 
@@ -157,6 +165,13 @@ class _Settings:
     max_obstacles: int
     samples: int
     seed: int
+    workspace_radius: float
+    max_travel_time: float
+    max_future: float
+    max_obstacle_speed: float
+    max_velocity_variance: float
+    max_cloud_points: int
+    default_variance: float
 
 
 class RcsPlannerNode(Node):
@@ -208,6 +223,10 @@ class RcsPlannerNode(Node):
         self._seed: tuple[Plan, float, tuple[float, float]] | None = None
         self.published_plans = 0
         self.rejected_messages = 0
+        #: obstacle estimates rejected for a stamp older than obstacle_timeout_s or too far ahead
+        self.stale_messages = 0
+        #: exceptions caught in a callback (a bug, never an input's fault): reported, never fatal
+        self.internal_errors = 0
         self.last_rejection = ""
         #: the latest rejection texts, newest last
         self.rejections: deque[str] = deque(maxlen=32)
@@ -226,25 +245,27 @@ class RcsPlannerNode(Node):
             rate_hz=self.get_parameter("replan_rate_hz").value,
             startup_wait_s=self.get_parameter("startup.wait_for_obstacles_s").value)
         self._events: queue.SimpleQueue[PlanEvent | tuple] = queue.SimpleQueue()
-        self._guard = self.create_guard_condition(self._on_events)
+        self._guard = self.create_guard_condition(self._guarded("plan results", self._on_events))
         self._worker = PlanningWorker(self.planner, self._post, lambda: self._scheduler.generation,
                                       publish=self._publish_plan,
                                       name=f"{node_name}_planner")
 
-        self.create_subscription(Odometry, "obstacles", self._on_obstacle, OBSTACLE_QOS)
-        self.create_subscription(PointCloud2, "obstacles_cloud", self._on_cloud, CLOUD_QOS)
-        self.create_subscription(PoseStamped, "goal_pose", self._on_goal, GOAL_QOS)
-        self.create_subscription(Odometry, "odom", self._on_odom, ODOM_QOS)
+        # every callback is guarded: no input can end the process (see _guarded)
+        self.create_subscription(Odometry, "obstacles", self._guarded("obstacles", self._on_obstacle), OBSTACLE_QOS)
+        self.create_subscription(PointCloud2, "obstacles_cloud", self._guarded("obstacles_cloud", self._on_cloud),
+                                 CLOUD_QOS)
+        self.create_subscription(PoseStamped, "goal_pose", self._guarded("goal_pose", self._on_goal), GOAL_QOS)
+        self.create_subscription(Odometry, "odom", self._guarded("odom", self._on_odom), ODOM_QOS)
         self._plan_pub = self.create_publisher(Path, "plan", PLAN_QOS)
         self._trajectory_pub = self.create_publisher(MultiDOFJointTrajectory, "plan_trajectory", PLAN_QOS)
         self._markers_pub = self.create_publisher(MarkerArray, "plan_markers", PLAN_QOS)
         self._diagnostics_pub = self.create_publisher(DiagnosticArray, "/diagnostics", DIAGNOSTICS_QOS)
         #: one-shot: wakes the scheduler when the next plan is due
-        self._wake = self.create_timer(MIN_WAKE_S, self._on_wake, autostart=False)
+        self._wake = self.create_timer(MIN_WAKE_S, self._guarded("wake-up", self._on_wake), autostart=False)
         #: periodic: track expiry, drift and goal checks
         self._housekeeping = self.create_timer(1.0 / self.get_parameter("replan_rate_hz").value,
-                                               self._on_housekeeping)
-        self._heartbeat = self.create_timer(DIAGNOSTICS_PERIOD_S, self._on_heartbeat)
+                                               self._guarded("housekeeping", self._on_housekeeping))
+        self._heartbeat = self.create_timer(DIAGNOSTICS_PERIOD_S, self._guarded("heartbeat", self._on_heartbeat))
         self.add_post_set_parameters_callback(self._after_set_parameters)
         self._report_state(_OK, "building", f"building the problem ({self._slots} obstacle slots)", self._now())
         # the problem is built in the worker, off the executor
@@ -298,6 +319,10 @@ class RcsPlannerNode(Node):
             relevance=get("risk.relevance"), constraint_power=get("risk.constraint_power"),
             drift_tolerance=get("replan.drift_tolerance"), timeout=get("obstacle_timeout_s"),
             max_obstacles=get("max_obstacles"), samples=get("monte_carlo.samples"), seed=get("monte_carlo.seed"),
+            workspace_radius=get("workspace_radius_m"), max_travel_time=get("max_travel_time_s"),
+            max_future=get("max_future_s"), max_obstacle_speed=get("max_obstacle_speed"),
+            max_velocity_variance=get("max_velocity_variance"), max_cloud_points=get("max_cloud_points"),
+            default_variance=get("default_velocity_variance"),
         )
 
     # ------------------------------------------------------------------ callbacks: validate, adapt, store
@@ -305,31 +330,89 @@ class RcsPlannerNode(Node):
         return self.get_clock().now().nanoseconds * 1e-9
 
     def _reject(self, text: str) -> None:
+        """Count and warn about a rejected message (throttled per topic and kind of reason); the
+        text names the topic, the track and the field or the parameter that refused it."""
         self.rejected_messages += 1
         self.last_rejection = text
         self.rejections.append(text)
-        self._warn("rejected_frame" if "frame_id" in text else "rejected_value", text)
+        topic = text.split(":", 1)[0]
+        kind = next((k for k in _REJECTION_KINDS if k in text), "value")
+        self._warn(f"rejected_{topic}_{kind}", text)
+
+    def _guarded(self, name: str, callback):
+        """``callback`` that reports an exception (throttled warning, ERROR on /diagnostics, the
+        ``internal_errors`` counter) instead of raising it into the executor, which would end the
+        process; the last good plan stays."""
+
+        def run(*args) -> None:
+            try:
+                callback(*args)
+            except Exception as exc:  # the process must survive any input
+                self.internal_errors += 1
+                text = f"{name}: {type(exc).__name__}: {exc}"
+                self._warn("internal_error", f"{text}; keeping the last plan")
+                try:
+                    values = dict(self._last_values) or dict.fromkeys(DIAGNOSTIC_KEYS, "nan")
+                    values["status"] = "error"
+                    self._publish(_ERROR, "error", text, values, self._now())
+                except Exception:  # reporting must not raise either
+                    pass
+
+        return run
+
+    def _stale(self, who: str, stamp: float, now: float, s: _Settings) -> bool:
+        """True (counted, warned) when an estimate's stamp is older than ``obstacle_timeout_s`` or
+        more than ``max_future_s`` ahead of the node's clock; an unstamped message (0) is seen now."""
+        if stamp <= 0.0:
+            return False
+        age = now - stamp
+        if age > s.timeout:
+            why = f"stamped {age:.3f} s ago, more than obstacle_timeout_s = {s.timeout:g} s"
+        elif -age > s.max_future:
+            why = f"stamped {-age:.3f} s ahead of the node's clock, more than max_future_s = {s.max_future:g} s"
+        else:
+            return False
+        self.stale_messages += 1
+        self._warn("stale_stamp", f"{who}: {why}; rejected")
+        return True
 
     def _on_obstacle(self, msg: Odometry) -> None:
+        s = self._settings()
         try:
-            obstacle, stamp = obstacle_from_odometry(
-                msg, self.get_parameter("default_velocity_variance").value, self.frame_id)
+            obstacle, stamp = obstacle_from_odometry(msg, s.default_variance, self.frame_id)
         except ValueError as exc:
             self._reject(f"obstacles: {exc}")
             return
         now = self._now()
+        if self._stale(f"obstacles: track {obstacle.id!r}", stamp, now, s):
+            return
+        why = implausible(ObstacleArrays.of([obstacle]), s.max_obstacle_speed, s.max_velocity_variance)
+        if why is not None:
+            self._reject(f"obstacles: {why}")
+            return
         self._tracks.update(obstacle, stamp if stamp > 0.0 else now, now)  # unstamped: seen now
         self._scheduler.changed("obstacles", obstacles=True)
         self._kick()
 
     def _on_cloud(self, msg: PointCloud2) -> None:
+        s = self._settings()
+        points = int(msg.height) * int(msg.width)
+        if points > s.max_cloud_points:
+            self._reject(f"obstacles_cloud: {points} points exceed max_cloud_points = {s.max_cloud_points}; "
+                         "the cloud is rejected whole")
+            return
         try:
-            arrays, stamp = obstacle_columns_from_pointcloud(
-                msg, self.get_parameter("default_velocity_variance").value, self.frame_id)
+            arrays, stamp = obstacle_columns_from_pointcloud(msg, s.default_variance, self.frame_id)
         except ValueError as exc:
             self._reject(f"obstacles_cloud: {exc}")
             return
         now = self._now()
+        if self._stale(f"obstacles_cloud ({points} points)", stamp, now, s):
+            return
+        why = implausible(arrays, s.max_obstacle_speed, s.max_velocity_variance)
+        if why is not None:
+            self._reject(f"obstacles_cloud: {why}; the cloud is rejected whole")
+            return
         self._cloud = CloudSnapshot.of(arrays, stamp if stamp > 0.0 else now, now)
         self._scheduler.changed("obstacles", complete=True, obstacles=True)
         self._kick()
@@ -345,6 +428,17 @@ class RcsPlannerNode(Node):
             if not math.isfinite(value):
                 self._reject(f"goal_pose: pose.position.{name} is {value}")
                 return
+        s = self._settings()
+        distance = math.dist(self._robot_position(s), goal)
+        if distance > s.workspace_radius:
+            self._reject(f"goal_pose: goal ({goal[0]:.6g}, {goal[1]:.6g}) is {distance:.6g} m from the robot, "
+                         f"beyond workspace_radius_m = {s.workspace_radius:g}; refused")
+            return
+        if distance / s.max_speed > s.max_travel_time:
+            self._reject(f"goal_pose: goal ({goal[0]:.6g}, {goal[1]:.6g}) needs at least "
+                         f"{distance / s.max_speed:.6g} s at max_speed, more than max_travel_time_s = "
+                         f"{s.max_travel_time:g}; refused")
+            return
         if goal != self._goal:
             self._goal = goal
             self._scheduler.changed("goal", complete=True)
@@ -481,7 +575,7 @@ class RcsPlannerNode(Node):
         keep_shift = now - self.last_plan_start if self._robot is not None else 0.0
         keep = self.last_plan if self._plan_goal == goal else None
         return PlanJob(ticket=ticket, scene=scene, warm=warm, shift=shift, keep=keep, keep_shift=keep_shift,
-                       samples=s.samples, stamp=now, info=info)
+                       samples=s.samples, stamp=now, info=info, max_travel_time=s.max_travel_time)
 
     # ------------------------------------------------------------------ results (from the worker)
     def _publish_plan(self, job: PlanJob, plan: Plan) -> bool:
@@ -509,10 +603,16 @@ class RcsPlannerNode(Node):
                 break
             if not rclpy.ok(context=self.context):
                 return
-            if isinstance(event, tuple):
-                self._on_built(event[1])
-            else:
-                self._on_plan_event(event)
+            try:
+                if isinstance(event, tuple):
+                    self._on_built(event[1])
+                else:
+                    self._on_plan_event(event)
+            except Exception as exc:  # one bad event must not lose the others or leave the plan running
+                self.internal_errors += 1
+                self._warn("internal_error", f"plan results: {type(exc).__name__}: {exc}; keeping the last plan")
+                if isinstance(event, PlanEvent) and event.final:
+                    self._scheduler.finish(event.job.ticket, "failed")
         self._kick()
 
     def _on_built(self, error: str | None) -> None:
@@ -571,6 +671,12 @@ class RcsPlannerNode(Node):
             self._warn("solve_failed", f"solve {plan.status.value} ({ticket.trigger}); {keep}")
             self._scheduler.finish(ticket, "failed")
             return
+        if event.kind == "refused":
+            keep = "keeping the last good plan" if self.last_plan is not None else "no plan yet"
+            self._report_plan(plan, _WARN, f"{event.message}; {keep}", now, info, status="refused")
+            self._warn("plan_refused", f"{event.message} ({ticket.trigger}); {keep}")
+            self._scheduler.finish(ticket, "failed")
+            return
         self._report_problem(_ERROR, "error", event.message, now, info)
         self._scheduler.finish(ticket, "failed")
 
@@ -600,6 +706,9 @@ class RcsPlannerNode(Node):
             "trigger": self._last_trigger,
             "codegen": self._codegen(),
             "builds": str(self.planner.builds),
+            "stale_messages": str(self.stale_messages),
+            "internal_errors": str(self.internal_errors),
+            "last_rejection": self.last_rejection[:300],
         }
 
     def _publish(self, level: bytes, key: str, message: str, values: dict[str, str], now: float) -> None:
@@ -665,15 +774,18 @@ def main(args: list[str] | None = None) -> None:
     failed = False
     try:
         node = RcsPlannerNode()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except RuntimeError:
-        # rclpy's signal handler shuts the context down from another thread, at any moment: a
-        # publish or the executor's next wait set then raises RCLError (a RuntimeError). That is
-        # the shutdown asked for, not a failure.
-        if rclpy.ok():
-            raise
+        while rclpy.ok():
+            try:
+                rclpy.spin(node)
+            except (KeyboardInterrupt, ExternalShutdownException):
+                break
+            except RuntimeError:
+                # rclpy's signal handler shuts the context down from another thread, at any moment: a
+                # publish or the executor's next wait set then raises RCLError (a RuntimeError). That
+                # is the shutdown asked for, not a failure.
+                if not rclpy.ok():
+                    break
+                raise
     except ParameterException as exc:  # bad parameter value at start-up: say which, without a traceback
         get_logger("rcs_planner").fatal(f"invalid parameters: {exc}")
         failed = True

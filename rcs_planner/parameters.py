@@ -19,10 +19,14 @@ from rcs_planner.sensitivity import PENALTY_MODES
 #: which neither message carries)
 NODE_AGENT_MODELS = ("unicycle", "constant_speed")
 
+#: the bound of each coordinate of the ``start`` parameter, m
+START_LIMIT_M = 1e7
+
 #: parameters whose change makes the node plan again
 REPLAN_PARAMETERS = frozenset({
     "max_speed", "safe_distance", "start", "risk.weight", "risk.mode", "risk.relevance", "max_obstacles",
     "default_velocity_variance", "monte_carlo.samples", "monte_carlo.seed", "goal_tolerance",
+    "max_travel_time_s", "workspace_radius_m",
 })
 
 
@@ -59,7 +63,9 @@ PARAMETERS: tuple[tuple[str, object, ParameterDescriptor], ...] = (
     ("safe_distance", 1.0, _descriptor(
         "Distance to keep from every obstacle centre (unless a cloud point gives its own radius), m.",
         floats=(0.01, 100.0))),
-    ("start", [0.0, 0.0], _descriptor("Robot position [x, y] in frame_id used while no odom has arrived, m.")),
+    ("start", [0.0, 0.0], _descriptor(
+        f"Robot position [x, y] in frame_id used while no odom has arrived, m; each coordinate within "
+        f"+-{START_LIMIT_M:g}.")),
     ("goal_tolerance", 0.2, _descriptor(
         "The goal counts as reached (no more plans) when the robot is this close to it, m; 0 never.",
         floats=(0.0, 100.0))),
@@ -102,6 +108,20 @@ PARAMETERS: tuple[tuple[str, object, ParameterDescriptor], ...] = (
     ("startup.wait_for_obstacles_s", 0.5, _descriptor(
         "The first plan waits up to this long after start-up for obstacle data, so that the first (latched) "
         "plan sees the obstacles already published, s.", floats=(0.0, 60.0))),
+    ("workspace_radius_m", 1000.0, _descriptor(
+        "A goal farther than this from the robot is refused (WARN), m.", floats=(1.0, 1e6))),
+    ("max_travel_time_s", 3600.0, _descriptor(
+        "A goal the robot cannot reach within this time at max_speed, and a plan that takes longer, are "
+        "refused (WARN), s.", floats=(1.0, 1e6))),
+    ("max_future_s", 0.5, _descriptor(
+        "An obstacle estimate stamped more than this ahead of the node's clock is rejected (as is one older "
+        "than obstacle_timeout_s), s.", floats=(0.0, 60.0))),
+    ("max_obstacle_speed", 20.0, _descriptor(
+        "An obstacle estimate faster than this is rejected as implausible, m/s.", floats=(0.01, 1000.0))),
+    ("max_velocity_variance", 100.0, _descriptor(
+        "An obstacle velocity variance above this is rejected as implausible, m^2/s^2.", floats=(0.0, 1e6))),
+    ("max_cloud_points", 10000, _descriptor(
+        "A PointCloud2 with more points than this is rejected whole.", ints=(1, 10_000_000))),
     ("monte_carlo.samples", 1000, _descriptor(
         "Monte Carlo samples of the collision probability of each plan; 0 skips it.", ints=(0, 1_000_000))),
     ("monte_carlo.seed", 0, _descriptor("Seed of the Monte Carlo samples.", ints=(0, 2**31 - 1))),
@@ -122,4 +142,6 @@ def check_parameter(name: str, value: object) -> str | None:
         values = list(value) if isinstance(value, (list, tuple, array.array)) else []
         if len(values) != 2 or not all(isinstance(v, float) and math.isfinite(v) for v in values):
             return f"start: expected two finite numbers [x, y], got {list(values) or value!r}"
+        if any(abs(v) > START_LIMIT_M for v in values):
+            return f"start: each coordinate must be within +-{START_LIMIT_M:g} m, got {list(values)}"
     return None

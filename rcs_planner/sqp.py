@@ -129,9 +129,10 @@ def _matrix_out(flat: np.ndarray, m: int, rows: int, cols: int) -> np.ndarray:
 class _Family:
     """The interval functions of one family's member, and their maps by member count."""
 
-    #: maps kept (the least recently used is dropped): a churning member count re-creates a map
-    #: (a fraction of a millisecond) instead of holding the buffers of every count at once
-    MAPS_KEPT = 12
+    #: maps kept per member slot (the least recently used beyond is dropped): enough for every
+    #: member count of each kind, so that a churning count allocates nothing once each count has
+    #: been seen, and the memory is bounded by the slots
+    MAPS_PER_SLOT = 4
 
     def __init__(self, name: str, count: int, block: int, nmd: int, nmp: int, ng: int,
                  deriv: ca.Function, val: ca.Function, knot: ca.Function) -> None:
@@ -145,7 +146,7 @@ class _Family:
         call = self._maps.get(key)
         if call is None:
             call = self._maps[key] = _Call(getattr(self, kind).map(columns))
-            while len(self._maps) > self.MAPS_KEPT:
+            while len(self._maps) > self.MAPS_PER_SLOT * self.count + 8:
                 self._maps.popitem(last=False)
         self._maps.move_to_end(key)
         return call

@@ -15,6 +15,7 @@ or, when the solve fails, one of
 - ``kept``: a warm re-solve failed, but the last published plan still keeps the safe
   distance to the new obstacle estimates (a cold multi-start follows as its own job);
 - ``failed``: the solve failed and there is no safe plan to keep;
+- ``refused``: the plan solved but takes longer than the job's ``max_travel_time``;
 - ``error``: the planner raised.
 
 A job that has not started yet is replaced by a newer one (the newest data wins; nothing is
@@ -23,6 +24,7 @@ queued). Nothing here imports ROS.
 
 from __future__ import annotations
 
+import math
 import threading
 import traceback
 from collections.abc import Callable
@@ -57,6 +59,8 @@ class PlanJob:
     stamp: float = 0.0
     #: free data of the caller, returned with the events
     info: dict = field(default_factory=dict)
+    #: a solved plan that takes longer than this is refused (a ``refused`` event that says why), s
+    max_travel_time: float = math.inf
 
 
 @dataclass
@@ -181,6 +185,10 @@ class PlanningWorker:
         except Exception as exc:  # the planner must never take the worker down: report and go on
             detail = traceback.format_exception_only(type(exc), exc)[-1].strip()
             self._post(PlanEvent(job, "error", None, f"planning failed: {detail}", final=True))
+            return
+        if plan.solved and not plan.travel_time <= job.max_travel_time:
+            self._post(PlanEvent(job, "refused", plan, f"plan of {plan.travel_time:.6g} s refused: it takes longer "
+                                                      f"than max_travel_time_s = {job.max_travel_time:g}", final=True))
             return
         if not plan.solved:
             if ticket.kind == "warm" and job.warm is not None and job.keep is not None \

@@ -62,11 +62,15 @@ from rcs_planner.scene import Obstacle, load_scene, resolve_scenario
 from rcs_planner.solver import Status
 from rcs_planner.tracks import (
     CloudSnapshot,
+    ObstacleArrays,
     TrackTable,
     drift,
+    implausible,
     inside_safe_distance,
     reference_path,
+    relevance_gaps,
     select_relevant,
+    select_relevant_index,
 )
 
 #: small and quick problems: 20 intervals, 8 RK4 sub-steps (collision constraints every ~0.2 s,
@@ -130,6 +134,38 @@ def test_cloud_snapshot_propagates_and_expires():
     assert later.obstacles() == [Obstacle((0.0, -1.0), (0.0, -1.0), id="1", radius=0.5),
                                  Obstacle((4.0, 0.0), (1.0, 0.0), (0.1, 0.2), id="2")]
     assert not snap.expired(7.9, 2.0) and snap.expired(8.1, 2.0)
+
+
+def test_vectorised_relevance_is_the_closest_approach_of_each_obstacle():
+    """The gaps computed for all obstacles at once equal min_clearance of each obstacle alone, and the
+    selection keeps the smallest gaps in input order (a random cloud of 300 against a bent path)."""
+    rng = np.random.default_rng(5)
+    n = 300
+    obstacles = [Obstacle((float(x), float(y)), (float(vx), float(vy)), (0.05, 0.05), id=str(i),
+                          radius=None if i % 3 else 0.7)
+                 for i, (x, y, vx, vy) in enumerate(rng.uniform(-20, 20, (n, 4)) * [1, 1, 0.05, 0.05])]
+    t = np.array([0.0, 4.0, 9.0, 15.0])
+    xy = np.array([[0.0, 0.0], [4.0, 1.0], [8.0, -2.0], [14.0, 0.0]])
+    arrays = ObstacleArrays.of(obstacles)
+    gaps = relevance_gaps(arrays, 1.2, t, xy)
+    loop = [min_clearance(t, xy, [o], [1.2 if o.radius is None else o.radius]) for o in obstacles]
+    np.testing.assert_allclose(gaps, loop, rtol=0, atol=1e-12)
+    kept, dropped = select_relevant_index(arrays, 1.2, 20, t, xy)
+    assert list(kept) == sorted(np.argsort(loop, kind="stable")[:20].tolist())
+    assert sorted(list(kept) + list(dropped)) == list(range(n))
+    assert arrays.take(kept).obstacles() == [obstacles[i] for i in kept]
+
+
+def test_implausible_estimates_are_named_by_track():
+    ok = ObstacleArrays.of([Obstacle((0.0, 0.0), (3.0, 4.0), (1.0, 2.0), id="a")])
+    assert implausible(ok, 5.0, 2.0) is None
+    fast = ObstacleArrays.of([Obstacle((0.0, 0.0), (3.0, 4.0), (1.0, 2.0), id="a"),
+                              Obstacle((0.0, 0.0), (30.0, 0.0), (1.0, 2.0), id="b")])
+    assert "track 'b'" in implausible(fast, 20.0, 100.0) and "max_obstacle_speed" in implausible(fast, 20.0, 100.0)
+    vague = ObstacleArrays.of([Obstacle((0.0, 0.0), (0.0, 0.0), (0.0, 1e9), id="c")])
+    assert "max_velocity_variance" in implausible(vague, 20.0, 100.0)
+    nan = ObstacleArrays.of([Obstacle((0.0, 0.0), (math.nan, 0.0), id="d")])
+    assert "track 'd'" in implausible(nan, 20.0, 100.0)
 
 
 def test_select_relevant_keeps_the_closest_to_the_reference_path():

@@ -1,0 +1,424 @@
+"""The node against hostile input, over real DDS, with the node as a subprocess.
+
+One node process serves every case of this module, in order. After each case three things
+hold (:meth:`Hostile.recovers`): the process is alive and answers a parameter request within
+2 s; every plan it published since the case began is a valid plan (finite, from the robot to
+the current goal, sane stamps), so the last good plan was never replaced by garbage; and the
+next valid input gives a new valid plan. Every wait is bounded; nothing is sleep-timed.
+"""
+
+from __future__ import annotations
+
+import math
+import signal
+import time
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+from conftest import free_domain_id
+from nav_msgs.msg import Path as PathMsg
+from rcl_interfaces.msg import Parameter as ParameterMsg
+from rcl_interfaces.msg import ParameterType, ParameterValue
+from rcl_interfaces.srv import GetParameters, SetParameters
+from rclpy.executors import SingleThreadedExecutor
+from ros_helpers import (
+    PARAMS_FILE,
+    Probe,
+    goal_message,
+    path_xy,
+    private_context,
+    process_stderr,
+    spin_until,
+    start_ros_process,
+    status_values,
+    stop_ros_process,
+)
+from sensor_msgs.msg import PointCloud2, PointField
+
+from msg_adapters import odometry_from_obstacle, pointcloud_from_obstacles, stamp_to_seconds
+from rcs_planner.scene import Obstacle
+
+GOAL = (20.0, 0.0)
+#: two obstacles crossing the straight start-goal line, as a tracker's cloud would report them
+SCENE = (Obstacle((7.0, 4.0), (0.0, -0.3), (0.0, 0.05), id="1"),
+         Obstacle((13.0, -4.0), (0.0, 0.3), (0.0, 0.05), id="2"))
+ARGS = ["--params-file", str(PARAMS_FILE), "-p", "intervals:=20", "-p", "multistart.max_starts:=2",
+        "-p", "monte_carlo.samples:=100", "-p", "replan_rate_hz:=20.0", "-p", "max_travel_time_s:=600.0",
+        "-p", "solver.codegen:=false"]
+START_S = 60.0
+PLAN_S = 30.0
+ANSWER_S = 2.0  # the liveness bound: a parameter request is answered within this
+
+
+@dataclass
+class Hostile:
+    """The node process under attack, the probe that talks to it, and the expected state."""
+
+    executor: SingleThreadedExecutor
+    probe: Probe
+    proc: object
+    get: object
+    set: object
+    goal: tuple[float, float] = GOAL
+    mark: int = 0
+    rng: np.random.Generator = field(default_factory=lambda: np.random.default_rng(0))
+
+    # ------------------------------------------------------------ inputs
+    def valid_cloud(self) -> PointCloud2:
+        """The valid scene, jittered by a centimetre, stamped now."""
+        obstacles = [replace(o, position=(o.position[0] + 0.01 * float(self.rng.standard_normal()), o.position[1]))
+                     for o in SCENE]
+        return pointcloud_from_obstacles(obstacles, self.probe.now_s(), "map")
+
+    def values(self) -> dict[str, str]:
+        """The key-values of the node's last diagnostic status."""
+        statuses = self.probe.statuses("rcs_planner")
+        return status_values(statuses[-1]) if statuses else {}
+
+    def counter(self, key: str) -> int:
+        """A counter of the node's diagnostics (the heartbeat brings the current value within 1 s)."""
+        return int(self.values().get(key, "0"))
+
+    def wait_counter(self, key: str, at_least: int, timeout_s: float = 5.0) -> bool:
+        """Spin until the diagnostics counter ``key`` reaches ``at_least``."""
+        return spin_until(self.executor, lambda: self.counter(key) >= at_least, timeout_s)
+
+    def deliver(self, publish: Callable[[], None], delivered: Callable[[], bool], timeout_s: float = 10.0) -> bool:
+        """Publish until ``delivered()``: a large best-effort message may be lost on the way, as on any
+        network (bounded by ``timeout_s``)."""
+        end = time.monotonic() + timeout_s
+        while time.monotonic() < end:
+            publish()
+            if spin_until(self.executor, delivered, 1.0):
+                return True
+        return False
+
+    def parameter(self, name: str, timeout_s: float = ANSWER_S) -> ParameterValue | None:
+        """The value of one parameter, or None without an answer within ``timeout_s``."""
+        future = self.get.call_async(GetParameters.Request(names=[name]))
+        if not spin_until(self.executor, future.done, timeout_s, step_s=0.01):
+            return None
+        return future.result().values[0]
+
+    def set_parameter(self, name: str, value: ParameterValue) -> tuple[bool, str]:
+        """Set one parameter: (successful, reason)."""
+        future = self.set.call_async(SetParameters.Request(parameters=[ParameterMsg(name=name, value=value)]))
+        assert spin_until(self.executor, future.done, 10.0), f"no answer to setting {name}"
+        result = future.result().results[0]
+        return result.successful, result.reason
+
+    def log(self) -> str:
+        """Everything the node wrote so far."""
+        return process_stderr(self.proc)
+
+    # ------------------------------------------------------------ checks
+    def valid(self, path: PathMsg) -> bool:
+        """A path from the robot (at its start parameter, (0, 0)) to the current goal, finite, stamped now-ish."""
+        t, xy = path_xy(path)
+        stamp = stamp_to_seconds(path.header.stamp)
+        now = self.probe.now_s()
+        return (path.header.frame_id == "map" and t.size >= 2 and bool(np.all(np.isfinite(xy)))
+                and bool(np.all(np.diff(t) > 0.0)) and math.dist(xy[0], (0.0, 0.0)) < 1e-3
+                and math.dist(xy[-1], self.goal) < 1e-2 and abs(stamp - now) < 600.0 and t[-1] < 600.0)
+
+    def begin(self) -> None:
+        """Mark the start of a case."""
+        self.mark = len(self.probe.plans)
+
+    def recovers(self, case: str) -> None:
+        """Alive and answering, no garbage since :meth:`begin`, and a valid plan for the next valid input."""
+        assert self.proc.poll() is None, f"{case}: the node died:\n{self.log()[-3000:]}"
+        assert self.parameter("max_speed") is not None, f"{case}: no parameter answer within {ANSWER_S} s"
+        bad = [i for i, p in enumerate(self.probe.plans[self.mark:]) if not self.valid(p)]
+        assert not bad, f"{case}: {len(bad)} invalid plans published"
+        assert self.probe.plans and self.valid(self.probe.plans[-1]), f"{case}: the last plan is not valid"
+        before = len(self.probe.plans)
+        self.probe.cloud_pub.publish(self.valid_cloud())
+        assert spin_until(self.executor, lambda: any(self.valid(p) for p in self.probe.plans[before:]), PLAN_S), \
+            f"{case}: no valid plan for the next valid input"
+
+
+@pytest.fixture(scope="module")
+def hostile(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Hostile]:
+    """The node process with a first valid plan, and the probe; SIGTERM at the end."""
+    import os
+
+    folder = tmp_path_factory.mktemp("hostile")
+    env = dict(os.environ)
+    env.update({"ROS_DOMAIN_ID": str(free_domain_id()), "ROS_HOME": str(folder / "ros_home"),
+                "ROS_LOG_DIR": str(folder / "ros_log"), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST",
+                "PYTHONUNBUFFERED": "1"})
+    with private_context(domain_id=int(env["ROS_DOMAIN_ID"]), discovery="LOCALHOST") as context:
+        executor = SingleThreadedExecutor(context=context)
+        probe = Probe(context)
+        executor.add_node(probe)
+        proc = start_ros_process("rcs_planner.node", ARGS, env, folder, "planner")
+        h = Hostile(executor, probe, proc, probe.create_client(GetParameters, "/rcs_planner/get_parameters"),
+                    probe.create_client(SetParameters, "/rcs_planner/set_parameters"))
+        try:
+            assert spin_until(executor, lambda: (h.get.service_is_ready() and probe.cloud_pub.get_subscription_count()
+                                                 and probe.goal_pub.get_subscription_count())
+                              or proc.poll() is not None, START_S), "the node did not come up"
+            probe.repeat_cloud(lambda now: h.valid_cloud())  # a tracker at 5 Hz
+            probe.goal_pub.publish(goal_message(*GOAL))
+            assert spin_until(executor, lambda: any(h.valid(p) for p in probe.plans) or proc.poll() is not None,
+                              START_S), f"no first plan:\n{h.log()[-3000:]}"
+            yield h
+        finally:
+            probe.repeat_cloud(None)
+            stop_ros_process(proc, signal.SIGINT, 20.0)
+            executor.shutdown()
+            probe.destroy_node()
+
+
+def odometry(ob: Obstacle, stamp: float, frame: str = "map"):
+    return odometry_from_obstacle(ob, stamp, frame)
+
+
+def far_track(i: int, y: float = 60.0) -> Obstacle:
+    """A track far from the start-goal line (never relevant to the plan)."""
+    return Obstacle((float(i % 50), y + float(i // 50)), (0.0, 0.0), (0.0, 0.01), id=f"far{i}")
+
+
+# ----------------------------------------------------------------------------- the cases
+def test_non_finite_values_are_rejected(hostile: Hostile):
+    h = hostile
+    h.begin()
+    rejected = h.counter("rejected_messages")
+    now = h.probe.now_s()
+    cases = []
+    msg = odometry(Obstacle((5.0, 5.0), (0.0, 0.0), (0.0, 0.1), id="nan"), now)
+    msg.pose.pose.position.x = math.nan
+    cases.append(msg)
+    msg = odometry(Obstacle((5.0, 5.0), (0.0, 0.0), (0.0, 0.1), id="inf"), now)
+    msg.twist.twist.linear.x = math.inf
+    cases.append(msg)
+    msg = odometry(Obstacle((5.0, 5.0), (0.0, 0.0), (0.0, 0.1), id="cov"), now)
+    cov = list(msg.twist.covariance)
+    cov[0] = math.nan
+    msg.twist.covariance = cov
+    cases.append(msg)
+    for m in cases:
+        h.probe.obstacles_pub.publish(m)
+    cloud = pointcloud_from_obstacles([Obstacle((5.0, math.nan), (0.0, 0.0), (0.0, 0.1), id="3")], now, "map")
+    h.probe.cloud_pub.publish(cloud)
+    goal = goal_message(math.inf, 0.0)
+    h.probe.goal_pub.publish(goal)
+    assert h.wait_counter("rejected_messages", rejected + 5), h.values()
+    assert "pose.pose.position.x is NaN" in h.log() or "twist.twist.linear.x" in h.log()
+    h.recovers("non-finite values")
+
+
+def test_wrong_frames_are_rejected(hostile: Hostile):
+    h = hostile
+    h.begin()
+    rejected = h.counter("rejected_messages")
+    now = h.probe.now_s()
+    h.probe.obstacles_pub.publish(odometry(Obstacle((5.0, 5.0), (0.0, 0.0), (0.0, 0.1), id="odomframe"), now, "odom"))
+    h.probe.cloud_pub.publish(pointcloud_from_obstacles(list(SCENE), now, "base_link"))
+    h.probe.goal_pub.publish(goal_message(10.0, 3.0, frame_id="odom"))
+    assert h.wait_counter("rejected_messages", rejected + 3), h.values()
+    assert "differs from planning frame 'map'" in h.log()
+    h.recovers("wrong frames")
+
+
+def _cloud(fields: list[tuple[str, int, int]], point_step: int, data: bytes, width: int) -> PointCloud2:
+    msg = PointCloud2()
+    msg.header.frame_id = "map"
+    msg.height, msg.width = 1, width
+    msg.fields = [PointField(name=n, offset=o, datatype=d, count=1) for n, o, d in fields]
+    msg.point_step, msg.row_step = point_step, point_step * width
+    msg.data = data
+    return msg
+
+
+def test_malformed_clouds_are_rejected(hostile: Hostile):
+    h = hostile
+    h.begin()
+    rejected = h.counter("rejected_messages")
+    f32 = PointField.FLOAT32
+    xyv = [("x", 0, f32), ("y", 4, f32), ("vx", 8, f32), ("vy", 12, f32)]
+    good = np.zeros((3, 4), "<f4").tobytes()
+    malformed = [
+        (_cloud([("x", 0, 99)] + xyv[1:], 16, good, 3), "unknown datatype"),
+        (_cloud(xyv, 16, good[:20], 3), "data has 20 bytes"),
+        (_cloud(xyv, 12, good, 3), "does not fit point_step"),
+        (_cloud(xyv[:3], 16, good, 3), "required field 'vy' is missing"),
+        (_cloud(xyv + [("x", 0, f32)], 16, good, 3), "appears more than once"),
+    ]
+    for k, (msg, reason) in enumerate(malformed, start=1):
+        h.probe.cloud_pub.publish(msg)  # one at a time: the cloud queue keeps the newest two
+        assert h.wait_counter("rejected_messages", rejected + k), (reason, h.values())
+        assert reason in h.values().get("last_rejection", ""), h.values().get("last_rejection")
+    h.recovers("malformed clouds")
+
+
+def test_oversized_clouds_are_rejected_whole_and_large_ones_are_planned(hostile: Hostile):
+    h = hostile
+    h.begin()
+    rejected = h.counter("rejected_messages")
+    now = h.probe.now_s()
+    far = [Obstacle((float(i % 100), 30.0 + float(i // 100)), (0.0, 0.0), (0.0, 0.01), id=str(100 + i))
+           for i in range(12_000)]  # above max_cloud_points = 10 000
+    oversized = pointcloud_from_obstacles(far, now, "map")
+    assert h.deliver(lambda: h.probe.cloud_pub.publish(oversized),
+                     lambda: h.counter("rejected_messages") > rejected), h.values()
+    assert "max_cloud_points" in h.values().get("last_rejection", "")
+    # 5 000 points (the two crossing obstacles among them) are converted, selected and planned
+    h.probe.repeat_cloud(None)
+    before = len(h.probe.plans)
+    big = list(SCENE) + far[:4998]
+    assert h.deliver(lambda: h.probe.cloud_pub.publish(pointcloud_from_obstacles(big, h.probe.now_s(), "map")),
+                     lambda: h.values().get("dropped_obstacles") == str(5000 - 20) and len(h.probe.plans) > before,
+                     PLAN_S), h.values()
+    h.probe.repeat_cloud(lambda now: h.valid_cloud())
+    h.recovers("oversized clouds")
+
+
+def test_a_burst_of_500_tracks_keeps_every_track(hostile: Hostile):
+    h = hostile
+    h.begin()
+    now = h.probe.now_s()
+    for i in range(500):
+        h.probe.obstacles_pub.publish(odometry(far_track(i), now))
+
+    def counted() -> bool:
+        v = h.values()
+        return int(v.get("obstacles", "0")) + int(v.get("dropped_obstacles", "0")) == 502
+
+    assert spin_until(h.executor, counted, PLAN_S), h.values()
+    h.recovers("burst of 500 tracks")
+
+
+def _rss_kib(pid: int) -> int:
+    for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+        if line.startswith("VmRSS:"):
+            return int(line.split()[1])
+    return 0
+
+
+def test_a_flood_at_1_khz_keeps_plans_coming_and_memory_bounded(hostile: Hostile):
+    h = hostile
+    h.begin()
+    rss_before = _rss_kib(h.proc.pid)
+    plans_before = len(h.probe.plans)
+    track = Obstacle((10.0, 40.0), (0.0, 0.0), (0.0, 0.05), id="flood")
+    end = time.monotonic() + 5.0
+    sent = 0
+    next_send = time.monotonic()
+    while time.monotonic() < end:
+        if time.monotonic() >= next_send:
+            h.probe.obstacles_pub.publish(odometry(replace(track, position=(10.0 + 1e-3 * sent, 40.0)),
+                                                   h.probe.now_s()))
+            sent += 1
+            next_send += 1e-3
+        h.executor.spin_once(timeout_sec=0.0)
+    assert sent > 2000
+    assert len(h.probe.plans) - plans_before >= 10, "plans stopped during the flood"
+    assert _rss_kib(h.proc.pid) < 1.5 * rss_before + 50_000
+    h.recovers("flood")
+
+
+def test_stale_and_future_stamps_are_rejected(hostile: Hostile):
+    h = hostile
+    h.begin()
+    stale = h.counter("stale_messages")
+    now = h.probe.now_s()
+    h.probe.obstacles_pub.publish(odometry(Obstacle((9.0, 0.5), (0.0, 0.01), (0.0, 0.05), id="old"), now - 3600.0))
+    h.probe.obstacles_pub.publish(odometry(Obstacle((9.0, 0.5), (0.0, 0.01), (0.0, 0.05), id="ahead"),
+                                           now + 3600.0))
+    h.probe.repeat_cloud(None)
+    h.probe.cloud_pub.publish(pointcloud_from_obstacles(list(SCENE), now - 3600.0, "map"))
+    assert h.wait_counter("stale_messages", stale + 3), h.values()
+    assert "track 'old': stamped 3600" in h.log()  # throttled per kind: the first names its track
+    h.probe.repeat_cloud(lambda t: h.valid_cloud())
+    h.recovers("stale and future stamps")
+
+
+def test_implausible_speeds_and_variances_are_rejected(hostile: Hostile):
+    h = hostile
+    h.begin()
+    rejected = h.counter("rejected_messages")
+    now = h.probe.now_s()
+    h.probe.obstacles_pub.publish(odometry(Obstacle((5.0, 5.0), (1e30, 0.0), (0.0, 0.1), id="fast"), now))
+    h.probe.obstacles_pub.publish(odometry(Obstacle((5.0, 5.0), (0.0, 0.0), (1e9, 0.1), id="vague"), now))
+    h.probe.cloud_pub.publish(pointcloud_from_obstacles([Obstacle((5.0, 5.0), (0.0, 300.0), (0.0, 0.1), id="7")],
+                                                        now, "map"))
+    assert h.wait_counter("rejected_messages", rejected + 3), h.values()
+    assert "max_obstacle_speed" in h.log() and "max_velocity_variance" in h.log()
+    h.recovers("implausible speeds and variances")
+
+
+def test_absurd_goals_are_refused_with_a_reason(hostile: Hostile):
+    h = hostile
+    h.begin()
+    rejected = h.counter("rejected_messages")
+    h.probe.goal_pub.publish(goal_message(3e9, 0.0))  # its path stamps would pass 2^31 s
+    assert h.wait_counter("rejected_messages", rejected + 1), h.values()
+    assert "workspace_radius_m" in h.log()
+    h.probe.goal_pub.publish(goal_message(800.0, 0.0))  # inside the workspace, 800 s away: too long
+    assert spin_until(h.executor, lambda: "max_travel_time_s" in h.log(), 10.0)
+    assert h.proc.poll() is None
+    h.probe.goal_pub.publish(goal_message(*GOAL))
+    h.recovers("absurd goals")
+
+
+@pytest.mark.parametrize("name, value, reason", [
+    ("max_speed", ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=-1.0), "max_speed"),
+    ("start", ParameterValue(type=ParameterType.PARAMETER_DOUBLE_ARRAY, double_array_value=[1e30, 0.0]), "start"),
+    ("risk.mode", ParameterValue(type=ParameterType.PARAMETER_STRING, string_value="fast"), "risk.mode"),
+    ("replan_rate_hz", ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=1e6), "replan_rate_hz"),
+    ("workspace_radius_m", ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=0.0),
+     "workspace_radius_m"),
+    ("max_obstacles", ParameterValue(type=ParameterType.PARAMETER_INTEGER, integer_value=1000), "max_obstacles"),
+])
+def test_out_of_range_parameters_are_refused_with_a_reason(hostile: Hostile, name: str, value: ParameterValue,
+                                                           reason: str):
+    h = hostile
+    h.begin()
+    ok, why = h.set_parameter(name, value)
+    assert not ok and why, f"{name} accepted"
+    assert reason in why or "range" in why, why
+    h.recovers(f"parameter {name}")
+
+
+def test_memory_is_flat_over_1000_updates_that_churn_count_ids_and_uncertainty(hostile: Hostile):
+    """1 000 clouds, each after the previous plan, with 1 to 20 obstacles under fresh ids and random
+    certain components: no problem is built, and resident memory after the first 100 updates stays
+    within 10 %. Counts and memory only; no timing."""
+    h = hostile
+    h.begin()
+    h.probe.repeat_cloud(None)
+    builds = h.values().get("builds")
+    rng = np.random.default_rng(3)
+    rss: list[int] = []
+    lost = 0
+    for k in range(1000):
+        count = int(rng.integers(1, 21))
+        xs = np.sort(rng.uniform(3.0, 17.0, count))
+        obstacles = [Obstacle((float(x), float(rng.choice([-1.0, 1.0]) * rng.uniform(4.0, 8.0))),
+                              (0.0, float(rng.uniform(-0.3, 0.3))),
+                              tuple(float(0.05 * rng.integers(0, 2)) for _ in range(2)), id=str(1000 * k + i))
+                     for i, x in enumerate(xs)]
+        before = len(h.probe.plans)
+        h.probe.cloud_pub.publish(pointcloud_from_obstacles(obstacles, h.probe.now_s(), "map"))
+        if not spin_until(h.executor, lambda before=before: len(h.probe.plans) > before, 10.0, step_s=0.005):
+            lost += 1
+        if k >= 99 and k % 50 == 49:
+            rss.append(_rss_kib(h.proc.pid))
+    assert lost <= 10, f"{lost} updates gave no plan"
+    seen = len(h.probe.diagnostics)
+    assert spin_until(h.executor, lambda: len(h.probe.diagnostics) > seen, 5.0)  # a status with current counters
+    assert h.values().get("builds") == builds == "1"
+    assert max(rss) <= 1.10 * rss[0], f"VmRSS grew from {rss[0]} to {max(rss)} KiB: {rss}"
+    h.probe.repeat_cloud(lambda t: h.valid_cloud())
+    h.recovers("memory under churn")
+
+
+def test_sigterm_exits_0(hostile: Hostile):
+    code = stop_ros_process(hostile.proc, signal.SIGTERM, 20.0)
+    assert code == 0, hostile.log()[-3000:]
+    assert "Traceback" not in hostile.log()
