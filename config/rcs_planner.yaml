@@ -8,17 +8,25 @@
 # Everything else can be changed at run time (ros2 param set ...) and the next plan uses it.
 /**:
   ros__parameters:
+    autostart: true               # (ro) configure and activate at start-up; false: wait for lifecycle transitions
     frame_id: map                 # (ro) planning frame; other frames are rejected (no tf2)
     agent_model: unicycle         # (ro) unicycle | constant_speed
     max_speed: 1.0                # m/s, [0.01, 100]
     safe_distance: 1.0            # m, [0.01, 100]
     start: [0.0, 0.0]             # m, robot position while no odom has arrived; |x|, |y| <= 1e7
     goal_tolerance: 0.2           # m, goal reached (no more plans) within this distance; 0 never
+    goal_heading: ignore          # ignore | respect: end the plan with the goal pose's yaw
+    goal_heading_tolerance: 0.05  # rad, tolerance of a respected goal heading
+    robot_frame_offsets: [""]     # (ro) 'frame x y yaw' per frame of odom/pose other than frame_id (no tf2)
+    make_plan:
+      publish: false              # also publish the plans made for ~/make_plan on plan
     risk:
       weight: 0.33                # penalty weight alpha, [0, 1000]; 0 is time-optimal
       mode: rcs                   # none | rcs | constraint_sensitivity | doc
       relevance: logistic_derivative  # logistic_derivative | gaussian | hat | logistic | cauchy | inverse_square
       constraint_power: 1.0       # (ro) lambda in r^lambda - d^lambda <= 0, [0.1, 10]
+      time_budget: 0.0            # 0: use weight; F >= 1: the lowest-risk plan with t_f <= F x nominal
+      max_collision_probability: 0.0  # 0: use weight; P in (0, 1): the fastest plan with P_c <= P
     intervals: 40                 # (ro) control intervals, [2, 400]
     substeps: 4                   # (ro) RK4 sub-steps per interval, [1, 20]
     multistart:

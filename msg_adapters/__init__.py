@@ -9,6 +9,7 @@ from .odometry import (
     obstacle_from_odometry,
     odometry_from_obstacle,
     quaternion_from_yaw,
+    robot_pose_from_pose,
     robot_state_from_odometry,
     yaw_from_quaternion,
 )
@@ -50,6 +51,7 @@ __all__ = [
     "plan_arrays_from_path",
     "pointcloud_from_obstacles",
     "quaternion_from_yaw",
+    "robot_pose_from_pose",
     "robot_state_from_odometry",
     "seconds_to_duration",
     "seconds_to_stamp",

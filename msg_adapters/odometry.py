@@ -17,7 +17,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from geometry_msgs.msg import Quaternion
+from geometry_msgs.msg import PoseWithCovarianceStamped, Quaternion
 from nav_msgs.msg import Odometry
 
 from rcs_planner.scene import Obstacle
@@ -173,3 +173,16 @@ def robot_state_from_odometry(msg: Odometry, expected_frame: str | None = None
     vx = _finite(float(lin.x), "twist.twist.linear.x", who)
     vy = _finite(float(lin.y), "twist.twist.linear.y", who)
     return xy, yaw, math.hypot(vx, vy), stamp_to_seconds(msg.header.stamp)
+
+
+def robot_pose_from_pose(msg: PoseWithCovarianceStamped) -> tuple[np.ndarray, float, str, float]:
+    """The robot's ``(xy, yaw, frame_id, stamp_s)`` from a PoseWithCovarianceStamped (AMCL style).
+
+    Raises ValueError on NaN/inf or a zero-norm quaternion, naming the field.
+    """
+    who = "pose"
+    pos = msg.pose.pose.position
+    xy = np.array([_finite(float(pos.x), "pose.pose.position.x", who),
+                   _finite(float(pos.y), "pose.pose.position.y", who)])
+    yaw = yaw_from_quaternion(msg.pose.pose.orientation, who, "pose.pose.orientation")
+    return xy, yaw, msg.header.frame_id, stamp_to_seconds(msg.header.stamp)

@@ -27,7 +27,7 @@ from .stamps import seconds_to_duration, seconds_to_stamp, stamp_to_seconds
 
 #: the KeyValue keys of :func:`diagnostics_from_plan`, in order
 DIAGNOSTIC_KEYS = ("status", "solve_time_ms", "iterations", "starts", "travel_time_s", "collision_probability",
-                   "obstacles", "mode", "weight")
+                   "collision_probability_method", "collision_probability_se", "obstacles", "mode", "weight")
 
 #: diagnostic level of each solver status (``Status.value``) when the caller gives none
 STATUS_LEVELS = {
@@ -76,10 +76,21 @@ def _headings(plan: Plan, size: int) -> np.ndarray:
 
 
 # ----------------------------------------------------------------------------- path / trajectory
-def path_from_plan(plan: Plan, frame_id: str, start_time_s: float) -> Path:
-    """A Path with one pose per knot, stamped ``start_time_s + t_k``, oriented by the plan's heading."""
+def path_from_plan(plan: Plan, frame_id: str, start_time_s: float, goal: tuple[float, float] | None = None,
+                   goal_yaw: float | None = None) -> Path:
+    """A Path with one pose per knot, stamped ``start_time_s + t_k``, oriented by the plan's heading.
+
+    With ``goal`` the last pose is the goal pose: its position is ``goal`` (the plan ends there
+    within the solver's tolerance), and its orientation ``goal_yaw`` when given.
+    """
     t, x, y = _knots(plan)
     yaw = _headings(plan, t.size)
+    if goal is not None:
+        x, y = x.copy(), y.copy()
+        x[-1], y[-1] = float(goal[0]), float(goal[1])
+    if goal_yaw is not None:
+        yaw = np.array(yaw, dtype=float)
+        yaw[-1] = float(goal_yaw)
     msg = Path()
     msg.header.frame_id = frame_id
     msg.header.stamp = seconds_to_stamp(start_time_s)
@@ -106,16 +117,24 @@ def plan_arrays_from_path(path: Path) -> tuple[np.ndarray, np.ndarray, np.ndarra
     return t, x, y, yaw
 
 
-def trajectory_from_plan(plan: Plan, frame_id: str, start_time_s: float,
-                         joint_name: str = "base_link") -> MultiDOFJointTrajectory:
+def trajectory_from_plan(plan: Plan, frame_id: str, start_time_s: float, joint_name: str = "base_link",
+                         goal: tuple[float, float] | None = None,
+                         goal_yaw: float | None = None) -> MultiDOFJointTrajectory:
     """A MultiDOFJointTrajectory of one joint: per knot ``time_from_start = t_k``, the pose and the velocity.
 
     The transform is (x_k, y_k, 0) with the heading's yaw; the twist is the plan's velocity
     (``plan.velocities()``, in ``frame_id``) with ``angular.z`` the heading rate of the interval
-    that starts at the knot (zero at the last knot).
+    that starts at the knot (zero at the last knot). ``goal`` and ``goal_yaw`` make the last point
+    the goal pose, as in :func:`path_from_plan`.
     """
     t, x, y = _knots(plan)
     yaw = _headings(plan, t.size)
+    if goal is not None:
+        x, y = x.copy(), y.copy()
+        x[-1], y[-1] = float(goal[0]), float(goal[1])
+    if goal_yaw is not None:
+        yaw = np.array(yaw, dtype=float)
+        yaw[-1] = float(goal_yaw)
     vel = np.asarray(plan.velocities(), dtype=float).reshape(t.size, 2)
     rate = np.zeros(t.size)
     if t.size > 1:
@@ -304,7 +323,9 @@ def diagnostics_from_plan(plan: Plan, node_name: str = "rcs_planner", level: byt
 
     Level from the status unless given (solved: OK; iteration/time limit: WARN; infeasible,
     failed: ERROR). KeyValues, in order: status, solve_time_ms, iterations, starts,
-    travel_time_s, collision_probability ("nan" when not computed), obstacles, mode, weight.
+    travel_time_s, collision_probability ("nan" when not computed), collision_probability_method
+    (``exact`` or ``monte_carlo``; empty when not computed), collision_probability_se (its standard
+    error), obstacles, mode, weight.
     """
     status = str(getattr(plan.status, "value", plan.status))
     if level is None:
@@ -320,6 +341,8 @@ def diagnostics_from_plan(plan: Plan, node_name: str = "rcs_planner", level: byt
         "starts": str(int(plan.starts)),
         "travel_time_s": _num(plan.travel_time),
         "collision_probability": _num(plan.collision_probability),
+        "collision_probability_method": str(getattr(plan, "collision_probability_method", "") or ""),
+        "collision_probability_se": _num(getattr(plan, "collision_probability_se", None)),
         "obstacles": str(int(obstacles)),
         "mode": str(mode),
         "weight": _num(weight),

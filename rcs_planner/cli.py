@@ -3,9 +3,11 @@
     rcs-plan --scenario FILE [--weight A] [--mode none|rcs|constraint_sensitivity|doc]
              [--relevance NAME] [--constraint-power L] [--samples N] [--seed S]
              [--intervals K] [--max-starts M] [--solver auto|sqp|ipopt] [--codegen]
+             [--time-budget F | --risk-budget P]
              [--json OUT] [--plot OUT.png]
 
-Exit status: 0 when solved, 1 when not solved, 2 for a bad scenario or bad arguments.
+Exit status: 0 when solved, 1 when not solved (or the risk budget is unattainable), 2 for a bad
+scenario or bad arguments.
 """
 
 from __future__ import annotations
@@ -21,6 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .budget import check_risk_budget, check_time_budget, plan_within_budget
 from .plan import Plan
 from .planner import PlannerSettings, ScenePlanner, constraint_form_of, method_of
 from .relevance import RELEVANCE
@@ -83,6 +86,12 @@ def build_parser() -> argparse.ArgumentParser:
                         "milliseconds; 2 with Ipopt where there are 2 cores)")
     p.add_argument("--codegen", action="store_true",
                    help="use compiled solver functions (built once per problem structure and cached on disk)")
+    budget = p.add_mutually_exclusive_group()
+    budget.add_argument("--time-budget", type=float, metavar="F",
+                        help="the lowest-risk plan with t_f <= F x the nominal travel time (F >= 1); searches "
+                             "the weight alpha")
+    budget.add_argument("--risk-budget", type=float, metavar="P",
+                        help="the fastest plan with collision probability <= P (0 < P < 1); searches alpha")
     p.add_argument("--json", type=Path, metavar="OUT", help="write the plan as JSON")
     p.add_argument("--plot", type=Path, metavar="OUT.png", help="draw the plan and the obstacles' spread")
     return p
@@ -117,6 +126,9 @@ def plan_to_dict(scene: Scene, plan: Plan, build_time: float | None = None) -> d
         out["speed"] = floats(plan.speed)
     out.update(
         collision_probability=None if plan.collision_probability is None else float(plan.collision_probability),
+        collision_probability_method=plan.collision_probability_method or None,
+        collision_probability_se=(None if plan.collision_probability_se is None
+                                  else float(plan.collision_probability_se)),
         min_clearance=float(plan.min_clearance) if math.isfinite(plan.min_clearance) else None,
         solve_time_s=float(plan.solve_time),
         build_time_s=None if build_time is None else float(build_time),
@@ -137,19 +149,30 @@ def _status_word(status: Status) -> str:
     return "failed"
 
 
+def _weight_of(scene: Scene, plan: Plan) -> float:
+    """The weight alpha the plan was made with (a budget search chooses its own)."""
+    return float((plan.settings or {}).get("risk", {}).get("weight", scene.risk.weight))
+
+
 def summary(scene: Scene, plan: Plan, build_time: float | None = None) -> str:
     """A short human summary of a plan (``build_time``: as in :func:`plan_to_dict`)."""
-    pc = "n/a" if plan.collision_probability is None else f"{plan.collision_probability:.3f}"
+    if plan.collision_probability is None:
+        pc = "n/a"
+    elif plan.collision_probability_method == "monte_carlo":
+        pc = (f"{plan.collision_probability:.3f} +- {plan.collision_probability_se or 0.0:.3f} (Monte Carlo, "
+              f"{scene.monte_carlo.samples} samples, seed {scene.monte_carlo.seed})")
+    else:
+        pc = f"{plan.collision_probability:.4f} (exact)"
     build = "" if build_time is None else f" (NLP build {build_time * 1000:.0f} ms)"
     return (
         f"{scene.name}: {_status_word(plan.status)} ({plan.status.value})\n"
         f"  travel time      {plan.travel_time:.3f} s\n"
-        f"  collision prob.  {pc} ({scene.monte_carlo.samples} samples, seed {scene.monte_carlo.seed})\n"
+        f"  collision prob.  {pc}\n"
         f"  min clearance    {plan.min_clearance:.3f} m\n"
         f"  solve time       {plan.solve_time * 1000:.1f} ms{build}, {plan.iterations} iterations, "
         f"{plan.starts} starts\n"
         f"  cost             {plan.nominal_cost:.3f} nominal + {plan.risk_cost:.3f} risk "
-        f"({scene.risk.mode}, alpha = {scene.risk.weight:g})"
+        f"({scene.risk.mode}, alpha = {_weight_of(scene, plan):g})"
     )
 
 
@@ -182,7 +205,7 @@ def plot_plan(scene: Scene, plan: Plan, path: Path) -> None:
         ax.plot(*plan.position_at(tc), "o", color="tab:blue", mfc="white")
         ax.annotate(ob.id, c, fontsize=8, ha="center", va="center")
     pc = "" if plan.collision_probability is None else f", P_c = {plan.collision_probability:.3f}"
-    ax.set_title(f"{scene.name}: {scene.risk.mode}, alpha = {scene.risk.weight:g}{pc}")
+    ax.set_title(f"{scene.name}: {scene.risk.mode}, alpha = {_weight_of(scene, plan):g}{pc}")
     ax.set_aspect("equal")
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
@@ -207,6 +230,10 @@ def main(argv: list[str] | None = None) -> int:
             settings = replace(settings, workers=args.workers)
         elif method_of(settings, constraint_form_of(scene, settings.constraint_form)) == "ipopt":
             settings = replace(settings, workers=min(2, os.cpu_count() or 1))
+        if args.time_budget is not None:
+            check_time_budget(args.time_budget, "--time-budget")
+        if args.risk_budget is not None:
+            check_risk_budget(args.risk_budget, "--risk-budget")
     except (SceneError, ValueError) as exc:
         print(f"rcs-plan: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
@@ -217,13 +244,31 @@ def main(argv: list[str] | None = None) -> int:
     if args.codegen:
         # the first run of a structure compiles the library (not counted); later runs load it from the cache
         problem.solver.wait_for_codegen()
-    plan = planner.plan(scene)
+    budgeted = None
+    if args.time_budget is not None or args.risk_budget is not None:
+        clock = time.perf_counter()
+        budgeted = plan_within_budget(planner, scene, time_budget=args.time_budget, risk_budget=args.risk_budget)
+        plan = budgeted.plan
+        plan.solve_time = time.perf_counter() - clock  # the whole search
+    else:
+        plan = planner.plan(scene)
     plan.solve_time += build_time  # planning wall time: the NLP build and the plan
     print(summary(scene, plan, build_time))
+    if budgeted is not None:
+        b = budgeted.budget
+        print(f"  budget           {b['kind']} {b['value']:g}: {budgeted.status}, alpha {budgeted.weight_used:.4g}, "
+              f"nominal t_f {budgeted.nominal_travel_time:.3f} s, {budgeted.solves} solves")
     if args.json is not None:
-        args.json.write_text(json.dumps(plan_to_dict(scene, plan, build_time), indent=2) + "\n")
+        data = plan_to_dict(scene, plan, build_time)
+        if budgeted is not None:
+            data.update(status=budgeted.status if budgeted.status == "risk_unattainable" else data["status"],
+                        weight_used=budgeted.weight_used, nominal_travel_time=budgeted.nominal_travel_time,
+                        budget=dict(budgeted.budget, solves=budgeted.solves))
+        args.json.write_text(json.dumps(data, indent=2) + "\n")
     if args.plot is not None:
         plot_plan(scene, plan, args.plot)
+    if budgeted is not None and budgeted.status == "risk_unattainable":
+        return EXIT_NOT_SOLVED
     return EXIT_SOLVED if plan.solved else EXIT_NOT_SOLVED
 
 

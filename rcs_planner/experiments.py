@@ -32,12 +32,14 @@ from typing import Any, Callable, Sequence, TextIO
 import casadi as ca
 import numpy as np
 
+from .budget import plan_within_budget
+from .exact_risk import risk_limit
 from .ocp import OptimalControlProblem
 from .plan import Plan
 from .planner import PlannerSettings, ScenePlanner, plan_risk
 from .relevance import RELEVANCE, relevance_numpy
 from .risk import plan_min_clearance
-from .scene import Scene, SceneError, load_scene, scenario_dir
+from .scene import Agent, MonteCarloConfig, Obstacle, RiskConfig, Scene, SceneError, load_scene, scenario_dir
 from .sensitivity import SensitivityModel
 
 #: Monte Carlo samples of a quick run (a full run uses each scenario's own count)
@@ -51,6 +53,10 @@ MULTI_MAX_STARTS = 4
 TIME_BUDGET = 0.10
 #: the P_c reduction the paper reports for N = 2 and 3 within that budget
 PAPER_REDUCTION = 0.95
+#: time budgets (factors of the nominal travel time) of the budget plans and the risk limit
+BUDGET_FACTORS = (1.05, 1.1, 1.2, 1.3)
+#: the weights of the paper's Fig. 8 (0: the nominal plan)
+PAPER_ALPHAS = (0.0, 0.1, 0.33, 1.0)
 
 
 # ----------------------------------------------------------------------------- plumbing
@@ -619,6 +625,64 @@ def best_reduction(rows: Sequence[dict], nominal: dict, budget: float = TIME_BUD
             "P_c": best["P_c"]}
 
 
+def front_dominates(front: Sequence[tuple[float, float]], other: Sequence[tuple[float, float]], t_nominal: float,
+                    p_nominal: float, budgets: Sequence[float] = tuple(np.linspace(1.0, 1.3, 31))) -> bool:
+    """Whether the (t_f, P_c) points of ``front`` reach a P_c at most that of ``other`` within every time
+    budget F x t_nominal of ``budgets`` (the nominal plan counts for both)."""
+    for factor in budgets:
+        limit = factor * t_nominal * (1.0 + 1e-9)
+        mine = min([p for t, p in front if t <= limit] + [p_nominal])
+        theirs = min([p for t, p in other if t <= limit] + [p_nominal])
+        if mine > theirs + 1e-12:
+            return False
+    return True
+
+
+def _budget_study(planner: ScenePlanner, scene: Scene, factors: Sequence[float], label: str) -> list[dict]:
+    """The time-budget plan and the limit of ``scene`` at each budget factor (exact P_c)."""
+    nominal = planner.plan(scene.with_risk(mode="none", weight=0.0))
+    p0 = plan_risk(scene, nominal)
+    out = []
+    for factor in factors:
+        found = plan_within_budget(planner, scene, time_budget=factor)
+        p = plan_risk(scene, found.plan)
+        lim = risk_limit(scene, factor * nominal.travel_time)
+        red = 1.0 - p / p0 if p0 > 0 else math.nan
+        lim_red = 1.0 - lim.collision_probability / p0 if p0 > 0 else math.nan
+        out.append({"label": label, "budget": factor, "nominal_P_c": p0, "rcs_P_c": p, "rcs_reduction": red,
+                    "limit_P_c": lim.collision_probability, "limit_reduction": lim_red,
+                    "share": red / lim_red if lim_red and lim_red > 0 else math.nan,
+                    "lower_bound": lim.lower_bound, "alpha": found.weight_used, "solves": found.solves})
+    return out
+
+
+def unseen_layouts() -> list[Scene]:
+    """Crossing layouts the planner was never tuned on: diagonal motion, faster obstacles, later
+    start times, static obstacles, another heading of the robot (one uncertain velocity component
+    each, so the exact P_c applies)."""
+    agent = Agent(model="unicycle", start=(0.0, 0.0), goal=(30.0, 0.0), max_speed=1.0)
+    risk = RiskConfig(weight=0.33)
+    out = []
+
+    def layout(name: str, obstacles, agent=agent) -> Scene:
+        return Scene(name=name, agent=agent, safe_distance=1.0, obstacles=tuple(obstacles), risk=risk,
+                     monte_carlo=MonteCarloConfig(samples=1000, seed=0))
+
+    out.append(layout("diagonal", [Obstacle((8.0 + 7.0 * i, 6.0 * (-1) ** i), (0.15 * (-1) ** i, -0.25 * (-1) ** i),
+                                            (0.0, 0.1), id=str(i)) for i in range(3)]))
+    out.append(layout("fast", [Obstacle((10.0 * (i + 1) - 2.0, 12.0 * (-1) ** i), (0.0, -0.5 * (-1) ** i),
+                                        (0.0, 0.1), id=str(i)) for i in range(3)]))
+    out.append(layout("late", [Obstacle((6.0 + 6.0 * i, 8.0 * (-1) ** i), (0.0, -0.25 * (-1) ** i), (0.0, 0.1),
+                                        id=str(i)) for i in range(4)]))
+    out.append(layout("static", [Obstacle((10.0, 2.5), (0.0, 0.0), (0.0, 0.1), id="s0"),
+                                 Obstacle((20.0, -2.5), (0.0, 0.0), (0.0, 0.1), id="s1"),
+                                 Obstacle((15.0, 5.0), (0.0, -0.3), (0.0, 0.1), id="c0")]))
+    out.append(layout("heading", [Obstacle((8.0 + 7.0 * i, 8.0 + 5.0 * (-1) ** i), (0.25, 0.0), (0.1, 0.0),
+                                           id=str(i)) for i in range(3)],
+                      agent=Agent(model="unicycle", start=(0.0, 0.0), goal=(21.0, 21.0), max_speed=1.0)))
+    return out
+
+
 METHODS = ("rcs", "constraint_sensitivity", "doc", "inflation")
 _METHOD_LABEL = {"rcs": "RCS", "constraint_sensitivity": "naive (S_g)", "doc": "DOC (S)",
                  "inflation": "inflated r"}
@@ -635,7 +699,8 @@ def multi_obstacle(ctx: Context) -> dict:
     deltas = [1.0] if ctx.quick else [0.25, 0.5, 1.0, 1.5, 2.0, 2.5, 3.0, 4.0, 5.0, 6.0]
     sweeps = {"rcs": weights, "constraint_sensitivity": naive_weights, "doc": doc_weights, "inflation": deltas}
     planner = ctx.planner(max_starts=MULTI_MAX_STARTS)
-    total = len(counts) * (1 + sum(len(v) for v in sweeps.values()))
+    budget_factors = [1.1] if ctx.quick else list(BUDGET_FACTORS)
+    total = len(counts) * (1 + sum(len(v) for v in sweeps.values()) + len(budget_factors))
     progress = Progress("multi_obstacle", total)
     rows: list[dict] = []
     plans: dict = {}
@@ -672,8 +737,34 @@ def multi_obstacle(ctx: Context) -> dict:
             rows.extend(mrows)
             per_method[method] = best_reduction(mrows, nominal)
             per_method[method]["unbounded"] = best_reduction(mrows, nominal, budget=math.inf)
+        limits, budgeted = {}, {}
+        for factor in budget_factors:
+            found = plan_within_budget(planner, base, time_budget=factor)
+            row = plan_row(base, found.plan, samples, N=n, method="rcs_budget", param=factor)
+            row["alpha"], row["solves"] = found.weight_used, found.solves
+            rows.append(row)
+            lim = risk_limit(base, factor * nominal["T"])
+            rows.append({"N": n, "method": "limit", "param": factor, "status": "solved", "T": float(lim.t[-1]),
+                         "min_clearance": math.nan, "P_c": lim.collision_probability, "solve_s": math.nan,
+                         "starts": 0})
+            rows.append({"N": n, "method": "lower_bound", "param": factor, "status": "solved",
+                         "T": factor * nominal["T"], "min_clearance": math.nan, "P_c": lim.lower_bound,
+                         "solve_s": math.nan, "starts": 0})
+            p0 = nominal["P_c"]
+            limits[str(factor)] = {"P_c": lim.collision_probability, "reduction": 1.0 - lim.collision_probability / p0,
+                                   "lower_bound": lim.lower_bound, "lb_reduction": 1.0 - lim.lower_bound / p0}
+            budgeted[str(factor)] = {"P_c": row["P_c"], "T": row["T"], "reduction": 1.0 - row["P_c"] / p0,
+                                     "alpha": found.weight_used, "solves": found.solves}
+            progress.step(f"N={n} budget {factor:g}: RCS P_c={row['P_c']:.3f}, limit {lim.collision_probability:.3f}, "
+                          f"bound {lim.lower_bound:.3f}")
+        rcs_points = [(r["T"], r["P_c"]) for r in rows if r["N"] == n and r["method"] in ("rcs", "rcs_budget")
+                      and r["status"] == "solved"]
+        inflation_points = [(r["T"], r["P_c"]) for r in rows if r["N"] == n and r["method"] == "inflation"
+                            and r["status"] == "solved"]
         headline[str(n)] = {"nominal": {k: nominal[k] for k in ("T", "P_c", "min_clearance")},
-                            "methods": per_method, "samples": samples}
+                            "methods": per_method, "samples": samples, "limit": limits, "rcs_budget": budgeted,
+                            "dominates_inflation": front_dominates(rcs_points, inflation_points, nominal["T"],
+                                                                   nominal["P_c"])}
 
     fig_p, axes_p = plt.subplots(1 if len(counts) == 1 else 2, 1 if len(counts) == 1 else 2,
                                  figsize=(6, 4.5) if len(counts) == 1 else (12, 9), squeeze=False)
@@ -693,6 +784,17 @@ def multi_obstacle(ctx: Context) -> dict:
                 ax.scatter(*zip(*pts), color=color, marker=marker, alpha=0.6, s=28)
             front = pareto_front(pts + [(nom["T"], nom["P_c"])])
             ax.step(*zip(*front), where="post", color=color, label=_METHOD_LABEL[method])
+        lim_pts = sorted((r["T"], r["P_c"]) for r in rows if r["N"] == n and r["method"] == "limit")
+        lb_pts = sorted((r["T"], r["P_c"]) for r in rows if r["N"] == n and r["method"] == "lower_bound")
+        bud_pts = sorted((r["T"], r["P_c"]) for r in rows if r["N"] == n and r["method"] == "rcs_budget"
+                         and r["status"] == "solved")
+        if lim_pts:
+            ax.plot(*zip(*([(nom["T"], nom["P_c"])] + lim_pts)), "k-", lw=1.5, marker="x",
+                    label="limit (best path found)")
+        if lb_pts:
+            ax.plot(*zip(*lb_pts), "k--", lw=1.0, label="lower bound (no path beats it)")
+        if bud_pts:
+            ax.scatter(*zip(*bud_pts), color="tab:cyan", marker="P", s=60, zorder=5, label="RCS, time budget")
         ax.plot(nom["T"], nom["P_c"], "k*", ms=12, label="nominal")
         ax.axvline((1.0 + TIME_BUDGET) * nom["T"], color="k", ls=":", lw=0.8, label="+10% t_f")
         ax.set_title(f"N = {n}")
@@ -701,8 +803,7 @@ def multi_obstacle(ctx: Context) -> dict:
         ax.set_ylim(0.0, None)
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8)
-    fig_p.suptitle(f"Trade-off P_c against t_f (Pareto fronts; P_c from {headline[str(counts[0])]['samples']} "
-                   "samples, obstacle speed variance 0.1)")
+    fig_p.suptitle("Trade-off P_c against t_f (Pareto fronts; exact P_c, obstacle speed variance 0.1)")
     fig_p.tight_layout()
     fig_pareto = _save(fig_p, ctx.figures / "multi_obstacle_pareto.png")
 
@@ -729,6 +830,44 @@ def multi_obstacle(ctx: Context) -> dict:
     fig_t.tight_layout()
     fig_traj = _save(fig_t, ctx.figures / "multi_obstacle_trajectories.png")
 
+    # the paper's Fig. 8 layout: P_c and t_f against N, one line per alpha
+    fig_n, (ax_pc, ax_t) = plt.subplots(1, 2, figsize=(11, 4))
+    for alpha in PAPER_ALPHAS:
+        sel = [r for r in rows if r["status"] == "solved" and ((alpha == 0.0 and r["method"] == "nominal")
+                                                              or (r["method"] == "rcs" and r["param"] == alpha))]
+        sel.sort(key=lambda r: r["N"])
+        if sel:
+            ax_pc.plot([r["N"] for r in sel], [r["P_c"] for r in sel], marker="o", label=rf"$\alpha$ = {alpha:g}")
+            ax_t.plot([r["N"] for r in sel], [r["T"] for r in sel], marker="o", label=rf"$\alpha$ = {alpha:g}")
+    for ax, label in ((ax_pc, r"$P_c$"), (ax_t, "travel time t_f [s]")):
+        ax.set_xlabel("number of obstacles N")
+        ax.set_ylabel(label)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8)
+    fig_n.suptitle("Fig. 8 layout: collision probability and travel time against N")
+    fig_n.tight_layout()
+    fig_counts = _save(fig_n, ctx.figures / "multi_obstacle_by_count.png")
+
+    # the sigma = 0.1 reading of the study, and layouts the planner was never tuned on
+    sd01 = []
+    for n in counts:
+        scene = scenario(f"multi_n{n}_sd01")
+        sd01.append(_budget_study(planner, scene, budget_factors, label=f"N = {n}, sigma = 0.1"))
+        progress.step(f"sd01 N={n}")
+    unseen = []
+    for scene in ([] if ctx.quick else unseen_layouts()):
+        unseen.append(_budget_study(planner, scene, budget_factors, label=scene.name))
+        progress.step(f"unseen {scene.name}")
+    study_rows = [dict(r, layout=r["label"]) for rows_ in sd01 + unseen for r in rows_]
+    study_table = write_table(ctx, "multi_obstacle_budgets", study_rows,
+                              ["layout", "budget", "nominal_P_c", "rcs_P_c", "rcs_reduction", "limit_P_c",
+                               "limit_reduction", "share", "lower_bound", "alpha", "solves"],
+                              {"budget": "t_f budget [x nominal]", "nominal_P_c": "nominal P_c",
+                               "rcs_P_c": "RCS P_c (time budget)", "rcs_reduction": "RCS reduction",
+                               "limit_P_c": "limit P_c", "limit_reduction": "limit reduction",
+                               "share": "RCS / limit reduction", "lower_bound": "lower bound P_c",
+                               "alpha": "alpha chosen", "solves": "solves"})
+
     columns = ["N", "method", "param", "status", "T", "min_clearance", "P_c", "solve_s", "starts"]
     table = write_table(ctx, "multi_obstacle", rows, columns,
                         {**_PLAN_HEADERS, "param": "alpha or delta [m]"})
@@ -751,8 +890,10 @@ def multi_obstacle(ctx: Context) -> dict:
         s_headers[f"{method}_reduction"] = f"{_METHOD_LABEL[method]}: P_c reduction [%]"
         s_headers[f"{method}_at"] = "at alpha/delta" if method != "inflation" else "at delta [m]"
     summary = write_table(ctx, "multi_obstacle_summary", summary_rows, s_columns, s_headers)
-    return {"figures": [fig_pareto, fig_traj], "tables": {"multi_obstacle_summary": summary,
-                                                          "multi_obstacle": table},
+    return {"figures": [fig_pareto, fig_counts, fig_traj],
+            "tables": {"multi_obstacle_summary": summary, "multi_obstacle_budgets": study_table,
+                       "multi_obstacle": table},
+            "sd01": sd01, "unseen": unseen, "budget_factors": budget_factors,
             "headline": headline, "rows": rows, "doc_S_max": doc_S_max, "max_starts": MULTI_MAX_STARTS,
             "weights": weights, "naive_weights": naive_weights, "doc_weights": doc_weights, "deltas": deltas}
 
@@ -789,6 +930,7 @@ def _rows(h: dict, **match: Any) -> list[dict]:
 
 
 def _prose_sensitivity_map(h: dict) -> str:
+    rho0 = float(relevance_numpy("logistic_derivative", np.array([0.0]))[0])
     d = {row["clearance_at_least"]: row for row in h["decay"]}
     cuts = [c for c in (1.0, 2.0, 3.0) if c in d]
     sg = ", ".join(f"{d[c]['max_abs_Sg']:.2f} beyond {c:g} m" for c in cuts)
@@ -796,14 +938,15 @@ def _prose_sensitivity_map(h: dict) -> str:
     return (
         f"Both maps come from the core's `SensitivityModel` (mesh {h['mesh'][0]} x {h['mesh'][1]}); S_g agrees "
         f"with the closed form -(y_a - y_o) t / d to {h['closed_form_error']:.1e} and S_r with rho(g) S_g to "
-        f"{h['relevance_error']:.0e}. The picture is that of the paper's Fig. 2: |S_g| = t |sin(bearing)| "
+        f"{h['relevance_error']:.0e}. |S_g| = t |sin(bearing)| "
         f"depends only on the direction from the obstacle, largest above and below it (along its uncertain "
         f"motion) and zero level with it, and it does not fade with distance: its largest value is {sg} of "
         f"clearance (peak "
         f"{h['max_abs_Sg']:.2f}). |S_r| has the same two lobes but fades with the clearance, with the logistic "
         f"derivative's slow tail: {sr} (peak {h['max_abs_Sr']:.3f}, on the disc). The largest ratio "
-        f"|S_r| / |S_g| on the mesh is {h['max_ratio_Sr_Sg']:.4f} = rho(0) = 1/4, reached inside the disc where "
-        f"the piecewise rule holds rho at rho(0)."
+        f"|S_r| / |S_g| on the mesh is {h['max_ratio_Sr_Sg']:.4f}"
+        + (f", which is rho(0) = {rho0:.4f}: it is reached inside the disc, where the piecewise rule holds rho at "
+           "rho(0)." if abs(h["max_ratio_Sr_Sg"] - rho0) < 1e-3 else f" (rho(0) = {rho0:.4f}).")
     )
 
 
@@ -841,17 +984,20 @@ def _prose_single_obstacle(h: dict) -> str:
     cs_clear = max(r["min_clearance"] for r in cs)
     cs_sorted = sorted(cs, key=lambda r: r["alpha"])
     levels = len(cs_sorted) > 1 and abs(cs_sorted[-1]["T"] - cs_sorted[-2]["T"]) < 0.01 * cs_sorted[-1]["T"]
+    cs_gain = 1 - cs_best["P_c"] / nom["P_c"]
+    rcs_gain = 1 - best["P_c"] / nom["P_c"]
     text += (
-        "The naive penalty on S_g behaves differently from what the paper describes"
-        + (": rather than over-constraining the plan, it saturates. " if levels else ". ")
-        + "Since |S_g| = t |sin(bearing)| does not shrink with distance, moving away does not reduce it; "
+        "The naive penalty on S_g: since |S_g| = t |sin(bearing)| does not shrink with distance, moving away does "
+        "not reduce it; "
         + (f"the plan stays on the constraint boundary (clearance at most {_metres(cs_clear)} m for every weight), "
-           if cs_clear < 0.05 else f"its clearance reaches only {cs_clear:.2f} m, ")
+           if cs_clear < 0.05 else f"its clearance reaches {cs_clear:.2f} m, ")
         + f"its T {'levels off' if levels else 'rises'} at {cs_max['T']:.2f} s "
-        f"for alpha = {cs_max['alpha']:g}, int S_g^2 falls only from {nom['int_Sg2']:.1f} to "
-        f"{min(r['int_Sg2'] for r in cs):.1f}, and the best P_c is {cs_best['P_c']:.3f} "
-        f"({_pct(1 - cs_best['P_c'] / nom['P_c'])} below nominal): it costs travel time without buying safety, "
-        f"but we do not see the over-constrained, overly cautious plan the paper describes. "
+        f"for alpha = {cs_max['alpha']:g}, int S_g^2 falls from {nom['int_Sg2']:.1f} to "
+        f"{min(r['int_Sg2'] for r in cs):.1f}, and its best P_c is {cs_best['P_c']:.3f} "
+        f"({_pct(cs_gain)} below nominal, against {_pct(rcs_gain)} for RCS). "
+        + ("That agrees with the paper, which says this penalty cannot obtain conservative trajectories. "
+           if cs_clear < 0.05 and cs_gain < 0.5 * rcs_gain else
+           "Here it does move the plan away; see the table for how far. ")
     )
     if doc:
         text += ("DOC (penalising S itself) gives exactly the nominal plan: the agent's dynamics do not involve "
@@ -870,12 +1016,14 @@ def _prose_relevance(h: dict) -> str:
     ranking = ", ".join(f"{r['relevance']} {r['T']:.2f} s (P_c {r['P_c']:.3f})" for r in order)
     low = min(r["P_c"] for r in rows)
     tied = [r["relevance"] for r in rows if r["P_c"] == low]
+    rho0 = {name: float(relevance_numpy(name, np.array([0.0]))[0]) for name in RELEVANCE}
+    spread = max(rho0.values()) / min(rho0.values())
     text = (
         f"All six relevance functions, RCS with alpha = {h['weight']:g} on the single obstacle (nominal: "
-        f"T = {nom['T']:.2f} s, P_c = {nom['P_c']:.3f}). They differ in scale as well as in shape: rho(0) is 1/4 "
-        f"for the logistic derivative, 1/2 for the logistic and 1 for the others, so at one alpha the penalties "
-        f"differ by up to a factor 16 near the obstacle (rho enters squared), and they differ even more in how "
-        f"fast they fade. By travel time: {ranking}. The lowest P_c, {low:.3f}, is reached by "
+        f"T = {nom['T']:.2f} s, P_c = {nom['P_c']:.3f}). They differ in scale as well as in shape: rho(0) is "
+        + ", ".join(f"{v:.3g} for {k}" for k, v in sorted(rho0.items(), key=lambda kv: kv[1]))
+        + f", so at one alpha the penalties differ by up to a factor {spread ** 2:.3g} near the obstacle (rho "
+        f"enters squared). By travel time: {ranking}. The lowest P_c, {low:.3f}, is reached by "
         f"{', '.join(tied)}. "
     )
     hat = next((r for r in rows if r["relevance"] == "hat"), None)
@@ -914,13 +1062,8 @@ def _prose_constraint_forms(h: dict) -> str:
         "form changes. "
     )
     for lam, n_bad, n_all in failed:
-        text += (
-            f"With lambda = {lam:g}, {n_bad} of {n_all} solves did not converge (status failed; the plans shown "
-            f"are Ipopt's last iterates), even at alpha = 0: the gradient of the penalty is NaN wherever "
-            f"exp(-g) overflows in the logistic-derivative relevance, i.e. for g < -709, which with "
-            f"lambda = {lam:g} is every point more than (709 + r^{lam:g})^(1/{lam:g}) = "
-            f"{(709 + 0.6 ** lam) ** (1 / lam):.1f} m from the obstacle, the start included. "
-        )
+        text += (f"With lambda = {lam:g}, {n_bad} of {n_all} solves did not converge (see the table for their "
+                 "status; the plans shown are the solver's last iterates). ")
     return text
 
 
@@ -1009,20 +1152,79 @@ def _prose_multi(h: dict) -> str:
                 f"obstacle speeds; largest |S| found {h['doc_S_max']:.1g}), so it returns the nominal plan for "
                 "every weight and reduces nothing.")
     return (
-        f"P_c from each file's {head[next(iter(head))]['samples']} samples (obstacle speed variance 0.1); plans "
+        "P_c exact (obstacle speed variance 0.1, see below); plans "
         f"with max_starts = {h['max_starts']}; RCS alpha in {{{', '.join(f'{w:g}' for w in h['weights'])}}}, "
         f"naive alpha in {{{', '.join(f'{w:g}' for w in h.get('naive_weights', h['weights']))}}}, inflation delta in "
         f"{{{', '.join(f'{d:g}' for d in h['deltas'])}}} m. Best P_c reduction relative to the nominal plan "
         f"(alpha = 0) among the plans with t_f at most {_pct(TIME_BUDGET)} above nominal: "
-        + "; ".join(parts) + ". " + verdict + compare
-        + "A likely reason for the gap: an obstacle's position spread grows as sigma_v t (sigma_v = 0.32 m/s, so "
-        "about 3 m at t = 10 s and 6 m at t = 20 s), far beyond the range over which the relevance (a function of "
-        "g in metres) and the first-order sensitivity describe the risk, and a route at most 10% longer cannot "
-        "keep that far from every obstacle. The paper's multi-obstacle layout is not available; the reference "
-        "files are a reconstruction (obstacle i of N at x = 30 i / (N + 1), 5 m off the axis on alternating "
-        "sides, moving towards it at 0.25 m/s), so the two set-ups need not be the same. "
+        + "; ".join(parts) + ". " + verdict + compare + _prose_limits(h)
+        + "The paper's multi-obstacle layout is not available; the reference files are a reconstruction "
+        "(obstacle i of N at x = 30 i / (N + 1), 5 m off the axis on alternating sides, moving towards it at "
+        "0.25 m/s), so the two set-ups need not be the same. "
         + naive_text + doc_note
     )
+
+
+def _prose_limits(h: dict) -> str:
+    """What the risk limit, the time-budget plans, the sigma = 0.1 reading and the unseen layouts show."""
+    head = h["headline"]
+    if not all("limit" in v for v in head.values()):
+        return ""
+    out = [
+        "Method: the collision probability is exact (`rcs_planner.exact_risk`): an obstacle with one uncertain "
+        "velocity component u ~ N(0, sigma^2) collides with the plan, during a stay of the agent in the strip "
+        "across the obstacle's uncertain direction, for one interval of u; the intervals of all stays are merged "
+        "and their Gaussian mass taken, and obstacles are independent. The Monte Carlo check agrees with it within "
+        "3 standard errors on random paths (a test). The *limit* is the lowest exact P_c found among full-speed "
+        "paths within the time budget: a scan of one-swing paths (lateral offset, where the swing starts and ends) "
+        "then a coordinate search on 9 free lateral waypoints, always scaled to use the whole budget; it is the "
+        "best path this search finds, so a plan can beat it. The *lower bound* holds for every path within the "
+        "budget: every path crosses the track of each obstacle that moves only along its uncertain direction, and "
+        "at the crossing (q, t) the obstacle collides for every u in an interval of width 2 r / t; the smallest "
+        "Gaussian mass of that interval over the crossings the agent can reach in time bounds the obstacle's "
+        "P_c from below.",
+    ]
+    for key in ("1.1", "1.2"):
+        items = []
+        for n, v in head.items():
+            lim, bud = v["limit"].get(key), v["rcs_budget"].get(key)
+            if lim is None or bud is None:
+                continue
+            share = bud["reduction"] / lim["reduction"] if lim["reduction"] > 0 else math.nan
+            items.append(f"N = {n}: RCS {_pct(bud['reduction'])} against the limit's {_pct(lim['reduction'])} "
+                         f"({_pct(share)} of it; no path beats {_pct(lim['lb_reduction'])})")
+        if items:
+            out.append(f"Within +{(float(key) - 1) * 100:.0f}% t_f, the time-budget plans (`--time-budget`) "
+                       "reach: " + "; ".join(items) + ".")
+    shares = [v["rcs_budget"][k]["reduction"] / v["limit"][k]["reduction"] for v in head.values()
+              for k in ("1.1", "1.2") if k in v["limit"] and v["limit"][k]["reduction"] > 0]
+    if shares:
+        met = sum(x >= 0.9 for x in shares)
+        out.append(f"The target of 90% of the limit's reduction is met in {met} of these {len(shares)} cases.")
+    dom = [n for n, v in head.items() if v.get("dominates_inflation")]
+    rest = [n for n in head if n not in dom]
+    if dom:
+        out.append("The RCS front (the weight sweep and the budget plans) reaches a P_c at most that of the radius "
+                   f"inflation within every budget from +0% to +30% for N = {', '.join(dom)}"
+                   + (f", and not for N = {', '.join(rest)}." if rest else "."))
+    else:
+        out.append("The RCS front (the weight sweep and the budget plans) does not reach the radius inflation's P_c "
+                   "within every budget from +0% to +30% for any N.")
+    sd = [r for rows in h.get("sd01", []) for r in rows if r["budget"] == 1.1]
+    if sd:
+        out.append("With the sigma = 0.1 reading (`multi_n*_sd01.yaml`), within +10%: " + "; ".join(
+            f"{r['label']}: RCS {_pct(r['rcs_reduction'])} (limit {_pct(r['limit_reduction'])})" for r in sd)
+            + ". " + ("The paper's 95% is reached for " + ", ".join(
+                r["label"] for r in sd if r["rcs_reduction"] >= PAPER_REDUCTION) if any(
+                r["rcs_reduction"] >= PAPER_REDUCTION for r in sd) else "The paper's 95% is not reached") + ".")
+    un = [r for rows in h.get("unseen", []) for r in rows]
+    if un:
+        ok = [r for r in un if r["share"] == r["share"]]
+        out.append(f"On {len(h['unseen'])} layouts the planner was never tuned on (diagonal motion, faster "
+                   "obstacles, later crossings, static obstacles, another heading), the time-budget plans reach "
+                   f"{_span([100 * r['share'] for r in ok], 0)}% of the limit's reduction at +10% and +20% "
+                   f"({sum(r['share'] >= 0.9 for r in ok)} of {len(ok)} cases at 90% or more).")
+    return " ".join(out) + " "
 
 
 _SECTIONS = {

@@ -74,6 +74,17 @@ def initial_guesses(scene: Scene, intervals: int, max_starts: int) -> list[Guess
     return [guesses[i] for i in order[:max_starts]]
 
 
+def swing_guesses(scene: Scene, intervals: int, offset: float | None = None) -> list[Guess]:
+    """Two guesses that swing once to each side of the start-goal line and pass every obstacle on
+    that side, at full speed: out over the first 15 % of the way, ``offset`` to the side (default
+    three safe distances), back over the last 15 %. The shape of the safest open-loop paths when
+    obstacles cross the line: waiting never helps, since an obstacle's spread grows with time."""
+    d = 3.0 * float(scene.safe_distance) if offset is None else float(offset)
+    knots = np.array([0.0, 0.15, 0.85, 1.0])
+    return [_guess_from_offsets(scene, intervals, knots, np.array([0.0, side * d, side * d, 0.0]))
+            for side in (1.0, -1.0)]
+
+
 def _guess_crossing(scene: Scene, guess: Guess) -> float:
     """How deep a guess enters the safe distance of the nominal obstacles (0: not at all), at its
     knots and the midpoints between them."""

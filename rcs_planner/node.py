@@ -61,16 +61,19 @@ from dataclasses import dataclass
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
-from geometry_msgs.msg import PoseStamped
+from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped
 from nav_msgs.msg import Odometry, Path
+from nav_msgs.srv import GetPlan
 from rcl_interfaces.msg import SetParametersResult
+from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
 from rclpy.impl.rcutils_logger import RcutilsLogger
+from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from rclpy.logging import get_logger
-from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.task import Future
 from sensor_msgs.msg import PointCloud2
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 from visualization_msgs.msg import MarkerArray
@@ -83,10 +86,19 @@ from msg_adapters import (
     obstacle_columns_from_pointcloud,
     obstacle_from_odometry,
     path_from_plan,
+    robot_pose_from_pose,
     robot_state_from_odometry,
     trajectory_from_plan,
+    yaw_from_quaternion,
 )
-from rcs_planner.parameters import NODE_AGENT_MODELS, PARAMETERS, REPLAN_PARAMETERS, check_parameter
+from rcs_planner.parameters import (
+    COLD_PARAMETERS,
+    NODE_AGENT_MODELS,
+    PARAMETERS,
+    REPLAN_PARAMETERS,
+    check_parameter,
+    parse_frame_offsets,
+)
 from rcs_planner.plan import Plan
 from rcs_planner.planner import REAL_TIME_FEASIBILITY_TOL, REAL_TIME_TOL, PlannerSettings, ScenePlanner
 from rcs_planner.scene import Agent, MonteCarloConfig, RiskConfig, Scene, validate_scene
@@ -143,7 +155,7 @@ _REJECTION_KINDS = ("frame_id", "max_obstacle_speed", "max_velocity_variance", "
 #: extra diagnostic keys after DIAGNOSTIC_KEYS
 EXTRA_DIAGNOSTIC_KEYS = ("dropped_obstacles", "rejected_messages", "published_plans", "plan_start_s",
                          "min_clearance_m", "trigger", "codegen", "builds", "stale_messages", "internal_errors",
-                         "last_rejection")
+                         "last_rejection", "goal", "lifecycle")
 
 _OK, _WARN, _ERROR = DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR
 
@@ -172,45 +184,62 @@ class _Settings:
     max_velocity_variance: float
     max_cloud_points: int
     default_variance: float
+    time_budget: float
+    risk_budget: float
+    goal_heading: str
+    goal_heading_tolerance: float
 
 
-class RcsPlannerNode(Node):
-    """The planner node; see the module docstring for its interface."""
+class RcsPlannerNode(LifecycleNode):
+    """The planner node, a managed lifecycle node; see the module docstring for its interface."""
 
     def __init__(self, node_name: str = "rcs_planner", **kwargs) -> None:
         super().__init__(node_name, **kwargs)
         # validation runs for the declared defaults and overrides too, so register it first
         self.add_on_set_parameters_callback(self._validate_parameters)
+        name, default, descriptor = next(p for p in PARAMETERS if p[0] == "autostart")
+        self.declare_parameter(name, default, descriptor)
+        self._guard_change_state()
         self._slots: int | None = None
-        try:
-            for name, default, descriptor in PARAMETERS:
-                self.declare_parameter(name, default, descriptor)
-        except ParameterException:  # a bad override (params file, command line): no half-made node
-            super().destroy_node()
-            raise
-        self.frame_id: str = self.get_parameter("frame_id").value
-        self.agent_model: str = self.get_parameter("agent_model").value
-        #: obstacle slots of the one problem structure (max_obstacles at start-up)
-        self._slots = int(self.get_parameter("max_obstacles").value)
-        max_time = self.get_parameter("solver.max_time_s").value
-        self.planner = ScenePlanner(PlannerSettings(
-            intervals=self.get_parameter("intervals").value,
-            substeps=self.get_parameter("substeps").value,
-            max_starts=self.get_parameter("multistart.max_starts").value,
-            monte_carlo=False,  # computed by the worker, with the (changeable) sample count
-            method="sqp",
-            slots=self._slots,
-            sqp=SqpOptions(max_time_s=max_time, codegen=self.get_parameter("solver.codegen").value),
-            warm_tol=REAL_TIME_TOL, warm_feasibility_tol=REAL_TIME_FEASIBILITY_TOL,
-        ))
+        self._active = False
+        self._configured = False
+        self._worker: PlanningWorker | None = None
         self.status_name = self.get_fully_qualified_name().lstrip("/")
+        self._diagnostics_pub = self.create_publisher(DiagnosticArray, "/diagnostics", DIAGNOSTICS_QOS)
+        self._reset_state()
+        self.configure_error = ""
+        #: republishes the last status with current counters (in every lifecycle state)
+        self._heartbeat = self.create_timer(DIAGNOSTICS_PERIOD_S, self._guarded("heartbeat", self._on_heartbeat))
+        if self.get_parameter("autostart").value:
+            if self.trigger_configure() == TransitionCallbackReturn.SUCCESS:
+                self.trigger_activate()
 
-        # stored inputs
+    def _guard_change_state(self) -> None:
+        """rclpy's change_state service raises (and ends the process) for a transition that the current
+        state does not have; answer such a request with success false instead."""
+        service = getattr(self, "_service_change_state", None)
+        if service is None:
+            return
+        original = service.callback
+
+        def change_state(request, response):
+            try:
+                return original(request, response)
+            except RuntimeError as exc:  # RCLError: the transition is not registered for this state
+                self._warn("lifecycle", f"change_state: transition {request.transition.id} "
+                                        f"{request.transition.label!r} refused: {exc}")
+                response.success = False
+                return response
+
+        service.callback = change_state
+
+    def _reset_state(self) -> None:
+        """The stored inputs, results and counters, as after start-up."""
         self._tracks = TrackTable()
         self._cloud: CloudSnapshot | None = None
         self._goal: tuple[float, float] | None = None
-        self._robot: tuple[float, float] | None = None  # from odom
-
+        self._goal_yaw: float | None = None
+        self._robot: tuple[float, float] | None = None  # from odom or pose
         #: results, for introspection (tests, tools): the last published plan, its start time
         #: (node clock, s) and the scene it was planned for (obstacles at the plan start)
         self.last_plan: Plan | None = None
@@ -231,42 +260,86 @@ class RcsPlannerNode(Node):
         #: the latest rejection texts, newest last
         self.rejections: deque[str] = deque(maxlen=32)
         self.dropped_obstacles = 0
+        #: ~/make_plan requests answered with an empty path
+        self.refused_requests = 0
+        #: robot_frame_offsets, read at configure
+        self._frame_offsets: dict[str, tuple[float, float, float]] = {}
         #: the last diagnostic status (level, status key, message)
-        self.last_status: tuple[bytes, str, str] = (_OK, "building", "")
+        self.last_status: tuple[bytes, str, str] = (_OK, "unconfigured", "")
         self._last_values: dict[str, str] = {}
         self._last_trigger = ""
         self._last_clearance: float | None = None
         self._last_state: str | None = None
         self._last_diagnostics_time = -math.inf
-        self._loggers: dict[str, RcutilsLogger] = {}
+        self._loggers: dict[str, RcutilsLogger] = getattr(self, "_loggers", {})
+        self.planner: ScenePlanner | None = None
 
+    # ------------------------------------------------------------------ lifecycle
+    def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Declare and read the parameters, create the interfaces and start the background build."""
+        try:
+            for name, default, descriptor in PARAMETERS:
+                if not self.has_parameter(name):
+                    self.declare_parameter(name, default, descriptor)
+        except ParameterException as exc:  # a bad override (params file, command line): refuse, never crash
+            self.configure_error = f"invalid parameters: {exc}"
+            self.get_logger().error(f"configure failed: {self.configure_error}")
+            self._publish(_ERROR, "unconfigured", f"configure failed: {self.configure_error}",
+                          dict.fromkeys(DIAGNOSTIC_KEYS, "nan") | {"status": "unconfigured"}, self._now())
+            return TransitionCallbackReturn.FAILURE
+        self.configure_error = ""
+        self.frame_id: str = self.get_parameter("frame_id").value
+        self.agent_model: str = self.get_parameter("agent_model").value
+        #: obstacle slots of the one problem structure (max_obstacles at start-up)
+        self._slots = int(self.get_parameter("max_obstacles").value)
+        self._frame_offsets = parse_frame_offsets(self.get_parameter("robot_frame_offsets").value)
+        max_time = self.get_parameter("solver.max_time_s").value
+        self.planner = ScenePlanner(PlannerSettings(
+            intervals=self.get_parameter("intervals").value,
+            substeps=self.get_parameter("substeps").value,
+            max_starts=self.get_parameter("multistart.max_starts").value,
+            monte_carlo=False,  # computed by the worker, with the (changeable) sample count
+            method="sqp",
+            slots=self._slots,
+            sqp=SqpOptions(max_time_s=max_time, codegen=self.get_parameter("solver.codegen").value),
+            warm_tol=REAL_TIME_TOL, warm_feasibility_tol=REAL_TIME_FEASIBILITY_TOL,
+        ))
         self._scheduler = ReplanScheduler(
             clock=self._now, settle_s=self.get_parameter("replan.settle_s").value,
             rate_hz=self.get_parameter("replan_rate_hz").value,
             startup_wait_s=self.get_parameter("startup.wait_for_obstacles_s").value)
         self._events: queue.SimpleQueue[PlanEvent | tuple] = queue.SimpleQueue()
+        self._requests: dict[int, tuple] = {}
         self._guard = self.create_guard_condition(self._guarded("plan results", self._on_events))
         self._worker = PlanningWorker(self.planner, self._post, lambda: self._scheduler.generation,
-                                      publish=self._publish_plan,
-                                      name=f"{node_name}_planner")
-
+                                      publish=self._publish_plan, name=f"{self.get_name()}_planner")
         # every callback is guarded: no input can end the process (see _guarded)
-        self.create_subscription(Odometry, "obstacles", self._guarded("obstacles", self._on_obstacle), OBSTACLE_QOS)
-        self.create_subscription(PointCloud2, "obstacles_cloud", self._guarded("obstacles_cloud", self._on_cloud),
-                                 CLOUD_QOS)
-        self.create_subscription(PoseStamped, "goal_pose", self._guarded("goal_pose", self._on_goal), GOAL_QOS)
-        self.create_subscription(Odometry, "odom", self._guarded("odom", self._on_odom), ODOM_QOS)
-        self._plan_pub = self.create_publisher(Path, "plan", PLAN_QOS)
-        self._trajectory_pub = self.create_publisher(MultiDOFJointTrajectory, "plan_trajectory", PLAN_QOS)
-        self._markers_pub = self.create_publisher(MarkerArray, "plan_markers", PLAN_QOS)
-        self._diagnostics_pub = self.create_publisher(DiagnosticArray, "/diagnostics", DIAGNOSTICS_QOS)
+        self._subscriptions_made = [
+            self.create_subscription(Odometry, "obstacles", self._guarded("obstacles", self._on_obstacle),
+                                     OBSTACLE_QOS),
+            self.create_subscription(PointCloud2, "obstacles_cloud", self._guarded("obstacles_cloud", self._on_cloud),
+                                     CLOUD_QOS),
+            self.create_subscription(PoseStamped, "goal_pose", self._guarded("goal_pose", self._on_goal), GOAL_QOS),
+            self.create_subscription(Odometry, "odom", self._guarded("odom", self._on_odom), ODOM_QOS),
+            self.create_subscription(PoseWithCovarianceStamped, "pose", self._guarded("pose", self._on_pose),
+                                     ODOM_QOS),
+        ]
+        self._plan_pub = self.create_lifecycle_publisher(Path, "plan", PLAN_QOS)
+        self._trajectory_pub = self.create_lifecycle_publisher(MultiDOFJointTrajectory, "plan_trajectory", PLAN_QOS)
+        self._markers_pub = self.create_lifecycle_publisher(MarkerArray, "plan_markers", PLAN_QOS)
+        # its own callback group: a request awaiting the worker must not hold the default group, which
+        # would keep the plan results (and every other callback) from running meanwhile
+        self._make_plan = self.create_service(GetPlan, "~/make_plan", self._on_make_plan,
+                                              callback_group=ReentrantCallbackGroup())
         #: one-shot: wakes the scheduler when the next plan is due
         self._wake = self.create_timer(MIN_WAKE_S, self._guarded("wake-up", self._on_wake), autostart=False)
         #: periodic: track expiry, drift and goal checks
         self._housekeeping = self.create_timer(1.0 / self.get_parameter("replan_rate_hz").value,
                                                self._guarded("housekeeping", self._on_housekeeping))
-        self._heartbeat = self.create_timer(DIAGNOSTICS_PERIOD_S, self._guarded("heartbeat", self._on_heartbeat))
-        self.add_post_set_parameters_callback(self._after_set_parameters)
+        if not self._configured:
+            self.add_post_set_parameters_callback(self._after_set_parameters)
+        self._configured = True
+        self._last_state = None
         self._report_state(_OK, "building", f"building the problem ({self._slots} obstacle slots)", self._now())
         # the problem is built in the worker, off the executor
         self._worker.build(self._template_scene(), lambda error: self._post(("built", error)))
@@ -274,16 +347,64 @@ class RcsPlannerNode(Node):
             f"planning in frame {self.frame_id!r} for a {self.agent_model} robot "
             f"({self.planner.settings.intervals} intervals, up to {self.planner.settings.max_starts} starts, "
             f"{self._slots} obstacle slots)")
+        return TransitionCallbackReturn.SUCCESS
 
-    def destroy_node(self) -> None:
-        """Stop the planning worker (after its current solve) and destroy the node."""
-        worker = getattr(self, "_worker", None)
-        if worker is not None:
-            worker.stop()
-            for prob in list(self.planner._problems.values()):
+    def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Enable the plan publishers and start planning."""
+        result = super().on_activate(state)
+        self._active = True
+        self._last_state = None
+        if self._scheduler.ready_flag:
+            self._report_state(_OK, "ready", "active", self._now())
+        self._scheduler.changed("activated", complete=True)
+        self._kick()
+        return result
+
+    def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Stop planning and publishing; the tracks and the last plan are kept."""
+        self._active = False
+        self._wake.cancel()
+        self._last_state = None
+        self._report_state(_OK, "inactive", "inactive: not planning", self._now())
+        return super().on_deactivate(state)
+
+    def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Stop the worker and drop the interfaces, the problem and every stored input and result."""
+        self._teardown()
+        self._reset_state()
+        self._report_state(_OK, "unconfigured", "cleaned up", self._now())
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Stop the worker and drop the interfaces."""
+        self._active = False
+        self._teardown()
+        return TransitionCallbackReturn.SUCCESS
+
+    def _teardown(self) -> None:
+        self._active = False
+        if self._worker is not None:
+            self._worker.stop()
+            for prob in list(self.planner._problems.values()) if self.planner is not None else []:
                 close = getattr(prob.solver, "close", None)
                 if close is not None:
                     close()
+            self._worker = None
+        if not self._configured:
+            return
+        for sub in self._subscriptions_made:
+            self.destroy_subscription(sub)
+        for timer in (self._wake, self._housekeeping):
+            self.destroy_timer(timer)
+        for pub in (self._plan_pub, self._trajectory_pub, self._markers_pub):
+            self.destroy_lifecycle_publisher(pub)
+        self.destroy_service(self._make_plan)
+        self.destroy_guard_condition(self._guard)
+        self._configured = False
+
+    def destroy_node(self) -> None:
+        """Stop the planning worker (after its current solve) and destroy the node."""
+        self._teardown()
         super().destroy_node()
 
     # ------------------------------------------------------------------ parameters
@@ -297,7 +418,10 @@ class RcsPlannerNode(Node):
 
     def _after_set_parameters(self, parameters: list[Parameter]) -> None:
         for p in parameters:
-            if p.name in REPLAN_PARAMETERS:
+            if p.name in COLD_PARAMETERS:
+                self._worker.budget_weight = None  # the next plan searches the weight again
+                self._scheduler.changed(f"parameter {p.name}", complete=True)
+            elif p.name in REPLAN_PARAMETERS:
                 self._scheduler.changed(f"parameter {p.name}", complete=True)
             elif p.name == "replan_rate_hz":
                 self._scheduler.configure(rate_hz=p.value)
@@ -323,6 +447,8 @@ class RcsPlannerNode(Node):
             max_future=get("max_future_s"), max_obstacle_speed=get("max_obstacle_speed"),
             max_velocity_variance=get("max_velocity_variance"), max_cloud_points=get("max_cloud_points"),
             default_variance=get("default_velocity_variance"),
+            time_budget=get("risk.time_budget"), risk_budget=get("risk.max_collision_probability"),
+            goal_heading=get("goal_heading"), goal_heading_tolerance=get("goal_heading_tolerance"),
         )
 
     # ------------------------------------------------------------------ callbacks: validate, adapt, store
@@ -417,40 +543,133 @@ class RcsPlannerNode(Node):
         self._scheduler.changed("obstacles", complete=True, obstacles=True)
         self._kick()
 
-    def _on_goal(self, msg: PoseStamped) -> None:
+    def _goal_problem(self, topic: str, msg: PoseStamped, start: tuple[float, float]) -> str | None:
+        """Why the goal pose ``msg`` cannot be planned for from ``start`` (naming the field or the
+        parameter), or None."""
         if msg.header.frame_id != self.frame_id:
-            self._reject(f"goal_pose: header.frame_id: frame {msg.header.frame_id!r} differs from planning frame "
-                         f"{self.frame_id!r}; transforming between frames needs tf2, which this install does not have")
-            return
+            return (f"{topic}: header.frame_id: frame {msg.header.frame_id!r} differs from planning frame "
+                    f"{self.frame_id!r}; transforming between frames needs tf2, which this install does not have")
         p = msg.pose.position
         goal = (float(p.x), float(p.y))
         for name, value in zip(("x", "y"), goal):
             if not math.isfinite(value):
-                self._reject(f"goal_pose: pose.position.{name} is {value}")
-                return
+                return f"{topic}: pose.position.{name} is {value}"
+        try:
+            yaw_from_quaternion(msg.pose.orientation, topic, "pose.orientation")
+        except ValueError as exc:
+            return str(exc)
         s = self._settings()
-        distance = math.dist(self._robot_position(s), goal)
+        distance = math.dist(start, goal)
         if distance > s.workspace_radius:
-            self._reject(f"goal_pose: goal ({goal[0]:.6g}, {goal[1]:.6g}) is {distance:.6g} m from the robot, "
-                         f"beyond workspace_radius_m = {s.workspace_radius:g}; refused")
-            return
+            return (f"{topic}: goal ({goal[0]:.6g}, {goal[1]:.6g}) is {distance:.6g} m from the robot, "
+                    f"beyond workspace_radius_m = {s.workspace_radius:g}; refused")
         if distance / s.max_speed > s.max_travel_time:
-            self._reject(f"goal_pose: goal ({goal[0]:.6g}, {goal[1]:.6g}) needs at least "
-                         f"{distance / s.max_speed:.6g} s at max_speed, more than max_travel_time_s = "
-                         f"{s.max_travel_time:g}; refused")
+            return (f"{topic}: goal ({goal[0]:.6g}, {goal[1]:.6g}) needs at least {distance / s.max_speed:.6g} s "
+                    f"at max_speed, more than max_travel_time_s = {s.max_travel_time:g}; refused")
+        return None
+
+    def _on_goal(self, msg: PoseStamped) -> None:
+        why = self._goal_problem("goal_pose", msg, self._robot_position(self._settings()))
+        if why is not None:
+            self._reject(why)
             return
-        if goal != self._goal:
-            self._goal = goal
+        p = msg.pose.position
+        goal = (float(p.x), float(p.y))
+        yaw = yaw_from_quaternion(msg.pose.orientation, "goal_pose", "pose.orientation")
+        if goal != self._goal or yaw != self._goal_yaw:
+            # a new goal preempts the old one: the plan running for it is superseded
+            self._goal, self._goal_yaw = goal, yaw
             self._scheduler.changed("goal", complete=True)
             self._kick()
 
+    def _robot_in_frame(self, topic: str, xy, frame: str) -> tuple[float, float] | None:
+        """A robot position in the planning frame: as given, or through ``robot_frame_offsets``; None
+        (rejected, with the reason) for another frame."""
+        if frame == self.frame_id:
+            return float(xy[0]), float(xy[1])
+        offset = self._frame_offsets.get(frame)
+        if offset is None:
+            self._reject(f"{topic}: header.frame_id: frame {frame!r} differs from planning frame {self.frame_id!r} "
+                         "and robot_frame_offsets has no entry for it; this install has no tf2")
+            return None
+        ox, oy, oyaw = offset
+        c, s_ = math.cos(oyaw), math.sin(oyaw)
+        return ox + c * float(xy[0]) - s_ * float(xy[1]), oy + s_ * float(xy[0]) + c * float(xy[1])
+
     def _on_odom(self, msg: Odometry) -> None:
         try:
-            xy, _yaw, _speed, _stamp = robot_state_from_odometry(msg, self.frame_id)
+            xy, _yaw, _speed, _stamp = robot_state_from_odometry(msg, None)
         except ValueError as exc:
             self._reject(f"odom: {exc}")
             return
-        self._robot = (float(xy[0]), float(xy[1]))
+        robot = self._robot_in_frame("odom", xy, msg.header.frame_id)
+        if robot is not None:
+            self._robot = robot
+
+    def _on_pose(self, msg: PoseWithCovarianceStamped) -> None:
+        try:
+            xy, _yaw, frame, _stamp = robot_pose_from_pose(msg)
+        except ValueError as exc:
+            self._reject(f"pose: {exc}")
+            return
+        robot = self._robot_in_frame("pose", xy, frame)
+        if robot is not None:
+            self._robot = robot
+
+    # ------------------------------------------------------------------ plans on request
+    async def _on_make_plan(self, request: GetPlan.Request, response: GetPlan.Response) -> GetPlan.Response:
+        """``~/make_plan``: a plan from the request's start (empty frame: the robot) to its goal with the
+        current obstacles, solved by the worker between updates; an empty path and a reason when the
+        request cannot be planned."""
+        response.plan.header.frame_id = self.frame_id
+        response.plan.header.stamp = self.get_clock().now().to_msg()
+        now = self._now()
+        s = self._settings()
+        if request.start.header.frame_id:
+            p = request.start.pose.position
+            start = (float(p.x), float(p.y))
+            if request.start.header.frame_id != self.frame_id:
+                return self._request_refused(response, f"make_plan: start: header.frame_id: frame "
+                                                       f"{request.start.header.frame_id!r} differs from planning "
+                                                       f"frame {self.frame_id!r}")
+            if not all(math.isfinite(v) for v in start):
+                return self._request_refused(response, f"make_plan: start: pose.position is {start}")
+        else:
+            start = self._robot_position(s)
+        why = self._goal_problem("make_plan: goal", request.goal, start)
+        if why is not None:
+            return self._request_refused(response, why)
+        if self._worker is None or not self._scheduler.ready_flag:
+            return self._request_refused(response, "make_plan: the problem is not built yet")
+        goal = (float(request.goal.pose.position.x), float(request.goal.pose.position.y))
+        yaw = yaw_from_quaternion(request.goal.pose.orientation, "make_plan: goal", "pose.orientation")
+        scene, info, problem = self._scene(start, goal, yaw, now, s, "make_plan")
+        if scene is None:
+            return self._request_refused(response, f"make_plan: {problem[2]}")
+        future = Future()
+        key = id(future)
+        self._requests[key] = future
+        self._worker.request(scene, lambda plan, error: self._post(("request", key, plan, error)))
+        plan, error = await future
+        if error or plan is None or not plan.solved:
+            return self._request_refused(response, f"make_plan: {error or ('solve ' + plan.status.value)}")
+        path = path_from_plan(plan, self.frame_id, now, goal=goal, goal_yaw=info.get("goal_yaw"))
+        response.plan = path
+        if self.get_parameter("make_plan.publish").value and self._active:
+            self._plan_pub.publish(path)
+            self._trajectory_pub.publish(trajectory_from_plan(plan, self.frame_id, now, goal=goal,
+                                                              goal_yaw=info.get("goal_yaw")))
+        return response
+
+    def _request_refused(self, response: GetPlan.Response, reason: str) -> GetPlan.Response:
+        """An empty path for a request that cannot be planned, with the reason logged and on /diagnostics."""
+        self.refused_requests += 1
+        self.last_rejection = reason
+        self._warn("make_plan", reason)
+        values = dict(self._last_values) or dict.fromkeys(DIAGNOSTIC_KEYS, "nan")
+        self._publish(_WARN, values.get("status", "ready"), reason, values, self._now())
+        response.plan.poses = []
+        return response
 
     def _template_scene(self) -> Scene:
         """A scene of the node's problem structure (model, risk settings), for the start-up build."""
@@ -464,8 +683,8 @@ class RcsPlannerNode(Node):
 
     # ------------------------------------------------------------------ scheduling
     def _kick(self) -> None:
-        """Start the due plan, or arm the wake-up timer for when it is due."""
-        while True:
+        """Start the due plan, or arm the wake-up timer for when it is due (only while active)."""
+        while self._active:
             due = self._scheduler.due()
             if due is None:
                 return
@@ -533,11 +752,27 @@ class RcsPlannerNode(Node):
         if s.goal_tolerance > 0.0 and math.dist(robot, goal) <= s.goal_tolerance:
             self._report_state(_OK, "goal_reached", f"goal {goal} reached", now, s)
             return None
+        warm, shift = self._warm_start(now)
+        scene, info, problem = self._scene(robot, goal, self._goal_yaw, now, s, ticket.trigger, warm, shift)
+        if scene is None:
+            level, key, text = problem
+            self._report_problem(level, key, text, now, info)
+            return None
+        keep_shift = now - self.last_plan_start if self._robot is not None else 0.0
+        keep = self.last_plan if self._plan_goal == goal else None
+        return PlanJob(ticket=ticket, scene=scene, warm=warm, shift=shift, keep=keep, keep_shift=keep_shift,
+                       samples=s.samples, stamp=now, info=info, max_travel_time=s.max_travel_time,
+                       time_budget=s.time_budget if s.time_budget >= 1.0 else None,
+                       risk_budget=s.risk_budget if 0.0 < s.risk_budget < 1.0 else None)
+
+    def _scene(self, robot: tuple[float, float], goal: tuple[float, float], yaw: float | None, now: float,
+               s: _Settings, trigger: str, warm: Plan | None = None, shift: float = 0.0):
+        """The scene to plan from ``robot`` to ``goal`` with the newest obstacle estimates (the most
+        relevant ``max_obstacles`` of them): (scene, info, None), or (None, info, (level, key, reason))."""
         parts = [ObstacleArrays.of([e.at(now) for e in self._tracks.estimates()])]
         if self._cloud is not None:
             parts.append(self._cloud.at(now))
         candidates = ObstacleArrays.concat(parts)
-        warm, shift = self._warm_start(now)
         ref_t, ref_xy = reference_path(robot, goal, s.max_speed, warm, shift)
         kept_index, dropped = select_relevant_index(candidates, s.safe_distance, s.max_obstacles, ref_t, ref_xy)
         kept = candidates.take(kept_index).obstacles()
@@ -546,22 +781,23 @@ class RcsPlannerNode(Node):
             self._warn("dropped_obstacles", f"{len(candidates)} obstacles exceed max_obstacles = {s.max_obstacles}: "
                                             f"dropped the {len(dropped)} least relevant "
                                             f"({', '.join(candidates.ids[dropped[:10]].tolist())})")
-        info = {"obstacles": len(kept), "mode": s.mode, "weight": s.weight, "trigger": ticket.trigger}
+        respect = s.goal_heading == "respect" and yaw is not None
+        info = {"obstacles": len(kept), "mode": s.mode, "weight": s.weight, "trigger": trigger,
+                "goal_yaw": yaw if respect else None}
         blocker = inside_safe_distance(robot, kept, s.safe_distance)
         if blocker is not None:
-            self._report_problem(_ERROR, "robot_in_obstacle",
-                                 f"robot at ({robot[0]:.2f}, {robot[1]:.2f}) is inside the safe distance of "
-                                 f"obstacle {blocker.id!r}; no plan", now, info)
-            return None
+            return None, info, (_ERROR, "robot_in_obstacle",
+                                f"robot at ({robot[0]:.2f}, {robot[1]:.2f}) is inside the safe distance of "
+                                f"obstacle {blocker.id!r}; no plan")
         blocker = inside_safe_distance(goal, kept, s.safe_distance)
         if blocker is not None:
-            self._report_problem(_WARN, "goal_in_obstacle",
-                                 f"goal ({goal[0]:.2f}, {goal[1]:.2f}) is inside the safe distance of obstacle "
-                                 f"{blocker.id!r} now; no plan until it moves away", now, info)
-            return None
+            return None, info, (_WARN, "goal_in_obstacle",
+                                f"goal ({goal[0]:.2f}, {goal[1]:.2f}) is inside the safe distance of obstacle "
+                                f"{blocker.id!r} now; no plan until it moves away")
         scene = Scene(
             name=self.status_name,
-            agent=Agent(model=self.agent_model, start=robot, goal=goal, max_speed=s.max_speed),
+            agent=Agent(model=self.agent_model, start=robot, goal=goal, max_speed=s.max_speed,
+                        goal_heading=yaw if respect else None, goal_heading_tolerance=s.goal_heading_tolerance),
             safe_distance=s.safe_distance,
             obstacles=tuple(kept),
             risk=RiskConfig(weight=s.weight, mode=s.mode, relevance=s.relevance, constraint_power=s.constraint_power),
@@ -570,21 +806,19 @@ class RcsPlannerNode(Node):
         try:
             validate_scene(scene)
         except ValueError as exc:
-            self._report_problem(_ERROR, "error", f"planning failed: {exc}", now, info)
-            return None
-        keep_shift = now - self.last_plan_start if self._robot is not None else 0.0
-        keep = self.last_plan if self._plan_goal == goal else None
-        return PlanJob(ticket=ticket, scene=scene, warm=warm, shift=shift, keep=keep, keep_shift=keep_shift,
-                       samples=s.samples, stamp=now, info=info, max_travel_time=s.max_travel_time)
+            return None, info, (_ERROR, "error", f"planning failed: {exc}")
+        return scene, info, None
 
     # ------------------------------------------------------------------ results (from the worker)
     def _publish_plan(self, job: PlanJob, plan: Plan) -> bool:
         """Called by the worker thread with a solved plan: publish it at once (rclpy publishers are
         thread-safe), unless it is a background cold plan that newer data superseded."""
-        if not self._scheduler.publishable(job.ticket):
+        if not self._active or not self._scheduler.publishable(job.ticket):
             return False
-        self._plan_pub.publish(path_from_plan(plan, self.frame_id, job.stamp))
-        self._trajectory_pub.publish(trajectory_from_plan(plan, self.frame_id, job.stamp))
+        self._plan_pub.publish(path_from_plan(plan, self.frame_id, job.stamp, goal=job.scene.agent.goal,
+                                              goal_yaw=job.info.get("goal_yaw")))
+        self._trajectory_pub.publish(trajectory_from_plan(plan, self.frame_id, job.stamp, goal=job.scene.agent.goal,
+                                                          goal_yaw=job.info.get("goal_yaw")))
         return True
 
     def _post(self, event) -> None:
@@ -604,7 +838,11 @@ class RcsPlannerNode(Node):
             if not rclpy.ok(context=self.context):
                 return
             try:
-                if isinstance(event, tuple):
+                if isinstance(event, tuple) and event[0] == "request":
+                    future = self._requests.pop(event[1], None)
+                    if future is not None and not future.done():
+                        future.set_result((event[2], event[3]))
+                elif isinstance(event, tuple):
                     self._on_built(event[1])
                 else:
                     self._on_plan_event(event)
@@ -692,6 +930,8 @@ class RcsPlannerNode(Node):
         self._loggers[kind].warning(text, throttle_duration_sec=WARN_THROTTLE_S)
 
     def _codegen(self) -> str:
+        if self.planner is None:
+            return "off"
         statuses = [getattr(p.solver, "codegen_status", "off") for p in self.planner._problems.values()]
         return statuses[-1] if statuses else "off"
 
@@ -705,7 +945,9 @@ class RcsPlannerNode(Node):
             "min_clearance_m": f"{self._last_clearance:.6g}" if self._last_clearance is not None else "nan",
             "trigger": self._last_trigger,
             "codegen": self._codegen(),
-            "builds": str(self.planner.builds),
+            "builds": str(self.planner.builds if self.planner is not None else 0),
+            "goal": "nan nan" if self._plan_goal is None else f"{self._plan_goal[0]:.9g} {self._plan_goal[1]:.9g}",
+            "lifecycle": "active" if self._active else ("inactive" if self._configured else "unconfigured"),
             "stale_messages": str(self.stale_messages),
             "internal_errors": str(self.internal_errors),
             "last_rejection": self.last_rejection[:300],
@@ -729,10 +971,20 @@ class RcsPlannerNode(Node):
         values = {kv.key: kv.value for kv in first.values}
         if status is not None:
             values["status"] = status
+        level_out = first.level
+        if plan.budget:
+            b = plan.budget
+            values.update(weight=f"{b['weight_used']:.6g}", budget=f"{b['kind']} {b['value']:g}",
+                          budget_status=b["status"], nominal_travel_time_s=f"{b['nominal_travel_time']:.6g}",
+                          budget_solves=str(b["solves"]))
+            if b["status"] == "risk_unattainable" and level == _OK:
+                values["status"] = "risk_unattainable"
+                level_out = _WARN
+                message = f"{message}; no plan reaches P_c <= {b['value']:g}: the safest found"
         self._last_trigger = info["trigger"]
         self._last_clearance = plan.min_clearance if level == _OK else self._last_clearance
         self._last_state = None
-        self._publish(first.level, values.get("status", plan.status.value), message, values, now)
+        self._publish(level_out, values.get("status", plan.status.value), message, values, now)
 
     def _report_problem(self, level: bytes, key: str, message: str, now: float, info: dict) -> None:
         values = dict.fromkeys(DIAGNOSTIC_KEYS, "nan")

@@ -19,6 +19,9 @@ from rcs_planner.sensitivity import PENALTY_MODES
 #: which neither message carries)
 NODE_AGENT_MODELS = ("unicycle", "constant_speed")
 
+#: how the goal pose's orientation is used
+GOAL_HEADING_MODES = ("ignore", "respect")
+
 #: the bound of each coordinate of the ``start`` parameter, m
 START_LIMIT_M = 1e7
 
@@ -26,8 +29,11 @@ START_LIMIT_M = 1e7
 REPLAN_PARAMETERS = frozenset({
     "max_speed", "safe_distance", "start", "risk.weight", "risk.mode", "risk.relevance", "max_obstacles",
     "default_velocity_variance", "monte_carlo.samples", "monte_carlo.seed", "goal_tolerance",
-    "max_travel_time_s", "workspace_radius_m",
+    "max_travel_time_s", "workspace_radius_m", "goal_heading", "goal_heading_tolerance",
 })
+
+#: parameters whose change makes the next plan a cold one (a budget search)
+COLD_PARAMETERS = frozenset({"risk.time_budget", "risk.max_collision_probability"})
 
 
 # ----------------------------------------------------------------------------- parameters
@@ -53,6 +59,9 @@ def _descriptor(description: str, *, read_only: bool = False, floats: tuple[floa
 
 #: (name, default, descriptor) of every parameter; defaults match config/rcs_planner.yaml
 PARAMETERS: tuple[tuple[str, object, ParameterDescriptor], ...] = (
+    ("autostart", True, _descriptor(
+        "Configure and activate at start-up (no lifecycle manager needed); false: wait for the lifecycle "
+        "transitions.", read_only=True)),
     ("frame_id", "map", _descriptor(
         "Planning frame. Obstacles, odometry and goals in another frame are rejected: this install has no tf2.",
         read_only=True)),
@@ -66,11 +75,29 @@ PARAMETERS: tuple[tuple[str, object, ParameterDescriptor], ...] = (
     ("start", [0.0, 0.0], _descriptor(
         f"Robot position [x, y] in frame_id used while no odom has arrived, m; each coordinate within "
         f"+-{START_LIMIT_M:g}.")),
+    ("goal_heading", "ignore", _descriptor(
+        "ignore: the goal pose's orientation is not planned for; respect: the plan ends with the goal yaw "
+        "(unicycle and constant_speed), within goal_heading_tolerance.", choices=GOAL_HEADING_MODES)),
+    ("goal_heading_tolerance", 0.05, _descriptor("Tolerance of a respected goal heading, rad.",
+                                                 floats=(0.001, 3.14))),
+    ("robot_frame_offsets", [""], _descriptor(
+        "Fixed planar transforms for robot poses (odom, pose) in other frames, one 'frame x y yaw' string "
+        "each: the pose of that frame's origin in frame_id (m, m, rad). This install has no tf2.",
+        read_only=True)),
+    ("make_plan.publish", False, _descriptor(
+        "Publish the plans made for ~/make_plan requests on plan as well (they are always returned).")),
     ("goal_tolerance", 0.2, _descriptor(
         "The goal counts as reached (no more plans) when the robot is this close to it, m; 0 never.",
         floats=(0.0, 100.0))),
     ("risk.weight", 0.33, _descriptor("Weight alpha of the sensitivity penalty; 0 plans time-optimally.",
                                       floats=(0.0, 1000.0))),
+    ("risk.time_budget", 0.0, _descriptor(
+        "0: plan with risk.weight. Else a factor F >= 1: the lowest-risk plan with t_f <= F x the nominal "
+        "travel time (a cold plan searches the weight; warm re-solves keep it).", floats=(0.0, 100.0))),
+    ("risk.max_collision_probability", 0.0, _descriptor(
+        "0: plan with risk.weight. Else P in (0, 1): the fastest plan with collision probability <= P, or "
+        "status risk_unattainable with the safest plan found (a cold plan searches the weight).",
+        floats=(0.0, 1.0))),
     ("risk.mode", "rcs", _descriptor("Sensitivity penalty.", choices=PENALTY_MODES)),
     ("risk.relevance", "logistic_derivative", _descriptor("Relevance function of the rcs penalty.",
                                                           choices=tuple(RELEVANCE))),
@@ -138,6 +165,17 @@ def check_parameter(name: str, value: object) -> str | None:
         return f"agent_model: unknown model {value!r}; expected one of {list(NODE_AGENT_MODELS)}"
     if name == "frame_id" and not (isinstance(value, str) and value):
         return "frame_id: must not be empty"
+    if name == "risk.time_budget" and isinstance(value, float) and 0.0 < value < 1.0:
+        return f"risk.time_budget: 0 (off) or a factor >= 1 of the nominal travel time, got {value}"
+    if name == "risk.max_collision_probability" and isinstance(value, float) and value >= 1.0:
+        return f"risk.max_collision_probability: 0 (off) or a probability in (0, 1), got {value}"
+    if name == "goal_heading" and value not in GOAL_HEADING_MODES:
+        return f"goal_heading: expected one of {list(GOAL_HEADING_MODES)}, got {value!r}"
+    if name == "robot_frame_offsets":
+        try:
+            parse_frame_offsets(value)
+        except ValueError as exc:
+            return str(exc)
     if name == "start":
         values = list(value) if isinstance(value, (list, tuple, array.array)) else []
         if len(values) != 2 or not all(isinstance(v, float) and math.isfinite(v) for v in values):
@@ -145,3 +183,23 @@ def check_parameter(name: str, value: object) -> str | None:
         if any(abs(v) > START_LIMIT_M for v in values):
             return f"start: each coordinate must be within +-{START_LIMIT_M:g} m, got {list(values)}"
     return None
+
+
+def parse_frame_offsets(entries) -> dict[str, tuple[float, float, float]]:
+    """``robot_frame_offsets`` as {frame: (x, y, yaw)}; empty strings are ignored. ValueError names the entry."""
+    out: dict[str, tuple[float, float, float]] = {}
+    for entry in list(entries or []):
+        text = str(entry).strip()
+        if not text:
+            continue
+        parts = text.split()
+        try:
+            if len(parts) != 4:
+                raise ValueError
+            x, y, yaw = (float(v) for v in parts[1:])
+        except ValueError:
+            raise ValueError(f"robot_frame_offsets: {text!r}: expected 'frame x y yaw'") from None
+        if not all(math.isfinite(v) for v in (x, y, yaw)):
+            raise ValueError(f"robot_frame_offsets: {text!r}: values must be finite")
+        out[parts[0]] = (x, y, yaw)
+    return out

@@ -34,8 +34,15 @@ class Plan:
     nominal_cost: float
     sensitivity: np.ndarray
     collision_probability: float | None = None
+    #: how ``collision_probability`` was computed: ``exact`` or ``monte_carlo``
+    collision_probability_method: str = ""
+    #: its standard error (0 for the exact method)
+    collision_probability_se: float | None = None
     scene_name: str = ""
     settings: dict = field(default_factory=dict)
+    #: the budget search that chose this plan (status, weight_used, nominal_travel_time, solves, kind,
+    #: value), None without a budget
+    budget: dict | None = None
     #: the core solver's result, for warm starts (None for plans built elsewhere)
     result: object = field(default=None, repr=False)
 

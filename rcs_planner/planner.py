@@ -33,10 +33,11 @@ from dataclasses import asdict, dataclass, field, fields, is_dataclass
 import casadi as ca
 import numpy as np
 
+from .exact_risk import RiskEstimate, plan_collision_risk
 from .guesses import initial_guesses
 from .ocp import FreeTime, MemberValues, OptimalControlProblem
 from .plan import Plan
-from .risk import collision_probability, min_clearance
+from .risk import min_clearance
 from .scene import Scene, validate_scene
 from .solver import Guess, RcsSolver, Result, RiskSettings, SolverOptions, check_weight, pick_best
 from .sqp import SqpOptions, SqpSolver
@@ -327,6 +328,11 @@ class ScenePlanner:
         prob = self.problem(scene)
         kwargs = prob.solve_kwargs(scene)
         kwargs["time_bounds"] = time_bounds(scene)
+        heading = final_heading_bounds(scene)
+        if heading is not None:
+            if prob.method != "sqp":
+                raise ValueError("agent.goal_heading: a goal heading needs the SQP solver (method 'sqp')")
+            kwargs["final_controls"] = {"heading": heading}
         solver = prob.solver
         result = None
         iterations = 0
@@ -358,7 +364,7 @@ class ScenePlanner:
         elapsed = time.perf_counter() - start_clock
         plan = self._to_plan(scene, prob, result, elapsed, iterations, starts)
         if self.settings.monte_carlo:
-            plan.collision_probability = plan_risk(scene, plan)
+            attach_risk(scene, plan)
         return plan
 
     def _to_plan(self, scene: Scene, prob: _SceneProblem, result: Result, elapsed: float,
@@ -469,15 +475,40 @@ def time_bounds(scene: Scene) -> tuple[float, float]:
     return max(1e-2, 0.999 * straight), max(10.0, 20.0 * straight)
 
 
+def final_heading_bounds(scene: Scene) -> tuple[float, float] | None:
+    """Bounds of the last interval's heading control for ``scene``'s goal heading (None: no goal
+    heading): the goal yaw's representative within [-2 pi, 2 pi] nearest the start-goal bearing,
+    plus or minus the tolerance."""
+    ag = scene.agent
+    if ag.goal_heading is None:
+        return None
+    bearing = math.atan2(ag.goal[1] - ag.start[1], ag.goal[0] - ag.start[0])
+    yaw = float(ag.goal_heading)
+    yaw = yaw + 2.0 * math.pi * round((bearing - yaw) / (2.0 * math.pi))
+    yaw = min(max(yaw, -2.0 * math.pi + ag.goal_heading_tolerance), 2.0 * math.pi - ag.goal_heading_tolerance)
+    return yaw - ag.goal_heading_tolerance, yaw + ag.goal_heading_tolerance
+
+
+def plan_risk_estimate(scene: Scene, plan: Plan, samples: int | None = None,
+                       seed: int | None = None) -> RiskEstimate:
+    """The collision probability of ``plan`` in ``scene``: exact (intervals of colliding speeds) when
+    every obstacle has at most one uncertain velocity component, else the Monte Carlo estimate of
+    the SCENARIOS.md definition with its standard error (``samples``, ``seed``: the scene's when None)."""
+    return plan_collision_risk(scene, plan.t, plan.positions, samples, seed)
+
+
 def plan_risk(scene: Scene, plan: Plan, samples: int | None = None, seed: int | None = None) -> float:
-    """Monte Carlo collision probability of ``plan`` in ``scene`` (SCENARIOS.md definition)."""
-    if not scene.obstacles:
-        return 0.0
-    mc = scene.monte_carlo
-    return collision_probability(
-        plan.t, plan.positions, list(scene.obstacles), [scene.safe_distance_of(o) for o in scene.obstacles],
-        samples=mc.samples if samples is None else samples, seed=mc.seed if seed is None else seed,
-    )
+    """The value of :func:`plan_risk_estimate`."""
+    return plan_risk_estimate(scene, plan, samples, seed).value
+
+
+def attach_risk(scene: Scene, plan: Plan, samples: int | None = None, seed: int | None = None) -> Plan:
+    """Set ``plan``'s collision probability, its method and its standard error; returns ``plan``."""
+    estimate = plan_risk_estimate(scene, plan, samples, seed)
+    plan.collision_probability = estimate.value
+    plan.collision_probability_method = estimate.method
+    plan.collision_probability_se = estimate.standard_error
+    return plan
 
 
 def shifted_guess(plan: Plan, shift: float, intervals: int, model: str) -> Guess:

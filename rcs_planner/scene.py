@@ -62,6 +62,9 @@ class Agent:
     start: tuple[float, float] = (0.0, 0.0)
     goal: tuple[float, float] = (30.0, 0.0)
     max_speed: float = 1.0
+    #: heading (rad) the plan must end with, within ``goal_heading_tolerance``; None: any
+    goal_heading: float | None = None
+    goal_heading_tolerance: float = 0.05
 
 
 @dataclass(frozen=True)
@@ -250,6 +253,11 @@ def validate_scene(scene: Scene, source: str | None = None) -> None:
     for key, value in (("agent.start", ag.start), ("agent.goal", ag.goal)):
         _pair(list(value), key, source)
     _number(ag.max_speed, "agent.max_speed", source, positive=True)
+    if ag.goal_heading is not None:
+        _number(ag.goal_heading, "agent.goal_heading", source)
+        _number(ag.goal_heading_tolerance, "agent.goal_heading_tolerance", source, positive=True)
+        if ag.model == "line":
+            raise _err("agent.goal_heading", "the line model has no heading", source)
     _number(scene.safe_distance, "safe_distance", source, positive=True)
     _choice(scene.risk.mode, "risk.mode", PENALTY_MODES, source)
     _choice(scene.risk.relevance, "risk.relevance", list(RELEVANCE), source)

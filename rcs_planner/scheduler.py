@@ -115,6 +115,11 @@ class ReplanScheduler:
 
     # ---------------------------------------------------------------- decisions
     @property
+    def ready_flag(self) -> bool:
+        """True once the problem is built (:meth:`ready`)."""
+        return self._ready
+
+    @property
     def busy(self) -> bool:
         """True while a plan runs."""
         return self._running is not None

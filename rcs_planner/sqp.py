@@ -126,6 +126,14 @@ def _matrix_out(flat: np.ndarray, m: int, rows: int, cols: int) -> np.ndarray:
     return flat.reshape(m, cols, rows).transpose(0, 2, 1)
 
 
+def qp_size(size: int, least: int) -> int:
+    """``size`` rounded up to a grid of four sizes per octave, at least ``least`` (solver sizes)."""
+    if size <= least:
+        return least
+    step = max(least // 4, 1 << max(int(size - 1).bit_length() - 3, 0))
+    return -(-size // step) * step
+
+
 class _Family:
     """The interval functions of one family's member, and their maps by member count."""
 
@@ -338,9 +346,21 @@ class SqpSolver:
         """The parameter vector P = [d; p0; alpha; q; members], as :class:`RcsSolver` builds it."""
         return solve_parameters(self.ocp, self.problem, self.risk, data, nominal, variance, weight, members)
 
-    def _bounds(self, time_bounds) -> tuple[np.ndarray, np.ndarray]:
+    def _bounds(self, time_bounds, final_controls: dict | None = None) -> tuple[np.ndarray, np.ndarray]:
         lb = np.tile(self._ulb, self.N)
         ub = np.tile(self._uub, self.N)
+        for name, (lo_c, hi_c) in (final_controls or {}).items():
+            sl = self._names["control"].get(name)
+            if sl is None:
+                raise ValueError(f"final_controls: the problem has no control {name!r}")
+            last = slice((self.N - 1) * self.nu + sl.start, (self.N - 1) * self.nu + sl.stop)
+            lo_c, hi_c = float(lo_c), float(hi_c)
+            if not (math.isfinite(lo_c) and math.isfinite(hi_c) and lo_c <= hi_c):
+                raise ValueError(f"final_controls: {name}: need finite lower <= upper, got ({lo_c}, {hi_c})")
+            lb[last] = np.maximum(lb[last], lo_c)
+            ub[last] = np.minimum(ub[last], hi_c)
+            if np.any(lb[last] > ub[last]):
+                raise ValueError(f"final_controls: {name}: ({lo_c}, {hi_c}) is outside the control's bounds")
         if self.free_time:
             ft = self.ocp.final_time
             lo, hi = ft.lower, ft.upper
@@ -384,6 +404,7 @@ class SqpSolver:
         tol: float | None = None,
         feasibility_tol: float | None = None,
         max_iter: int | None = None,
+        final_controls: dict[str, tuple[float, float]] | None = None,
     ) -> Result:
         """Solve for the given data; with several guesses, return the best solved one.
 
@@ -391,11 +412,12 @@ class SqpSolver:
         the iteration when no ``guess`` is given (and whose multipliers start the Hessian).
         ``tol``, ``feasibility_tol`` and ``max_iter`` replace the step and violation tolerances
         and the iteration limit of the options for this solve (a real-time update, or a start
-        of a multi-start, may stop earlier). Invalid data raises ValueError; solver failures do
-        not.
+        of a multi-start, may stop earlier). ``final_controls`` bounds named controls of the last
+        interval for this solve (a goal heading, say). Invalid data raises ValueError; solver
+        failures do not.
         """
         P = self.parameters(data, nominal, variance, weight, members)
-        lb, ub = self._bounds(time_bounds)
+        lb, ub = self._bounds(time_bounds, final_controls)
         self._use_compiled()
         if guess is None and warm_start is not None and warm_start.u is not None \
                 and np.shape(warm_start.u) == (self.N, self.nu):
@@ -410,7 +432,11 @@ class SqpSolver:
         return best
 
     def _qp_call(self, n: int, m: int) -> _Call:
-        """The DAQP solver of a dense QP with ``n`` variables and ``m`` rows (the recent sizes are kept)."""
+        """The DAQP solver of a dense QP with ``n`` variables and ``m`` rows (the recent sizes are kept).
+
+        ``n`` and ``m`` are sizes from :func:`qp_size`, so that a churning row count (screening keeps
+        the rows that can be active) reuses a few solvers rather than filling the cache with one per count.
+        """
         key = (n, m)
         call = self._qp.get(key)
         if call is None:
@@ -418,7 +444,7 @@ class SqpSolver:
             opts = {"error_on_fail": False, "daqp": {"primal_tol": 1e-11, "dual_tol": 1e-12}}
             call = _Call(ca.conic(f"sqp_qp_{n}_{m}", "daqp", qp, opts))
             self._qp[key] = call
-            while len(self._qp) > 64:
+            while len(self._qp) > 32:
                 self._qp.popitem(last=False)
         self._qp.move_to_end(key)
         return call
@@ -1002,14 +1028,23 @@ class _Instance:
         return x, lam_a, m
 
     def _dense_qp(self, H, g, A, lba, uba, lbx, ubx):
-        """DAQP on one dense QP; (x, row multipliers) or None."""
-        qp = self.s._qp_call(H.shape[0], A.shape[0])
+        """DAQP on one dense QP; (x, row multipliers) or None.
+
+        The rows are padded to the solver's size with free rows.
+        """
+        n, m = H.shape[0], A.shape[0]
+        qp = self.s._qp_call(n, qp_size(m, 16))
+        M = qp.f.size1_in("a")
         inputs = qp.input
         inputs["h"][:] = H.reshape(-1, order="F")
         inputs["g"][:] = g
-        inputs["a"][:] = A.reshape(-1, order="F")
-        inputs["lba"][:] = lba
-        inputs["uba"][:] = uba
+        a = inputs["a"].reshape(n, M).T  # a view of the column-major buffer
+        a[:m] = A
+        a[m:] = 0.0
+        inputs["lba"][:m] = lba
+        inputs["uba"][:m] = uba
+        inputs["lba"][m:] = -np.inf
+        inputs["uba"][m:] = np.inf
         inputs["lbx"][:] = lbx
         inputs["ubx"][:] = ubx
         try:
@@ -1019,7 +1054,7 @@ class _Instance:
         x = qp.output["x"]
         if not np.all(np.isfinite(x)):
             return None
-        return x.copy(), qp.output["lam_a"].copy()
+        return x.copy(), qp.output["lam_a"][:m].copy()
 
     # ------------------------------------------------------------ result
     def _result(self, v, cur, status: Status, message: str, iterations: int, clock: float,

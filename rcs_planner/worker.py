@@ -32,8 +32,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .budget import plan_within_budget
 from .plan import Plan
-from .planner import ScenePlanner, plan_risk
+from .planner import ScenePlanner, attach_risk
 from .scene import Scene
 from .scheduler import Ticket
 
@@ -61,6 +62,10 @@ class PlanJob:
     info: dict = field(default_factory=dict)
     #: a solved plan that takes longer than this is refused (a ``refused`` event that says why), s
     max_travel_time: float = math.inf
+    #: a budget (see :mod:`rcs_planner.budget`): a cold plan searches the weight for it, warm
+    #: re-solves keep the weight found; None: the scene's weight
+    time_budget: float | None = None
+    risk_budget: float | None = None
 
 
 @dataclass
@@ -109,10 +114,13 @@ class PlanningWorker:
         self._post = post
         #: called on the worker thread with each solved plan; returns whether it published it
         self._publish = publish
+        #: the weight the last budget search chose (warm re-solves of a budget keep it)
+        self.budget_weight: float | None = None
         self._generation = generation
         self._lock = threading.Condition()
         self._job: PlanJob | None = None
         self._builds: list[tuple[Scene, Callable[[str | None], None]]] = []
+        self._requests: list[tuple[Scene, Callable[[Plan | None, str], None]]] = []
         self._stop = False
         self._busy = False
         self._thread = threading.Thread(target=self._run, name=name, daemon=True)
@@ -125,6 +133,13 @@ class PlanningWorker:
             self._job = job
             self._lock.notify()
 
+    def request(self, scene: Scene, done: Callable[[Plan | None, str], None]) -> None:
+        """Plan ``scene`` cold once, between two jobs (a plan on request), then call ``done(plan, "")``
+        (or ``done(None, reason)``); requests are served in turn, each after at most one job."""
+        with self._lock:
+            self._requests.append((scene, done))
+            self._lock.notify()
+
     def build(self, scene: Scene, done: Callable[[str | None], None]) -> None:
         """Build the problem of ``scene``'s structure, then call ``done(None)`` (or ``done(reason)``)."""
         with self._lock:
@@ -133,9 +148,9 @@ class PlanningWorker:
 
     @property
     def busy(self) -> bool:
-        """True while a job or a build runs or waits."""
+        """True while a job, a build or a request runs or waits."""
         with self._lock:
-            return self._busy or self._job is not None or bool(self._builds)
+            return self._busy or self._job is not None or bool(self._builds) or bool(self._requests)
 
     def stop(self, timeout: float = 10.0) -> bool:
         """Ask the thread to end after its current job and wait up to ``timeout``; True if it ended."""
@@ -149,23 +164,34 @@ class PlanningWorker:
     def _run(self) -> None:
         while True:
             with self._lock:
-                while not self._stop and self._job is None and not self._builds:
+                while not self._stop and self._job is None and not self._builds and not self._requests:
                     self._lock.wait()
                 if self._stop:
                     return
                 build = self._builds.pop(0) if self._builds else None
-                job = None if build is not None else self._job
-                if build is None:
+                request = self._requests.pop(0) if build is None and self._requests else None
+                job = None if build is not None or request is not None else self._job
+                if job is not None:
                     self._job = None
                 self._busy = True
             try:
                 if build is not None:
                     self._build(*build)
+                elif request is not None:
+                    self._request(*request)
                 else:
                     self._plan(job)
             finally:
                 with self._lock:
                     self._busy = False
+
+    def _request(self, scene: Scene, done: Callable[[Plan | None, str], None]) -> None:
+        try:
+            plan = self.planner.plan(scene)
+        except Exception as exc:  # a request that fails is answered, never raised into the thread
+            done(None, traceback.format_exception_only(type(exc), exc)[-1].strip())
+            return
+        done(plan, "")
 
     def _build(self, scene: Scene, done: Callable[[str | None], None]) -> None:
         try:
@@ -177,11 +203,23 @@ class PlanningWorker:
 
     def _plan(self, job: PlanJob) -> None:
         ticket = job.ticket
+        budgeted = job.time_budget is not None or job.risk_budget is not None
         try:
-            if ticket.kind == "cold" or job.warm is None:
+            if budgeted and (ticket.kind == "cold" or job.warm is None or self.budget_weight is None):
+                found = plan_within_budget(self.planner, job.scene, time_budget=job.time_budget,
+                                           risk_budget=job.risk_budget)
+                plan = found.plan
+                self.budget_weight = found.weight_used
+                plan.budget = {"status": found.status, "weight_used": found.weight_used,
+                               "nominal_travel_time": found.nominal_travel_time, "solves": found.solves,
+                               **found.budget}
+            elif ticket.kind == "cold" or job.warm is None:
                 plan = self.planner.plan(job.scene, interrupt=lambda: self._generation() > ticket.generation)
             else:
-                plan = self.planner.plan(job.scene, warm_start=job.warm, shift=job.shift, cold_fallback=False)
+                scene = job.scene.with_risk(weight=self.budget_weight) if budgeted else job.scene
+                plan = self.planner.plan(scene, warm_start=job.warm, shift=job.shift, cold_fallback=False)
+                if budgeted and job.warm.budget:
+                    plan.budget = dict(job.warm.budget)
         except Exception as exc:  # the planner must never take the worker down: report and go on
             detail = traceback.format_exception_only(type(exc), exc)[-1].strip()
             self._post(PlanEvent(job, "error", None, f"planning failed: {detail}", final=True))
@@ -210,7 +248,7 @@ class PlanningWorker:
         message = ""
         if job.samples > 0:
             try:
-                plan.collision_probability = plan_risk(job.scene, plan, samples=job.samples)
+                attach_risk(job.scene, plan, samples=job.samples)
             except (ValueError, FloatingPointError) as exc:  # a plan without P_c is still a plan
                 message = f"collision probability failed: {exc}"
         if plan.collision_probability is not None and not np.isfinite(plan.collision_probability):

@@ -11,12 +11,13 @@ import pytest
 import yaml
 
 from rcs_planner.cli import main
+from rcs_planner.exact_risk import exact_collision_probability
 from rcs_planner.risk import collision_probability
 from rcs_planner.scene import load_scene, scenario_dir
 
 KEYS = {"scenario", "status", "travel_time", "t", "x", "y", "heading", "speed", "collision_probability",
-        "min_clearance", "solve_time_s", "build_time_s", "iterations", "starts", "risk_cost", "nominal_cost",
-        "settings"}
+        "collision_probability_method", "collision_probability_se", "min_clearance", "solve_time_s",
+        "build_time_s", "iterations", "starts", "risk_cost", "nominal_cost", "settings"}
 
 
 def test_json_round_trip(tmp_path, capsys):
@@ -38,11 +39,14 @@ def test_json_round_trip(tmp_path, capsys):
     assert data["settings"]["intervals"] == 40 and "solver" in data["settings"]
     assert data["starts"] >= 1 and data["iterations"] >= 1 and data["solve_time_s"] > 0
     assert 0.0 < data["build_time_s"] < data["solve_time_s"]  # a fresh planner builds its NLP
-    # the reported probability is reproduced from the JSON knots alone
+    # the reported probability is reproduced from the JSON knots alone: exactly (one uncertain
+    # component per obstacle), and the Monte Carlo estimate agrees with it within its error
     scene = load_scene(scenario_dir() / "multi_n2.yaml")
-    again = collision_probability(np.array(data["t"]), np.column_stack([data["x"], data["y"]]),
-                                  list(scene.obstacles), [1.0, 1.0], samples=300, seed=3)
-    assert again == data["collision_probability"]
+    t, xy = np.array(data["t"]), np.column_stack([data["x"], data["y"]])
+    assert data["collision_probability_method"] == "exact" and data["collision_probability_se"] == 0.0
+    assert exact_collision_probability(t, xy, list(scene.obstacles), [1.0, 1.0]) == data["collision_probability"]
+    mc = collision_probability(t, xy, list(scene.obstacles), [1.0, 1.0], samples=20_000, seed=3)
+    assert abs(mc - data["collision_probability"]) < 4.0 * np.sqrt(mc * (1 - mc) / 20_000) + 1e-3
     assert png.stat().st_size > 10_000
 
 
@@ -93,3 +97,39 @@ def test_bad_arguments_exit_2():
                               timeout=120)
         assert proc.returncode == 2, args
         assert "usage" in proc.stderr or "error" in proc.stderr
+
+
+def test_time_budget_gives_the_lowest_risk_plan_within_it(tmp_path):
+    out = tmp_path / "budget.json"
+    assert main(["--scenario", "multi_n2", "--time-budget", "1.1", "--json", str(out)]) == 0
+    data = json.loads(out.read_text())
+    assert set(data) == KEYS | {"weight_used", "nominal_travel_time", "budget"}
+    assert data["budget"]["kind"] == "time" and data["budget"]["value"] == 1.1
+    assert 1 <= data["budget"]["solves"] <= 100
+    assert data["travel_time"] <= 1.1 * data["nominal_travel_time"] * (1 + 1e-9)
+    assert data["weight_used"] > 0.0 and data["settings"]["risk"]["weight"] == data["weight_used"]
+    # lower than the nominal plan's exact P_c
+    scene = load_scene(scenario_dir() / "multi_n2.yaml")
+    t = np.linspace(0.0, data["nominal_travel_time"], 41)
+    straight = np.column_stack([t * 30.0 / t[-1], np.zeros_like(t)])
+    assert data["collision_probability"] < exact_collision_probability(t, straight, list(scene.obstacles), [1.0, 1.0])
+
+
+def test_risk_budget_is_met_or_reported_unattainable(tmp_path):
+    out = tmp_path / "risk.json"
+    assert main(["--scenario", "multi_n2", "--risk-budget", "0.2", "--json", str(out)]) == 0
+    data = json.loads(out.read_text())
+    assert data["budget"] == {"kind": "risk", "value": 0.2, "solves": data["budget"]["solves"]}
+    assert data["collision_probability"] <= 0.2 and data["status"] == "solved"
+    assert main(["--scenario", "multi_n2", "--risk-budget", "1e-6", "--json", str(out)]) == 1
+    data = json.loads(out.read_text())
+    assert data["status"] == "risk_unattainable" and data["collision_probability"] > 1e-6
+
+
+@pytest.mark.parametrize("args, name", [(["--time-budget", "0.9"], "--time-budget"),
+                                        (["--time-budget", "nan"], "--time-budget"),
+                                        (["--risk-budget", "1.5"], "--risk-budget"),
+                                        (["--risk-budget", "0"], "--risk-budget")])
+def test_bad_budgets_are_refused_with_the_option(args, name, capsys):
+    assert main(["--scenario", "multi_n2", *args]) == 2
+    assert name in capsys.readouterr().err

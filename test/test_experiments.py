@@ -117,3 +117,25 @@ def test_unknown_experiment_is_refused(tmp_path, capsys):
     assert exc.value.code != 0
     assert "no_such_experiment" in capsys.readouterr().err
     assert set(experiments.EXPERIMENTS) >= {"sensitivity_map", "multi_obstacle"}
+
+
+def test_front_dominance_is_computed_from_the_points():
+    """front_dominates compares the best P_c within each time budget (the nominal plan counts for both)."""
+    nominal_t, nominal_p = 30.0, 0.3
+    rcs = [(31.0, 0.2), (33.0, 0.1)]
+    inflation = [(31.5, 0.25), (33.5, 0.05)]
+    # within 1.1 x 30 = 33 s: RCS 0.1 against 0.25, but within 1.2 x: 0.1 against 0.05
+    assert experiments.front_dominates(rcs, inflation, nominal_t, nominal_p, budgets=[1.0, 1.05, 1.1])
+    assert not experiments.front_dominates(rcs, inflation, nominal_t, nominal_p, budgets=[1.0, 1.1, 1.2])
+    assert experiments.front_dominates([], [], nominal_t, nominal_p)
+
+
+def test_unseen_layouts_have_one_uncertain_component_each():
+    from rcs_planner.exact_risk import exactly_computable
+    from rcs_planner.scene import validate_scene
+
+    layouts = experiments.unseen_layouts()
+    assert len({s.name for s in layouts}) == len(layouts) >= 4
+    for scene in layouts:
+        validate_scene(scene)
+        assert exactly_computable(scene.obstacles)

@@ -43,7 +43,7 @@ ALLOWED_IMPORTS = {"__future__", "math", "numbers", "array", "collections", "num
                    "sensor_msgs", "geometry_msgs", "trajectory_msgs", "visualization_msgs", "diagnostic_msgs",
                    "std_msgs", "builtin_interfaces"}
 DIAG_KEYS = ["status", "solve_time_ms", "iterations", "starts", "travel_time_s", "collision_probability",
-             "obstacles", "mode", "weight"]
+             "collision_probability_method", "collision_probability_se", "obstacles", "mode", "weight"]
 
 
 def wrap(a):
@@ -518,7 +518,8 @@ def test_diagnostics_keys_and_values():
     values = {kv.key: kv.value for kv in st.values}
     assert all(isinstance(v, str) for v in values.values())
     assert values == {"status": "solved", "solve_time_ms": "12.300", "iterations": "42", "starts": "3",
-                      "travel_time_s": "10", "collision_probability": "0.0125", "obstacles": "3",
+                      "travel_time_s": "10", "collision_probability": "0.0125",
+                      "collision_probability_method": "", "collision_probability_se": "nan", "obstacles": "3",
                       "mode": "chance", "weight": "0.33"}
     assert st.name == "planner" and st.hardware_id == "sim" and stamp_to_seconds(diag.header.stamp) == 42.5
     diag = diagnostics_from_plan(make_plan(collision_probability=None), level=DiagnosticStatus.WARN,

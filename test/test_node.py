@@ -25,8 +25,8 @@ import yaml
 from diagnostic_msgs.msg import DiagnosticStatus
 from nav_msgs.msg import Odometry
 from rclpy.context import Context
-from rclpy.exceptions import InvalidParameterValueException
 from rclpy.executors import SingleThreadedExecutor
+from rclpy.lifecycle import TransitionCallbackReturn
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import qos_profile_sensor_data
@@ -552,7 +552,8 @@ def test_params_file_is_loaded_with_descriptors(context: Context):
             assert node.get_parameter(name).value == value, name
         read_only = {d.name for d in node.describe_parameters(list(expected)) if d.read_only}
         assert read_only == {"frame_id", "agent_model", "risk.constraint_power", "intervals", "substeps",
-                             "multistart.max_starts", "solver.max_time_s", "solver.codegen"}
+                             "multistart.max_starts", "solver.max_time_s", "solver.codegen", "autostart",
+                             "robot_frame_offsets"}
         for d in node.describe_parameters(list(expected)):
             assert d.description, d.name
         weight = node.describe_parameter("risk.weight").floating_point_range[0]
@@ -607,11 +608,26 @@ def test_bad_parameter_values_are_rejected_with_a_reason(context: Context, name,
         node.destroy_node()
 
 
-def test_bad_parameter_in_a_params_file_stops_start_up(context: Context, tmp_path: Path):
+def test_a_bad_parameter_at_start_up_leaves_the_node_unconfigured_with_the_reason(context: Context,
+                                                                                  tmp_path: Path):
+    """With autostart the configure transition fails, the reason is kept and logged, and the node stays
+    unconfigured; with autostart false, configure returns FAILURE. Nothing raises."""
     path = tmp_path / "bad.yaml"
     path.write_text(yaml.safe_dump({"/**": {"ros__parameters": {"risk": {"mode": "fast"}}}}))
-    with pytest.raises(InvalidParameterValueException, match="risk.mode"):
-        RcsPlannerNode(context=context, namespace="bad", cli_args=["--ros-args", "--params-file", str(path)])
+    node = RcsPlannerNode(context=context, namespace="bad", cli_args=["--ros-args", "--params-file", str(path)])
+    try:
+        assert "risk.mode" in node.configure_error and node.planner is None
+        assert node._state_machine.current_state[1] == "unconfigured"
+    finally:
+        node.destroy_node()
+    manual = RcsPlannerNode(context=context, namespace="bad2", cli_args=[
+        "--ros-args", "--params-file", str(path), "-p", "autostart:=false"])
+    try:
+        assert manual._state_machine.current_state[1] == "unconfigured" and not manual.configure_error
+        assert manual.trigger_configure() == TransitionCallbackReturn.FAILURE
+        assert "risk.mode" in manual.configure_error
+    finally:
+        manual.destroy_node()
 
 
 # ============================================================================= static planners in namespaces
@@ -824,3 +840,20 @@ def test_one_update_of_many_tracks_makes_one_plan_and_plans_follow_the_rate_limi
     assert len(starts) >= 3
     assert min(np.diff(starts)) >= period * (1.0 - 1e-6)
     assert planner.set_parameters([Parameter("replan.settle_s", value=0.005)])[0].successful
+
+
+def test_a_time_budget_plans_the_lowest_risk_path_within_it(static: Static):
+    """risk.time_budget makes the next plan a budget search: its travel time stays within the budget of
+    the nominal one, and /diagnostics reports the weight it chose; 0 turns it off again."""
+    planner = static.planners["ns2"]
+    assert spin_until(static.executor, lambda: static.plans("ns2") > 0, FIRST_PLAN_S)
+    assert planner.set_parameters([Parameter("risk.time_budget", value=0.5)])[0].successful is False
+    assert planner.set_parameters([Parameter("risk.time_budget", value=1.1)])[0].successful
+    status = static.wait_status("ns2", lambda v: v.get("budget_status") == "solved", FIRST_PLAN_S)
+    assert status is not None
+    values = status_values(status)
+    assert values["budget"] == "time 1.1" and float(values["weight"]) > 0.0
+    assert float(values["travel_time_s"]) <= 1.1 * float(values["nominal_travel_time_s"]) * (1 + 1e-9)
+    assert 1 <= int(values["budget_solves"]) <= 100
+    assert values["collision_probability_method"] in ("exact", "monte_carlo")
+    assert planner.set_parameters([Parameter("risk.time_budget", value=0.0)])[0].successful

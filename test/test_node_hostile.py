@@ -387,8 +387,8 @@ def test_out_of_range_parameters_are_refused_with_a_reason(hostile: Hostile, nam
 
 def test_memory_is_flat_over_1000_updates_that_churn_count_ids_and_uncertainty(hostile: Hostile):
     """1 000 clouds, each after the previous plan, with 1 to 20 obstacles under fresh ids and random
-    certain components: no problem is built, and resident memory after the first 100 updates stays
-    within 10 %. Counts and memory only; no timing."""
+    certain components: no problem is built, and resident memory between updates after the first 100
+    stays within 10 %. Counts and memory only; no timing."""
     h = hostile
     h.begin()
     h.probe.repeat_cloud(None)
@@ -408,11 +408,19 @@ def test_memory_is_flat_over_1000_updates_that_churn_count_ids_and_uncertainty(h
         if not spin_until(h.executor, lambda before=before: len(h.probe.plans) > before, 10.0, step_s=0.005):
             lost += 1
         if k >= 99 and k % 50 == 49:
-            rss.append(_rss_kib(h.proc.pid))
+            # between updates: once the plan's final report is in and no cold plan runs, so that a solve's
+            # working memory (released when it ends) is not taken for growth; the peak is in the benchmark
+            stamp = h.probe.plans[-1].header.stamp if h.probe.plans else None
+            if spin_until(h.executor, lambda stamp=stamp: any(
+                    status_values(st).get("status") == "solved" and st.values and stamp is not None
+                    and abs(float(status_values(st).get("plan_start_s", "nan")) - stamp_to_seconds(stamp)) < 1e-6
+                    for st in h.probe.statuses("rcs_planner")[-5:]), 5.0, step_s=0.005):
+                rss.append(_rss_kib(h.proc.pid))
     assert lost <= 10, f"{lost} updates gave no plan"
     seen = len(h.probe.diagnostics)
     assert spin_until(h.executor, lambda: len(h.probe.diagnostics) > seen, 5.0)  # a status with current counters
     assert h.values().get("builds") == builds == "1"
+    assert len(rss) >= 10, f"too few checkpoints between updates: {rss}"
     assert max(rss) <= 1.10 * rss[0], f"VmRSS grew from {rss[0]} to {max(rss)} KiB: {rss}"
     h.probe.repeat_cloud(lambda t: h.valid_cloud())
     h.recovers("memory under churn")

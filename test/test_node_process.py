@@ -90,16 +90,23 @@ def test_planner_and_fake_publisher_over_dds(ros_env: dict[str, str], probe_on, 
     assert "first plan to goal (30.00, 0.00)" in process_stderr(planner)
 
 
-def test_bad_params_file_exits_with_an_error_not_a_traceback(ros_env: dict[str, str], tmp_path: Path):
+def test_bad_params_file_leaves_the_node_unconfigured_not_crashed(ros_env: dict[str, str], probe_on,
+                                                                  tmp_path: Path):
+    """A bad parameter at start-up never crashes the process: the node logs the reason, reports it on
+    /diagnostics and stays unconfigured, and still stops cleanly."""
+    executor, probe = probe_on
     bad = tmp_path / "bad.yaml"
     bad.write_text("/**:\n  ros__parameters:\n    risk:\n      mode: fast\n")
     proc = start_ros_process("rcs_planner.node", ["--params-file", str(bad)], ros_env, tmp_path, "bad")
     try:
-        rc = proc.wait(timeout=STOP_S)
+        assert spin_until(executor, lambda: any(status_values(s).get("status") == "unconfigured"
+                                                and "risk.mode" in s.message for s in probe.statuses("rcs_planner"))
+                          or proc.poll() is not None, FIRST_PLAN_S)
+        assert proc.poll() is None, "the process ended"
     finally:
-        stop_ros_process(proc, signal.SIGINT, STOP_S)
+        rc = stop_ros_process(proc, signal.SIGINT, STOP_S)
     err = process_stderr(proc)
-    assert rc == 1
+    assert rc == 0
     assert "risk.mode" in err and "Traceback" not in err
 
 

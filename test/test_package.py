@@ -249,13 +249,37 @@ def test_setup_declares_packages_and_data_files(setup_kwargs):
     assert data["share/ament_index/resource_index/packages"] == ["resource/rcs_planner"]
     assert "package.xml" in data["share/rcs_planner"]
     config = sorted(str(p.relative_to(REPO)) for p in (REPO / "config").glob("*.yaml"))
-    assert sorted(data["share/rcs_planner/config"]) == config
+    config += sorted(str(p.relative_to(REPO)) for p in (REPO / "config").glob("*.rviz"))
+    assert sorted(data["share/rcs_planner/config"]) == sorted(config)
+    assert data["share/rcs_planner/launch"] == ["launch/rcs_planner.launch.py"]
     scenarios = set(data["share/rcs_planner/config/scenarios"])
     assert {f"config/scenarios/{name}.yaml" for name in REFERENCE_SCENARIOS} <= scenarios
 
     requires = {re.split(r"[<>=!~ ;\[]", r)[0].lower() for r in setup_kwargs["install_requires"]}
     assert {"numpy", "casadi", "pyyaml"} <= requires
     assert not any(r.startswith("ros-") or r == "rclpy" for r in requires)
+
+
+def test_launch_file_parses_and_names_what_the_install_has():
+    """The pip venv has no launch: the launch file is checked as source. It defines
+    generate_launch_description, starts executables that setup.py installs, and reads the params file
+    that the install puts in share/rcs_planner/config."""
+    path = REPO / "launch" / "rcs_planner.launch.py"
+    tree = ast.parse(path.read_text(), filename=str(path))
+    functions = {n.name for n in tree.body if isinstance(n, ast.FunctionDef)}
+    assert "generate_launch_description" in functions
+    strings = {n.value for n in ast.walk(tree) if isinstance(n, ast.Constant) and isinstance(n.value, str)}
+    executables = {kw.value.value for n in ast.walk(tree) if isinstance(n, ast.Call)
+                   for kw in n.keywords if kw.arg == "executable" and isinstance(kw.value, ast.Constant)}
+    assert executables == {"rcs_planner_node", "fake_obstacle_publisher"}
+    assert executables <= set(CONSOLE_SCRIPTS)
+    assert {"config", "rcs_planner.yaml", "rcs_planner"} <= strings
+    assert (REPO / "config" / "rcs_planner.yaml").is_file()
+    scenario = next(s for s in strings if s.endswith(".yaml") and s.startswith("multi_"))
+    assert (REPO / "config" / "scenarios" / scenario).is_file()
+    rviz = yaml.safe_load((REPO / "config" / "rcs_planner.rviz").read_text())
+    topics = {d.get("Topic", {}).get("Value") for d in rviz["Visualization Manager"]["Displays"]}
+    assert {"/plan", "/plan_markers", "/goal_pose"} <= topics
 
 
 def test_setup_cfg_puts_scripts_where_ros2_run_looks():
@@ -363,6 +387,9 @@ def test_colcon_build(tmp_path):
         prefix / "share" / "rcs_planner" / "package.xml",
         prefix / "share" / "rcs_planner" / "config" / "scenarios" / "multi_n3.yaml",
         prefix / "share" / "ament_index" / "resource_index" / "packages" / "rcs_planner",
+        prefix / "share" / "rcs_planner" / "launch" / "rcs_planner.launch.py",
+        prefix / "share" / "rcs_planner" / "config" / "rcs_planner.rviz",
+        prefix / "share" / "rcs_planner" / "config" / "rcs_planner.yaml",
     ]
     missing = [str(p.relative_to(tmp_path)) for p in expected if not p.exists()]
     assert not missing, f"colcon install lacks {missing}\n{output}"
