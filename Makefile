@@ -46,7 +46,7 @@ test: $(STAMP)
 	exit $$status
 
 demo: $(STAMP)
-	$(BIN)/python -m rcs_planner.demo
+	$(BIN)/python -m rcs_planner.tools.demo
 
 bench: $(STAMP)
 	$(BIN)/rcs-bench

@@ -32,11 +32,11 @@ setup(
     },
     entry_points={
         "console_scripts": [
-            "rcs-plan = rcs_planner.cli:main",
-            "rcs-experiments = rcs_planner.experiments:main",
-            "rcs-bench = rcs_planner.bench:main",
-            "rcs_planner_node = rcs_planner.node:main",
-            "fake_obstacle_publisher = rcs_planner.fake_obstacles:main",
+            "rcs-plan = rcs_planner.tools.cli:main",
+            "rcs-experiments = rcs_planner.tools.experiments:main",
+            "rcs-bench = rcs_planner.tools.bench:main",
+            "rcs_planner_node = rcs_planner.ros.node:main",
+            "fake_obstacle_publisher = rcs_planner.ros.fake_obstacles:main",
         ],
     },
 )

@@ -20,7 +20,7 @@ import numpy as np
 from geometry_msgs.msg import PoseWithCovarianceStamped, Quaternion
 from nav_msgs.msg import Odometry
 
-from rcs_planner.scene import Obstacle
+from rcs_planner.planning.scene import Obstacle
 
 from .stamps import seconds_to_stamp, stamp_to_seconds
 

@@ -19,8 +19,8 @@ from std_msgs.msg import ColorRGBA
 from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
 from visualization_msgs.msg import Marker, MarkerArray
 
-from rcs_planner.plan import Plan
-from rcs_planner.scene import Obstacle
+from rcs_planner.planning.plan import Plan
+from rcs_planner.planning.scene import Obstacle
 
 from .odometry import quaternion_from_yaw, yaw_from_quaternion
 from .stamps import seconds_to_duration, seconds_to_stamp, stamp_to_seconds

@@ -26,8 +26,8 @@ from collections.abc import Sequence
 import numpy as np
 from sensor_msgs.msg import PointCloud2, PointField
 
-from rcs_planner.scene import Obstacle
-from rcs_planner.tracks import ObstacleArrays
+from rcs_planner.planning.obstacles import ObstacleArrays
+from rcs_planner.planning.scene import Obstacle
 
 from .stamps import seconds_to_stamp, stamp_to_seconds
 
@@ -169,7 +169,7 @@ def obstacle_arrays_from_pointcloud(msg: PointCloud2, default_velocity_variance:
 
 def obstacle_columns_from_pointcloud(msg: PointCloud2, default_velocity_variance: float,
                                      expected_frame: str | None = None) -> tuple[ObstacleArrays, float]:
-    """The obstacles of a cloud as :class:`~rcs_planner.tracks.ObstacleArrays` (no per-point objects)
+    """The obstacles of a cloud as :class:`~rcs_planner.ros.tracks.ObstacleArrays` (no per-point objects)
     and its stamp in seconds; see :func:`obstacle_arrays_from_pointcloud`."""
     c = obstacle_arrays_from_pointcloud(msg, default_velocity_variance, expected_frame)
     arrays = ObstacleArrays(ids=c["id"], position=np.column_stack([c["x"], c["y"]]),

@@ -5,8 +5,8 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
-from rcs_planner.ocp import FreeTime, MemberValues, OptimalControlProblem
-from rcs_planner.solver import Guess
+from rcs_planner.core.ocp import FreeTime, MemberValues, OptimalControlProblem
+from rcs_planner.core.solver import Guess
 
 # Values of config/scenarios/single_obstacle.yaml (paper IV-A).
 START = (0.0, 0.0)

@@ -6,9 +6,12 @@ import numpy as np
 import pytest
 import yaml
 
-from rcs_planner import bench
-from rcs_planner.guesses import initial_guesses
-from rcs_planner.peers import (
+from rcs_planner.core.relevance import RELEVANCE, relevance_numpy
+from rcs_planner.planning.guesses import initial_guesses
+from rcs_planner.planning.planner import PlannerSettings, ScenePlanner
+from rcs_planner.planning.scene import load_scene, scenario_dir, validate_scene
+from rcs_planner.tools import bench
+from rcs_planner.tools.peers import (
     _NUMPY_RELEVANCE,
     CasadiSingleShooting,
     PeerProblem,
@@ -16,9 +19,6 @@ from rcs_planner.peers import (
     simpson_weights,
     solve_peer,
 )
-from rcs_planner.planner import PlannerSettings, ScenePlanner
-from rcs_planner.relevance import RELEVANCE, relevance_numpy
-from rcs_planner.scene import load_scene, scenario_dir, validate_scene
 
 
 @pytest.mark.parametrize("n", [2, 3, 5, 10])

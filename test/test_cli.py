@@ -10,10 +10,10 @@ import numpy as np
 import pytest
 import yaml
 
-from rcs_planner.cli import main
-from rcs_planner.exact_risk import exact_collision_probability
-from rcs_planner.risk import collision_probability
-from rcs_planner.scene import load_scene, scenario_dir
+from rcs_planner.planning.exact_risk import exact_collision_probability
+from rcs_planner.planning.risk import collision_probability
+from rcs_planner.planning.scene import load_scene, scenario_dir
+from rcs_planner.tools.cli import main
 
 KEYS = {"scenario", "status", "travel_time", "t", "x", "y", "heading", "speed", "collision_probability",
         "collision_probability_method", "collision_probability_se", "min_clearance", "solve_time_s",
@@ -83,7 +83,7 @@ def test_bad_scenario_exits_2_naming_the_key(tmp_path, mutate, key):
     mutate(data)
     path = tmp_path / "bad.yaml"
     path.write_text(yaml.safe_dump(data))
-    proc = subprocess.run([sys.executable, "-m", "rcs_planner.cli", "--scenario", str(path)],
+    proc = subprocess.run([sys.executable, "-m", "rcs_planner.tools.cli", "--scenario", str(path)],
                           capture_output=True, text=True, timeout=120)
     assert proc.returncode == 2
     assert key in proc.stderr and str(path) in proc.stderr
@@ -93,7 +93,7 @@ def test_bad_scenario_exits_2_naming_the_key(tmp_path, mutate, key):
 def test_bad_arguments_exit_2():
     for args in (["--scenario", "multi_n2", "--weight", "-1"], ["--scenario", "multi_n2", "--mode", "fancy"],
                  ["--weight", "1"]):
-        proc = subprocess.run([sys.executable, "-m", "rcs_planner.cli", *args], capture_output=True, text=True,
+        proc = subprocess.run([sys.executable, "-m", "rcs_planner.tools.cli", *args], capture_output=True, text=True,
                               timeout=120)
         assert proc.returncode == 2, args
         assert "usage" in proc.stderr or "error" in proc.stderr

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 from core_problems import single_obstacle_problem, swing_guesses
 
-from rcs_planner.solver import RcsSolver, RiskSettings, SolverOptions, Status
-from rcs_planner.transcription import MultipleShooting
+from rcs_planner.core.solver import RcsSolver, RiskSettings, SolverOptions, Status
+from rcs_planner.core.transcription import MultipleShooting
 
 
 def test_compiled_functions_match_interpreted(tmp_path, monkeypatch):

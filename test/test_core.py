@@ -15,9 +15,9 @@ from core_problems import (
 )
 from scipy.integrate import solve_ivp
 
-from rcs_planner.ocp import FreeTime, OptimalControlProblem
-from rcs_planner.solver import Guess, RcsSolver, RiskSettings, SolverOptions, Status
-from rcs_planner.transcription import DirectCollocation, MultipleShooting
+from rcs_planner.core.ocp import FreeTime, OptimalControlProblem
+from rcs_planner.core.solver import Guess, RcsSolver, RiskSettings, SolverOptions, Status
+from rcs_planner.core.transcription import DirectCollocation, MultipleShooting
 
 # ----------------------------------------------------------------------------- 1. S vs FD
 
@@ -439,7 +439,7 @@ def test_bad_member_values_name_the_key():
 @pytest.mark.parametrize("weight", [0.0, 1.0, 10.0])
 def test_sqp_agrees_with_ipopt_with_state_sensitivity(weight):
     """The obstacle as a state: S' = A S + B is integrated, and both solvers reach one optimum."""
-    from rcs_planner.sqp import SqpSolver
+    from rcs_planner.core.sqp import SqpSolver
 
     guesses = swing_guesses(40, sides=(3.0,), obstacle_state=True)
     ipopt = RcsSolver(single_obstacle_problem(True), RiskSettings(weight=weight), MultipleShooting(40, 4))
@@ -455,7 +455,7 @@ def test_sqp_agrees_with_ipopt_with_state_sensitivity(weight):
 @pytest.mark.parametrize("mode", ["rcs", "doc", "constraint_sensitivity", "none"])
 def test_sqp_agrees_with_ipopt_on_fixed_time_problem(mode):
     """Fixed final time, running and terminal costs, a state constraint, two parameters in f."""
-    from rcs_planner.sqp import SqpSolver
+    from rcs_planner.core.sqp import SqpSolver
 
     a = RcsSolver(_pendulum(1.0, 0.2), RiskSettings(mode=mode, weight=1.0), MultipleShooting(20, 4)).solve()
     b = SqpSolver(_pendulum(1.0, 0.2), RiskSettings(mode=mode, weight=1.0), MultipleShooting(20, 4)).solve()
@@ -468,7 +468,7 @@ def test_sqp_padded_family_is_the_exact_problem():
     """Inactive members cost nothing and change nothing: 1 of 1 and 1 of 20 slots agree exactly."""
     from core_problems import family_obstacle_problem, single_obstacle_members
 
-    from rcs_planner.sqp import SqpSolver
+    from rcs_planner.core.sqp import SqpSolver
 
     guesses = swing_guesses(40, sides=(3.0,))
     exact = SqpSolver(family_obstacle_problem(1), RiskSettings(weight=1.0), MultipleShooting(40, 4))
@@ -485,7 +485,7 @@ def test_sqp_padded_family_is_the_exact_problem():
 
 
 def test_sqp_warm_start_takes_fewer_iterations():
-    from rcs_planner.sqp import SqpSolver
+    from rcs_planner.core.sqp import SqpSolver
 
     solver = SqpSolver(single_obstacle_problem(), RiskSettings(weight=10.0), MultipleShooting(40, 4))
     cold = solver.solve(guess=swing_guesses(40, sides=(-3.0,)))
@@ -498,7 +498,7 @@ def test_sqp_warm_start_takes_fewer_iterations():
 
 
 def test_sqp_needs_multiple_shooting_and_reports_infeasible_start():
-    from rcs_planner.sqp import SqpSolver
+    from rcs_planner.core.sqp import SqpSolver
 
     with pytest.raises(ValueError, match="MultipleShooting"):
         SqpSolver(single_obstacle_problem(), RiskSettings(), DirectCollocation(10, 3))

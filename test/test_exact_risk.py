@@ -7,15 +7,15 @@ import math
 import numpy as np
 import pytest
 
-from rcs_planner.exact_risk import (
+from rcs_planner.planning.exact_risk import (
     exact_collision_probability,
     exactly_computable,
     plan_collision_risk,
     risk_limit,
     risk_lower_bound,
 )
-from rcs_planner.risk import collision_probability
-from rcs_planner.scene import Agent, Obstacle, RiskConfig, Scene, load_scene, scenario_dir
+from rcs_planner.planning.risk import collision_probability
+from rcs_planner.planning.scene import Agent, Obstacle, RiskConfig, Scene, load_scene, scenario_dir
 
 
 def random_case(rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray, list[Obstacle], list[float]]:

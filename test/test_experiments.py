@@ -12,8 +12,8 @@ import pytest
 
 pytest.importorskip("matplotlib")
 
-from rcs_planner import experiments  # noqa: E402
-from rcs_planner.experiments import Progress, best_reduction, main, pareto_front  # noqa: E402
+from rcs_planner.tools import experiments  # noqa: E402
+from rcs_planner.tools.experiments import Progress, best_reduction, main, pareto_front  # noqa: E402
 
 
 @pytest.fixture(scope="module")
@@ -131,8 +131,8 @@ def test_front_dominance_is_computed_from_the_points():
 
 
 def test_unseen_layouts_have_one_uncertain_component_each():
-    from rcs_planner.exact_risk import exactly_computable
-    from rcs_planner.scene import validate_scene
+    from rcs_planner.planning.exact_risk import exactly_computable
+    from rcs_planner.planning.scene import validate_scene
 
     layouts = experiments.unseen_layouts()
     assert len({s.name for s in layouts}) == len(layouts) >= 4

@@ -34,9 +34,9 @@ from msg_adapters import (
     stamp_to_seconds,
     trajectory_from_plan,
 )
-from rcs_planner.plan import Plan
-from rcs_planner.scene import Obstacle
-from rcs_planner.solver import Status
+from rcs_planner.core.solver import Status
+from rcs_planner.planning.plan import Plan
+from rcs_planner.planning.scene import Obstacle
 
 PACKAGE_DIR = Path(__file__).resolve().parent.parent / "msg_adapters"
 ALLOWED_IMPORTS = {"__future__", "math", "numbers", "array", "collections", "numpy", "rcs_planner", "nav_msgs",

@@ -9,7 +9,7 @@ their built NLPs) across tests:
 * ``static``: two planners in namespaces ``ns1`` and ``ns2``, each with a probe that gives it a
   goal and a static obstacle cloud; nothing moves, so these plan only when something changes.
 
-The pure helpers of the node (rcs_planner.tracks and the parameter checks) are tested first.
+The pure helpers of the node (rcs_planner.ros.tracks and the parameter checks) are tested first.
 """
 
 from __future__ import annotations
@@ -54,16 +54,9 @@ from msg_adapters import (
     seconds_to_stamp,
     stamp_to_seconds,
 )
-from rcs_planner.fake_obstacles import FakeObstaclePublisher, draw_true_velocities
-from rcs_planner.node import PARAMETERS, RcsPlannerNode, check_parameter
-from rcs_planner.plan import Plan
-from rcs_planner.risk import min_clearance
-from rcs_planner.scene import Obstacle, load_scene, resolve_scenario
-from rcs_planner.solver import Status
-from rcs_planner.tracks import (
-    CloudSnapshot,
+from rcs_planner.core.solver import Status
+from rcs_planner.planning.obstacles import (
     ObstacleArrays,
-    TrackTable,
     drift,
     implausible,
     inside_safe_distance,
@@ -72,6 +65,12 @@ from rcs_planner.tracks import (
     select_relevant,
     select_relevant_index,
 )
+from rcs_planner.planning.plan import Plan
+from rcs_planner.planning.risk import min_clearance
+from rcs_planner.planning.scene import Obstacle, load_scene, resolve_scenario
+from rcs_planner.ros.fake_obstacles import FakeObstaclePublisher, draw_true_velocities
+from rcs_planner.ros.node import PARAMETERS, RcsPlannerNode, check_parameter
+from rcs_planner.ros.tracks import CloudSnapshot, TrackTable
 
 #: small and quick problems: 20 intervals, 8 RK4 sub-steps (collision constraints every ~0.2 s,
 #: so the exact clearance between them dips by well under 1 % of the safe distance), 2 starts

@@ -39,7 +39,7 @@ from ros_helpers import (
 from sensor_msgs.msg import PointCloud2, PointField
 
 from msg_adapters import odometry_from_obstacle, pointcloud_from_obstacles, stamp_to_seconds
-from rcs_planner.scene import Obstacle
+from rcs_planner.planning.scene import Obstacle
 
 GOAL = (20.0, 0.0)
 #: two obstacles crossing the straight start-goal line, as a tracker's cloud would report them
@@ -155,7 +155,7 @@ def hostile(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Hostile]:
         executor = SingleThreadedExecutor(context=context)
         probe = Probe(context)
         executor.add_node(probe)
-        proc = start_ros_process("rcs_planner.node", ARGS, env, folder, "planner")
+        proc = start_ros_process("rcs_planner.ros.node", ARGS, env, folder, "planner")
         h = Hostile(executor, probe, proc, probe.create_client(GetParameters, "/rcs_planner/get_parameters"),
                     probe.create_client(SetParameters, "/rcs_planner/set_parameters"))
         try:

@@ -30,7 +30,7 @@ from ros_helpers import (
 )
 
 from msg_adapters import DIAGNOSTIC_KEYS, pointcloud_from_obstacles
-from rcs_planner.scene import Obstacle
+from rcs_planner.planning.scene import Obstacle
 
 PLANNER_ARGS = ["--params-file", str(PARAMS_FILE), "-p", "intervals:=20", "-p", "substeps:=8",
                 "-p", "multistart.max_starts:=2", "-p", "monte_carlo.samples:=200", "-p", "replan_rate_hz:=5.0",
@@ -61,8 +61,8 @@ def probe_on(ros_env: dict[str, str]) -> Iterator[tuple[SingleThreadedExecutor, 
 def test_planner_and_fake_publisher_over_dds(ros_env: dict[str, str], probe_on, tmp_path: Path,
                                              planner_signal: int, fake_signal: int):
     executor, probe = probe_on
-    planner = start_ros_process("rcs_planner.node", PLANNER_ARGS, ros_env, tmp_path, "planner")
-    fake = start_ros_process("rcs_planner.fake_obstacles", FAKE_ARGS, ros_env, tmp_path, "fake")
+    planner = start_ros_process("rcs_planner.ros.node", PLANNER_ARGS, ros_env, tmp_path, "planner")
+    fake = start_ros_process("rcs_planner.ros.fake_obstacles", FAKE_ARGS, ros_env, tmp_path, "fake")
     codes: dict[str, int | None] = {}
     try:
         assert spin_until(executor, lambda: len(probe.plans) >= 2 or planner.poll() is not None
@@ -97,7 +97,7 @@ def test_bad_params_file_leaves_the_node_unconfigured_not_crashed(ros_env: dict[
     executor, probe = probe_on
     bad = tmp_path / "bad.yaml"
     bad.write_text("/**:\n  ros__parameters:\n    risk:\n      mode: fast\n")
-    proc = start_ros_process("rcs_planner.node", ["--params-file", str(bad)], ros_env, tmp_path, "bad")
+    proc = start_ros_process("rcs_planner.ros.node", ["--params-file", str(bad)], ros_env, tmp_path, "bad")
     try:
         assert spin_until(executor, lambda: any(status_values(s).get("status") == "unconfigured"
                                                 and "risk.mode" in s.message for s in probe.statuses("rcs_planner"))
@@ -117,7 +117,7 @@ def test_parameters_are_answered_while_a_long_solve_runs(ros_env: dict[str, str]
     executor, probe = probe_on
     args = ["--params-file", str(PARAMS_FILE), "-p", "intervals:=60", "-p", "multistart.max_starts:=8",
             "-p", "solver.codegen:=false", "-p", "monte_carlo.samples:=0", "-p", "solver.max_time_s:=30.0"]
-    planner = start_ros_process("rcs_planner.node", args, ros_env, tmp_path, "planner")
+    planner = start_ros_process("rcs_planner.ros.node", args, ros_env, tmp_path, "planner")
     try:
         client = probe.create_client(GetParameters, "/rcs_planner/get_parameters")
         assert spin_until(executor, lambda: client.service_is_ready() or planner.poll() is not None, FIRST_PLAN_S)

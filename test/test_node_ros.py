@@ -34,7 +34,7 @@ from ros_helpers import (
 from rosgraph_msgs.msg import Clock
 
 from msg_adapters import pointcloud_from_obstacles, quaternion_from_yaw, stamp_to_seconds, yaw_from_quaternion
-from rcs_planner.scene import Obstacle
+from rcs_planner.planning.scene import Obstacle
 
 BASE = ["--params-file", str(PARAMS_FILE), "-p", "intervals:=20", "-p", "multistart.max_starts:=2",
         "-p", "monte_carlo.samples:=100", "-p", "replan_rate_hz:=20.0", "-p", "solver.codegen:=false"]
@@ -101,7 +101,7 @@ def node_with(ros_env: dict[str, str], tmp_path: Path) -> Iterator:
         client = Client(executor, probe)
 
         def start(*args: str):
-            proc = start_ros_process("rcs_planner.node", BASE + list(args), ros_env, tmp_path, "planner")
+            proc = start_ros_process("rcs_planner.ros.node", BASE + list(args), ros_env, tmp_path, "planner")
             procs.append(proc)
             return client, proc
 

@@ -39,11 +39,11 @@ REQUIRED_EXEC_DEPENDS = {
 }
 
 CONSOLE_SCRIPTS = {
-    "rcs-plan": "rcs_planner.cli:main",
-    "rcs-experiments": "rcs_planner.experiments:main",
-    "rcs-bench": "rcs_planner.bench:main",
-    "rcs_planner_node": "rcs_planner.node:main",
-    "fake_obstacle_publisher": "rcs_planner.fake_obstacles:main",
+    "rcs-plan": "rcs_planner.tools.cli:main",
+    "rcs-experiments": "rcs_planner.tools.experiments:main",
+    "rcs-bench": "rcs_planner.tools.bench:main",
+    "rcs_planner_node": "rcs_planner.ros.node:main",
+    "fake_obstacle_publisher": "rcs_planner.ros.fake_obstacles:main",
 }
 
 REFERENCE_SCENARIOS = {
@@ -55,24 +55,29 @@ REFERENCE_SCENARIOS = {
     "multi_n10": 10,
 }
 
-# The only modules of rcs_planner/ that may talk to ROS: the two nodes, and the demo and the
-# benchmark, which drive the nodes over DDS from beside them.
-ROS_MODULES = {"node.py", "fake_obstacles.py", "demo.py", "bench.py"}
+# Where rclpy may be imported: the ROS layer, and the demo and the benchmark, which drive the
+# nodes over DDS from beside them.
+ROS_ALLOWED = ("rcs_planner/ros/", "rcs_planner/tools/demo.py", "rcs_planner/tools/bench")
 
 PURE_CORE = [
-    "rcs_planner.ocp",
-    "rcs_planner.sensitivity",
-    "rcs_planner.transcription",
-    "rcs_planner.solver",
-    "rcs_planner.relevance",
-    "rcs_planner.scene",
-    "rcs_planner.plan",
-    "rcs_planner.planner",
-    "rcs_planner.risk",
-    "rcs_planner.guesses",
-    "rcs_planner.codegen",
-    "rcs_planner.tracks",
-    "rcs_planner.cli",
+    "rcs_planner.core.ocp",
+    "rcs_planner.core.sensitivity",
+    "rcs_planner.core.transcription",
+    "rcs_planner.core.solver",
+    "rcs_planner.core.relevance",
+    "rcs_planner.planning.scene",
+    "rcs_planner.planning.plan",
+    "rcs_planner.planning.planner",
+    "rcs_planner.planning.risk",
+    "rcs_planner.planning.guesses",
+    "rcs_planner.core.codegen",
+    "rcs_planner.planning.obstacles",
+    "rcs_planner.planning.exact_risk",
+    "rcs_planner.planning.budget",
+    "rcs_planner.core.sqp",
+    "rcs_planner.ros.tracks",
+    "rcs_planner.ros.scheduler",
+    "rcs_planner.tools.cli",
     "msg_adapters",
 ]
 OPTIONAL_PURE_CORE: list[str] = []
@@ -203,14 +208,70 @@ def test_pure_core_imports_without_rclpy():
     )
 
 
-def test_only_ros_modules_import_rclpy():
+def imported_modules(tree: ast.AST) -> set[str]:
+    """Dotted names of all absolute imports anywhere in the tree (``from a.b import c`` gives a.b and a.b.c)."""
+    names: set[str] = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            names.update(alias.name for alias in node.names)
+        elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+            names.add(node.module)
+            names.update(f"{node.module}.{alias.name}" for alias in node.names)
+    return names
+
+
+def test_only_the_ros_layer_and_the_dds_tools_import_rclpy():
     offenders = []
-    for path in python_files("rcs_planner"):
-        if path.name in ROS_MODULES and path.parent == REPO / "rcs_planner":
+    for path in python_files("rcs_planner", "msg_adapters"):
+        rel = str(path.relative_to(REPO))
+        if rel.startswith(ROS_ALLOWED):
             continue
         if "rclpy" in imported_top_level(parse(path)):
-            offenders.append(str(path.relative_to(REPO)))
-    assert not offenders, f"only {sorted(ROS_MODULES)} may import rclpy, but so do: {offenders}"
+            offenders.append(rel)
+    assert not offenders, f"only {ROS_ALLOWED} may import rclpy, but so do: {offenders}"
+
+
+def test_core_and_planning_import_no_ros_package():
+    offenders = {}
+    for path in python_files("rcs_planner/core", "rcs_planner/planning"):
+        # ament_index_python only locates installed data (with a fallback); it is not a ROS API
+        ros = sorted(name for name in imported_top_level(parse(path))
+                     if is_ros_package(name) and name != "ament_index_python")
+        if ros:
+            offenders[str(path.relative_to(REPO))] = ros
+    assert not offenders, f"core and planning must not import rclpy or messages: {offenders}"
+
+
+@pytest.mark.parametrize("layer, above", [
+    ("core", ("rcs_planner.planning", "rcs_planner.ros", "rcs_planner.tools", "msg_adapters")),
+    ("planning", ("rcs_planner.ros", "rcs_planner.tools", "msg_adapters")),
+    ("ros", ("rcs_planner.tools",)),
+])
+def test_layers_import_only_the_layers_below(layer: str, above: tuple[str, ...]):
+    offenders = {}
+    for path in python_files(f"rcs_planner/{layer}"):
+        bad = sorted(m for m in imported_modules(parse(path)) if m.startswith(above))
+        if bad:
+            offenders[str(path.relative_to(REPO))] = bad
+    assert not offenders, f"rcs_planner/{layer} imports from a layer above it: {offenders}"
+
+
+def test_msg_adapters_import_only_planning_from_the_package():
+    offenders = {}
+    for path in python_files("msg_adapters"):
+        bad = sorted(m for m in imported_modules(parse(path))
+                     if m.startswith("rcs_planner") and not m.startswith(("rcs_planner.planning", "rcs_planner.core")))
+        if bad:
+            offenders[str(path.relative_to(REPO))] = bad
+    assert not offenders, f"msg_adapters may use only the core and planning layers: {offenders}"
+
+
+def test_no_module_is_over_600_lines_and_the_node_is_under_300():
+    long = {str(p.relative_to(REPO)): n for p in python_files("rcs_planner", "msg_adapters")
+            if (n := len(p.read_text(encoding="utf-8").splitlines())) > 600}
+    assert not long, f"modules over 600 lines: {long}"
+    node = len((REPO / "rcs_planner/ros/node.py").read_text(encoding="utf-8").splitlines())
+    assert node < 300, f"rcs_planner/ros/node.py has {node} lines"
 
 
 # ---------------------------------------------------------------------------------------------
@@ -231,6 +292,8 @@ def test_console_script_targets_exist():
     for name, target in CONSOLE_SCRIPTS.items():
         module, _, func = target.partition(":")
         path = REPO.joinpath(*module.split(".")).with_suffix(".py")
+        if not path.is_file() and (REPO.joinpath(*module.split(".")) / "__init__.py").is_file():
+            path = REPO.joinpath(*module.split(".")) / "__init__.py"
         if not path.is_file():
             missing.append(f"{name}: {path.relative_to(REPO)} does not exist")
             continue

@@ -5,11 +5,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from rcs_planner.guesses import initial_guesses
-from rcs_planner.planner import PlannerSettings, ScenePlanner, plan_risk, time_bounds
-from rcs_planner.risk import clearance_profile
-from rcs_planner.scene import Agent, Obstacle, RiskConfig, Scene, load_scene, scenario_dir
-from rcs_planner.solver import Status
+from rcs_planner.core.solver import Status
+from rcs_planner.planning.guesses import initial_guesses
+from rcs_planner.planning.planner import PlannerSettings, ScenePlanner, plan_risk, time_bounds
+from rcs_planner.planning.risk import clearance_profile
+from rcs_planner.planning.scene import Agent, Obstacle, RiskConfig, Scene, load_scene, scenario_dir
 
 
 @pytest.fixture(scope="module")

@@ -6,7 +6,7 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from rcs_planner.relevance import RELEVANCE, check_relevance, relevance, relevance_numpy
+from rcs_planner.core.relevance import RELEVANCE, check_relevance, relevance, relevance_numpy
 
 Z = np.array([-800.0, -30.0, -3.0, -1.0, -0.5, -0.1, 0.0])
 

@@ -1,4 +1,4 @@
-"""Tests of rcs_planner.risk: Monte Carlo collision probability and exact clearance."""
+"""Tests of rcs_planner.planning.risk: Monte Carlo collision probability and exact clearance."""
 
 from __future__ import annotations
 
@@ -8,8 +8,8 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from rcs_planner import risk
-from rcs_planner.risk import (
+from rcs_planner.planning import risk
+from rcs_planner.planning.risk import (
     check_times,
     clearance_profile,
     collision_probability,
@@ -19,7 +19,7 @@ from rcs_planner.risk import (
     plan_min_clearance,
     sample_velocities,
 )
-from rcs_planner.scene import MonteCarloConfig, Obstacle, Scene
+from rcs_planner.planning.scene import MonteCarloConfig, Obstacle, Scene
 
 # ----------------------------------------------------------------------------- the analytic case
 # Agent on the x-axis from (0, 0) to (10, 0) at speed 1; one obstacle from (5, 2) moving

@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 import yaml
 
-from rcs_planner.scene import SceneError, load_scene, scenario_dir
+from rcs_planner.planning.scene import SceneError, load_scene, scenario_dir
 
 REFERENCE = ["single_obstacle", "car_vs_train", "multi_n2", "multi_n3", "multi_n5", "multi_n10"]
 

@@ -1,4 +1,4 @@
-"""The replanning rules (rcs_planner.scheduler) on a fake clock, and the planning worker thread."""
+"""The replanning rules (rcs_planner.ros.scheduler) on a fake clock, and the planning worker thread."""
 
 from __future__ import annotations
 
@@ -8,10 +8,10 @@ import threading
 
 import pytest
 
-from rcs_planner.planner import PlannerSettings, ScenePlanner
-from rcs_planner.scene import Agent, Obstacle, RiskConfig, Scene
-from rcs_planner.scheduler import ReplanScheduler
-from rcs_planner.worker import PlanJob, PlanningWorker, still_safe
+from rcs_planner.planning.planner import PlannerSettings, ScenePlanner
+from rcs_planner.planning.scene import Agent, Obstacle, RiskConfig, Scene
+from rcs_planner.ros.scheduler import ReplanScheduler
+from rcs_planner.ros.worker import PlanJob, PlanningWorker, still_safe
 
 
 class Clock:

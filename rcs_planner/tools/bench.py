@@ -12,12 +12,12 @@ Runs, in one process and after a warm-up, on the reference multi-obstacle scenes
 ``levers``      what was tried to make the solve fast, kept or dropped: Fatrop on a
                 stage-ordered NLP, CasADi's sqpmethod, SQP real-time iterations, row
                 screening, Ipopt options;
-``peers``       the same NLP from the same start solved by the peers of :mod:`rcs_planner.peers`
+``peers``       the same NLP from the same start solved by the peers of :mod:`rcs_planner.tools.peers`
                 (CasADi Opti, scipy SLSQP), with speed-ups and a check of the optimum;
 ``scaling``     solve time and iterations against N and against the number of intervals,
                 with power-law exponents;
 ``montecarlo``  collision probability throughput, vectorised against the plain loop;
-``node``        ``rcs_planner.node`` over DDS: obstacle message to plan latency, obstacle
+``node``        ``rcs_planner.ros.node`` over DDS: obstacle message to plan latency, obstacle
                 count cycling, parameter answers during a long solve, memory under churn;
 ``hostile``     a 5 000-point cloud converted and selected, and the node's largest
                 ``/diagnostics`` gap per hostile input;
@@ -63,15 +63,29 @@ import casadi as ca
 import numpy as np
 import yaml
 
-from .demo import stop_processes
-from .guesses import initial_guesses
-from .peers import PEERS, PeerProblem, PeerResult, solve_peer
-from .plan import Plan
-from .planner import REAL_TIME_FEASIBILITY_TOL, REAL_TIME_TOL, PlannerSettings, ScenePlanner, shifted_guess
-from .risk import check_times, collision_probability, collision_probability_loop, sample_velocities
-from .scene import Agent, MonteCarloConfig, Obstacle, RiskConfig, Scene, scenario_dir, validate_scene
-from .solver import Guess, Result
-from .sqp import SqpOptions
+from rcs_planner.core.solver import Guess, Result
+from rcs_planner.core.sqp import SqpOptions
+from rcs_planner.planning.guesses import initial_guesses
+from rcs_planner.planning.plan import Plan
+from rcs_planner.planning.planner import (
+    REAL_TIME_FEASIBILITY_TOL,
+    REAL_TIME_TOL,
+    PlannerSettings,
+    ScenePlanner,
+    shifted_guess,
+)
+from rcs_planner.planning.risk import check_times, collision_probability, collision_probability_loop, sample_velocities
+from rcs_planner.planning.scene import (
+    Agent,
+    MonteCarloConfig,
+    Obstacle,
+    RiskConfig,
+    Scene,
+    scenario_dir,
+    validate_scene,
+)
+from rcs_planner.tools.demo import stop_processes
+from rcs_planner.tools.peers import PEERS, PeerProblem, PeerResult, solve_peer
 
 SECTIONS = ("ours", "levers", "peers", "scaling", "montecarlo", "node", "hostile", "cli", "profile")
 TITLES = {
@@ -262,7 +276,7 @@ def target_row(label: str, median: float, p95: float, limit: float, how: str, se
 # ----------------------------------------------------------------------------- configuration
 def cli_defaults() -> dict[str, Any]:
     """The defaults of ``rcs-plan`` (intervals, max_starts, workers, whether it has --codegen)."""
-    from .cli import build_parser as cli_parser
+    from rcs_planner.tools.cli import build_parser as cli_parser
 
     parser = cli_parser()
     dests = {a.dest for a in parser._actions}
@@ -276,7 +290,7 @@ def cli_defaults() -> dict[str, Any]:
 
 def codegen_unavailable() -> str | None:
     """Why compiled solver functions cannot be used here, or None."""
-    from . import codegen
+    from rcs_planner.core import codegen
 
     if codegen.compiler() is None:
         return "no C compiler"
@@ -794,8 +808,8 @@ class StageOrderedNlp:
 
 
 def stage_ordered_nlp(solver: Any, time_bounds_: tuple[float, float]) -> StageOrderedNlp:
-    """The NLP of an Ipopt :class:`~rcs_planner.solver.RcsSolver` (multiple shooting) in stage order."""
-    from .transcription import path_rows
+    """The NLP of an Ipopt :class:`~rcs_planner.core.solver.RcsSolver` (multiple shooting) in stage order."""
+    from rcs_planner.core.transcription import path_rows
 
     model, tr, pf, ocp = solver.model, solver.transcription, solver.problem, solver.ocp
     N, nz, nu = tr.intervals, model.nz, pf.nu
@@ -881,7 +895,7 @@ def _qp_solvers() -> list[str]:
 @contextlib.contextmanager
 def _recording_qps(store: list[tuple]) -> Iterator[None]:
     """Record the dense QPs the SQP solver solves (H, g, A, lba, uba, lbx, ubx) while active."""
-    from . import sqp as sqp_module
+    from rcs_planner.core import sqp as sqp_module
 
     original = sqp_module._Instance._dense_qp
 
@@ -961,7 +975,7 @@ def section_levers(bench: Bench) -> SectionOutput:
         "",
         "What was kept, and what was dropped and why (the tables below are the evidence):",
         "",
-        "- **Kept: a condensed SQP solver** (`rcs_planner/sqp.py`) instead of Ipopt on the full NLP: exact "
+        "- **Kept: a condensed SQP solver** (`rcs_planner/core/sqp.py`) instead of Ipopt on the full NLP: exact "
         "Hessians of small per-interval and per-obstacle functions, a dense QP per iteration of 1 + N_u x K "
         "variables, warm starts from the previous plan and its multipliers. It reaches Ipopt's t_f (section 1, "
         "and a test to 1e-5) at a fraction of the time per start.",
@@ -1084,7 +1098,7 @@ def section_levers(bench: Bench) -> SectionOutput:
         "### Fatrop, Ipopt and the SQP solver, per start",
         "",
         "Every start of the cold multi-start solved to 1e-8 by Fatrop and by Ipopt on the stage-ordered NLP "
-        "(`rcs_planner.bench.stage_ordered_nlp`: stage k holds (z_k, T_k) and u_k with T_{k+1} = T_k, dynamics "
+        "(`rcs_planner.tools.bench.stage_ordered_nlp`: stage k holds (z_k, T_k) and u_k with T_{k+1} = T_k, dynamics "
         "rows first, then the stage's path rows; `structure_detection: 'auto'` and the `equality` flags), by "
         "our SQP solver, and by CasADi's `sqpmethod` (exact Hessian, qrqp) on the full NLP from the best start. "
         "*t_f diff.*: the best start's t_f against section 1's single start. `sqpmethod` needs a convexified "
@@ -1336,7 +1350,7 @@ def section_peers(bench: Bench) -> SectionOutput:
     lines = [
         f"The same NLP ({cfg.base_intervals} intervals, {cfg.substeps} RK4 sub-steps, constraints at every "
         "sub-step, Simpson quadrature of the penalty) from the same start as our single-start solve (the best "
-        "start of our multi-start), written independently in `rcs_planner/peers.py`:",
+        "start of our multi-start), written independently in `rcs_planner/tools/peers.py`:",
         "",
         "- `opti`: CasADi `Opti`, MX expressions, not expanded, multiple shooting with the knot states as "
         "variables, dg/dp by `casadi.jacobian` on MX; rebuilt on every call, so a call is build + solve "
@@ -1467,8 +1481,8 @@ def section_montecarlo(bench: Bench) -> SectionOutput:
 # ----------------------------------------------------------------------------- ROS node
 def node_unavailable() -> str | None:
     """Why the node benchmark cannot run here, or None."""
-    if importlib.util.find_spec("rcs_planner.node") is None:
-        return "rcs_planner.node does not exist yet"
+    if importlib.util.find_spec("rcs_planner.ros.node") is None:
+        return "rcs_planner.ros.node does not exist yet"
     try:
         import rclpy  # noqa: F401
         from nav_msgs.msg import Odometry as _Odometry  # noqa: F401
@@ -1480,7 +1494,7 @@ def node_unavailable() -> str | None:
 def node_parameters() -> dict[str, tuple[Any, float | None]]:
     """The node's parameters: name -> (default, upper end of a floating-point range or None)."""
     try:
-        from rcs_planner import node as node_module
+        from rcs_planner.ros import node as node_module
     except ImportError:
         return {}
     out = {}
@@ -1777,12 +1791,12 @@ def measure_node(cfg: BenchConfig, folder: Path) -> NodeResults:
 
 
 class _NodeProcess:
-    """One ``rcs_planner.node`` subprocess and the benchmark's harness node talking to it."""
+    """One ``rcs_planner.ros.node`` subprocess and the benchmark's harness node talking to it."""
 
     def __init__(self, cfg: BenchConfig, name: str, rate: float, context: Any, env: dict, folder: Path,
                  start: tuple[float, float], extra: tuple[str, ...] = ()) -> None:
         self.logfile = folder / f"{name}.log"
-        cmd = [sys.executable, "-m", "rcs_planner.node", "--ros-args", "-p", f"replan_rate_hz:={rate}",
+        cmd = [sys.executable, "-m", "rcs_planner.ros.node", "--ros-args", "-p", f"replan_rate_hz:={rate}",
                "-p", f"start:=[{start[0]}, {start[1]}]", "-p", "obstacle_timeout_s:=86400.0", *extra,
                "--log-level", "warn"]
         self.harness = _Harness(context, f"rcs_bench_{name}")
@@ -2077,7 +2091,7 @@ def section_node(bench: Bench) -> SectionOutput:
                                       f"{where} to the next plan over DDS, p95 <= 2 p50 too; wait p50 "
                                       f"{ms(r.wait.median)}, planning p50 {ms(r.planning.median)}", "node", met=met))
     lines = [
-        "`python -m rcs_planner.node` in a subprocess per run, on a private ROS domain limited to localhost, "
+        "`python -m rcs_planner.ros.node` in a subprocess per run, on a private ROS domain limited to localhost, "
         f"with `replan_rate_hz:={rate:g}` (the highest it accepts, so that the rate cap does not add to the "
         "latency), the `start` parameter, `obstacle_timeout_s` raised (no track expires between rounds) and "
         f"otherwise its defaults: {default('max_obstacles', '?')} obstacle slots built at start-up, compiled "
@@ -2209,8 +2223,7 @@ def measure_cloud_pipeline(points: int, repeats: int) -> dict[str, Timing]:
     """In process: a cloud of ``points`` points converted to columns, the 20 most relevant selected
     against a straight reference path, and those 20 made obstacles (what the node does per cloud)."""
     from msg_adapters import obstacle_columns_from_pointcloud
-
-    from .tracks import reference_path, select_relevant_index
+    from rcs_planner.planning.obstacles import reference_path, select_relevant_index
 
     msg = _cloud_of(points, 100.0)
     t, xy = reference_path((0.0, 0.0), (30.0, 0.0), 1.0)
@@ -2385,7 +2398,7 @@ def _rcs_plan_command() -> list[str]:
     script = Path(sys.executable).parent / "rcs-plan"
     if script.exists():
         return [str(script)]
-    return [sys.executable, "-m", "rcs_planner.cli"]
+    return [sys.executable, "-m", "rcs_planner.tools.cli"]
 
 
 def _run_cli(path: Path, out: Path, extra: list[str]) -> tuple[float, float | None, str, float | None]:
@@ -2642,7 +2655,7 @@ def render(parts: dict[str, SectionOutput], previous: tuple[dict[str, list[str]]
         "",
         "Written by `rcs-bench` (`make bench`), which prints the summary table; `rcs-bench --only SECTION` "
         "reruns some sections and keeps the others. Scenes: the reference multi-obstacle layout "
-        "(`rcs_planner.bench.multi_scene`, identical to `config/scenarios/multi_n{2,3,5,10}.yaml`): obstacle i "
+        "(`rcs_planner.tools.bench.multi_scene`, identical to `config/scenarios/multi_n{2,3,5,10}.yaml`): obstacle i "
         "of N at x = 30 i / (N + 1), 5 m off the x-axis on alternating sides, moving towards it at 0.25 m/s "
         "with speed variance 0.1; a unicycle from (0, 0) to (30, 0); `rcs` penalty, alpha = 0.33.",
         "",

@@ -10,7 +10,7 @@ So each *stay* of the agent in the strip |d_perp| < r makes one interval of coll
 (d_e -+ h) / t over the stay. The intervals of all stays are merged and their Gaussian mass is
 the obstacle's collision probability; obstacles are independent, so
 P_c = 1 - prod_i (1 - P_i). The extremes are taken on a grid 50 times finer than the Monte
-Carlo check grid (:func:`rcs_planner.risk.check_times`), with the stays' ends found exactly on
+Carlo check grid (:func:`rcs_planner.planning.risk.check_times`), with the stays' ends found exactly on
 the piecewise-linear path, so the result converges to the probability of the continuous
 plan; it follows the plan over [0, T] as the Monte Carlo check does. An obstacle with two
 uncertain components has no such closed form: :func:`plan_collision_risk` then uses the Monte
@@ -29,8 +29,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .risk import _check_times, _knots, collision_probability
-from .scene import Obstacle, Scene
+from rcs_planner.planning.risk import _check_times, _knots, collision_probability
+from rcs_planner.planning.scene import Obstacle, Scene
 
 __all__ = [
     "RiskEstimate",

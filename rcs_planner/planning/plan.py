@@ -6,7 +6,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .solver import Status
+from rcs_planner.core.solver import Status
 
 
 @dataclass

@@ -15,8 +15,8 @@ from typing import Any
 import numpy as np
 import yaml
 
-from .relevance import RELEVANCE
-from .sensitivity import PENALTY_MODES
+from rcs_planner.core.relevance import RELEVANCE
+from rcs_planner.core.sensitivity import PENALTY_MODES
 
 AGENT_MODELS = ("unicycle", "constant_speed", "line")
 

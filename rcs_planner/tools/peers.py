@@ -1,8 +1,8 @@
-"""Peer formulations of the planner's NLP, for the benchmark (:mod:`rcs_planner.bench`).
+"""Peer formulations of the planner's NLP, for the benchmark (:mod:`rcs_planner.tools.bench`).
 
 Each peer solves the same optimal control problem on the same discretisation as
-:class:`~rcs_planner.planner.ScenePlanner` with the ``multiple_shooting`` transcription,
-written independently from the math rather than through :mod:`rcs_planner.transcription`:
+:class:`~rcs_planner.planning.planner.ScenePlanner` with the ``multiple_shooting`` transcription,
+written independently from the math rather than through :mod:`rcs_planner.core.transcription`:
 
 - free final time T, piecewise-constant unicycle controls (heading theta in [-2 pi, 2 pi],
   speed fraction s in [0, 1]) on ``intervals`` equal intervals, x' = v_max s cos(theta),
@@ -30,7 +30,7 @@ The peers:
   vectorised numpy model) or exact gradients from CasADi-generated functions
   (``gradients="casadi"``).
 
-Every peer starts from a given :class:`~rcs_planner.solver.Guess`, has a wall-time cap and
+Every peer starts from a given :class:`~rcs_planner.core.solver.Guess`, has a wall-time cap and
 never raises on solver failure: the :class:`PeerResult` says what happened.
 """
 
@@ -44,9 +44,9 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from .relevance import check_relevance, relevance
-from .scene import Scene
-from .solver import Guess
+from rcs_planner.core.relevance import check_relevance, relevance
+from rcs_planner.core.solver import Guess
+from rcs_planner.planning.scene import Scene
 
 __all__ = ["PEERS", "PeerProblem", "PeerResult", "simpson_weights", "solve_opti", "solve_peer", "solve_slsqp"]
 
@@ -310,7 +310,7 @@ def _np_logistic(z: np.ndarray) -> np.ndarray:
     return np.where(z >= 0, 1.0 / (1.0 + e), e / (1.0 + e))
 
 
-#: the relevance profiles of :mod:`rcs_planner.relevance` in numpy, for the numpy model
+#: the relevance profiles of :mod:`rcs_planner.core.relevance` in numpy, for the numpy model
 _NUMPY_RELEVANCE = {
     "logistic_derivative": lambda z: (lambda e: e / (1.0 + e) ** 2)(np.exp(-np.abs(z))),
     "gaussian": lambda z: np.exp(-z**2),

@@ -8,7 +8,7 @@ its safe distance at any time of a check grid that holds every knot and has a st
 longer than ``min(safe_distance) / (4 * relative speed bound)``.
 
 Plans are given as knots ``t_knots`` (K,) and ``xy_knots`` (K, 2); obstacles as a
-sequence of :class:`~rcs_planner.scene.Obstacle` (position at time 0 of the scene,
+sequence of :class:`~rcs_planner.planning.scene.Obstacle` (position at time 0 of the scene,
 constant velocity) with one safe distance each (or one for all). Pure numpy.
 """
 
@@ -21,8 +21,8 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 if TYPE_CHECKING:  # the wrappers only read attributes; avoid importing the solver stack
-    from .plan import Plan
-    from .scene import Obstacle, Scene
+    from rcs_planner.planning.plan import Plan
+    from rcs_planner.planning.scene import Obstacle, Scene
 
 #: default cap on the number of check times (a finer grid raises rather than coarsens)
 MAX_CHECK_POINTS = 200_000

@@ -17,11 +17,11 @@ from typing import Sequence
 import casadi as ca
 import numpy as np
 
-from .codegen import CompiledNlp
-from .ocp import FreeTime, MemberValues, OptimalControlProblem, member_block
-from .relevance import DEFAULT_RELEVANCE, check_relevance
-from .sensitivity import SensitivityModel, check_mode
-from .transcription import MultipleShooting, ParameterLayout, TranscribedProblem, knot_terms, total_rows
+from rcs_planner.core.codegen import CompiledNlp
+from rcs_planner.core.ocp import FreeTime, MemberValues, OptimalControlProblem, member_block
+from rcs_planner.core.relevance import DEFAULT_RELEVANCE, check_relevance
+from rcs_planner.core.sensitivity import SensitivityModel, check_mode
+from rcs_planner.core.transcription import MultipleShooting, ParameterLayout, TranscribedProblem, knot_terms, total_rows
 
 
 class Status(enum.Enum):
@@ -52,7 +52,7 @@ class RiskSettings:
     mode: str = "rcs"
     #: alpha, Q = alpha * diag(q); changeable per solve without a rebuild
     weight: float = 1.0
-    #: relevance function name (see :mod:`rcs_planner.relevance`), ``rcs`` mode only
+    #: relevance function name (see :mod:`rcs_planner.core.relevance`), ``rcs`` mode only
     relevance: str = DEFAULT_RELEVANCE
     #: ``identity`` (q = 1 for an uncertain parameter, 0 for one with variance 0) or ``variance``
     #: (q = the parameter variances)
@@ -196,8 +196,8 @@ _SHARED_DERIVATIVES = {"grad_f": "nlp_grad_f", "jac_g": "nlp_jac_g", "hess_lag":
 class RcsSolver:
     """Builds the desensitized NLP of a problem once and solves it for changing data.
 
-    ``transcription`` is a :class:`~rcs_planner.transcription.MultipleShooting` (default)
-    or :class:`~rcs_planner.transcription.DirectCollocation`.
+    ``transcription`` is a :class:`~rcs_planner.core.transcription.MultipleShooting` (default)
+    or :class:`~rcs_planner.core.transcription.DirectCollocation`.
     """
 
     def __init__(

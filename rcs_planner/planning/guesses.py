@@ -22,8 +22,8 @@ import math
 
 import numpy as np
 
-from .scene import Obstacle, Scene
-from .solver import Guess
+from rcs_planner.core.solver import Guess
+from rcs_planner.planning.scene import Obstacle, Scene
 
 
 def initial_guesses(scene: Scene, intervals: int, max_starts: int) -> list[Guess]:

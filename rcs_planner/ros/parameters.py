@@ -12,8 +12,8 @@ import math
 
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 
-from rcs_planner.relevance import RELEVANCE
-from rcs_planner.sensitivity import PENALTY_MODES
+from rcs_planner.core.relevance import RELEVANCE
+from rcs_planner.core.sensitivity import PENALTY_MODES
 
 #: agent models the node plans for (the ``line`` model needs obstacle tracks with a width,
 #: which neither message carries)

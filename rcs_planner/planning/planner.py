@@ -1,6 +1,6 @@
 """Scene planner: a Scene becomes a desensitized time-optimal control problem.
 
-:class:`ScenePlanner` builds one :class:`~rcs_planner.solver.RcsSolver` per problem
+:class:`ScenePlanner` builds one :class:`~rcs_planner.core.solver.RcsSolver` per problem
 structure (agent model, number of obstacles, which velocity components are uncertain,
 penalty mode, relevance, constraint form, discretisation) and keeps it, so replanning
 only changes NLP parameters. Positions, velocities, safe distances, start, goal,
@@ -33,15 +33,15 @@ from dataclasses import asdict, dataclass, field, fields, is_dataclass
 import casadi as ca
 import numpy as np
 
-from .exact_risk import RiskEstimate, plan_collision_risk
-from .guesses import initial_guesses
-from .ocp import FreeTime, MemberValues, OptimalControlProblem
-from .plan import Plan
-from .risk import min_clearance
-from .scene import Scene, validate_scene
-from .solver import Guess, RcsSolver, Result, RiskSettings, SolverOptions, check_weight, pick_best
-from .sqp import SqpOptions, SqpSolver
-from .transcription import DirectCollocation, MultipleShooting
+from rcs_planner.core.ocp import FreeTime, MemberValues, OptimalControlProblem
+from rcs_planner.core.solver import Guess, RcsSolver, Result, RiskSettings, SolverOptions, check_weight, pick_best
+from rcs_planner.core.sqp import SqpOptions, SqpSolver
+from rcs_planner.core.transcription import DirectCollocation, MultipleShooting
+from rcs_planner.planning.exact_risk import RiskEstimate, plan_collision_risk
+from rcs_planner.planning.guesses import initial_guesses
+from rcs_planner.planning.plan import Plan
+from rcs_planner.planning.risk import min_clearance
+from rcs_planner.planning.scene import Scene, validate_scene
 
 CONSTRAINT_FORMS = ("auto", "distance", "track")
 

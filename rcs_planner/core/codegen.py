@@ -8,7 +8,7 @@ compiler too) generates the C code, compiles it and moves the library into place
 then the caller keeps using the interpreted functions, so a cold build never stalls a
 solve.
 
-Run as ``python -m rcs_planner.codegen IN OUT.so [--kind nlp|functions] [--flags ...]`` it
+Run as ``python -m rcs_planner.core.codegen IN OUT.so [--kind nlp|functions] [--flags ...]`` it
 performs one build (this is what the background process does).
 """
 
@@ -71,7 +71,7 @@ class _Build:
         self._log = self.folder / f"{kind}_{digest}.log"
         with open(self._log, "w") as log:
             self._process = subprocess.Popen(
-                [sys.executable, "-m", "rcs_planner.codegen", str(source), str(self.library), "--kind", kind,
+                [sys.executable, "-m", "rcs_planner.core.codegen", str(source), str(self.library), "--kind", kind,
                  "--cc", cc, f"--flags={' '.join(flags)}"],
                 stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, start_new_session=True,
             )
@@ -161,7 +161,7 @@ def build(source: Path, library: Path, cc: str, flags: list[str], kind: str = "n
 
 def main(argv: list[str] | None = None) -> int:
     """Build one compiled NLP library (the background process)."""
-    parser = argparse.ArgumentParser(prog="python -m rcs_planner.codegen")
+    parser = argparse.ArgumentParser(prog="python -m rcs_planner.core.codegen")
     parser.add_argument("source", type=Path)
     parser.add_argument("library", type=Path)
     parser.add_argument("--kind", choices=("nlp", "functions"), default="nlp")

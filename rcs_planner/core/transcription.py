@@ -22,8 +22,8 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
-from .ocp import FreeTime, OptimalControlProblem
-from .sensitivity import SensitivityModel
+from rcs_planner.core.ocp import FreeTime, OptimalControlProblem
+from rcs_planner.core.sensitivity import SensitivityModel
 
 
 @dataclass
@@ -57,7 +57,7 @@ class ParameterLayout:
 
     @classmethod
     def of(cls, pf) -> "ParameterLayout":
-        """The layout of a checked problem (:class:`~rcs_planner.ocp.ProblemFunctions`)."""
+        """The layout of a checked problem (:class:`~rcs_planner.core.ocp.ProblemFunctions`)."""
         offset = pf.nd + 2 * pf.np_ + 1
         fams = []
         for ff in pf.families:

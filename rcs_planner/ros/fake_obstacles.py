@@ -44,7 +44,7 @@ from msg_adapters import (
     seconds_to_stamp,
     stamp_to_seconds,
 )
-from rcs_planner.scene import Obstacle, Scene, load_scene, resolve_scenario
+from rcs_planner.planning.scene import Obstacle, Scene, load_scene, resolve_scenario
 
 MODES = ("odometry", "pointcloud")
 

@@ -4,10 +4,10 @@ The cost stays the RCS regularizer; a budget only chooses its weight alpha (and 
 class). :func:`plan_within_budget` first plans the nominal path (alpha = 0), then climbs a ladder
 of weights in several chains, each solve warm-started from the previous one of its chain
 (continuation in alpha): the planner's multi-start, and one chain from each swing to either side
-of the start-goal line at 2, 4 and 6 safe distances (:func:`rcs_planner.guesses.swing_guesses`,
+of the start-goal line at 2, 4 and 6 safe distances (:func:`rcs_planner.planning.guesses.swing_guesses`,
 the shape of the best open-loop paths on crossing-obstacle layouts: homotopy classes the
 multi-start's continuation does not reach). Every solved plan
-is priced by its exact collision probability (:func:`rcs_planner.planner.plan_risk_estimate`).
+is priced by its exact collision probability (:func:`rcs_planner.planning.planner.plan_risk_estimate`).
 Between the last rung that meets the budget and the first that does not, each chain's weight is
 refined by bisection on a log scale. The number of solves is bounded (``max_solves``) and reported.
 
@@ -21,10 +21,10 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-from .guesses import swing_guesses
-from .plan import Plan
-from .planner import ScenePlanner, attach_risk
-from .scene import Scene
+from rcs_planner.planning.guesses import swing_guesses
+from rcs_planner.planning.plan import Plan
+from rcs_planner.planning.planner import ScenePlanner, attach_risk
+from rcs_planner.planning.scene import Scene
 
 __all__ = ["BudgetResult", "check_risk_budget", "check_time_budget", "plan_within_budget"]
 

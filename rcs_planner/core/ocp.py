@@ -183,7 +183,7 @@ class OptimalControlProblem:
 
     The uncertain parameters p enter the dynamics f(x, u, p, t) and the constraints
     g(x, p, t); they are evaluated at their nominal values p0, and the solver adds the
-    sensitivity penalty of :mod:`rcs_planner.sensitivity`.
+    sensitivity penalty of :mod:`rcs_planner.core.sensitivity`.
     """
 
     def __init__(self, final_time: float | FreeTime, name: str = "ocp") -> None:

@@ -32,11 +32,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .budget import plan_within_budget
-from .plan import Plan
-from .planner import ScenePlanner, attach_risk
-from .scene import Scene
-from .scheduler import Ticket
+from rcs_planner.planning.budget import plan_within_budget
+from rcs_planner.planning.plan import Plan
+from rcs_planner.planning.planner import ScenePlanner, attach_risk
+from rcs_planner.planning.scene import Scene
+from rcs_planner.ros.scheduler import Ticket
 
 #: a kept plan may come this close to an obstacle, relative to the safe distance
 KEEP_TOLERANCE = 1e-3
@@ -62,7 +62,7 @@ class PlanJob:
     info: dict = field(default_factory=dict)
     #: a solved plan that takes longer than this is refused (a ``refused`` event that says why), s
     max_travel_time: float = math.inf
-    #: a budget (see :mod:`rcs_planner.budget`): a cold plan searches the weight for it, warm
+    #: a budget (see :mod:`rcs_planner.planning.budget`): a cold plan searches the weight for it, warm
     #: re-solves keep the weight found; None: the scene's weight
     time_budget: float | None = None
     risk_budget: float | None = None

@@ -14,10 +14,10 @@ Topics (relative names, so a namespace moves them all; ``/diagnostics`` is absol
 ====================  =====================================  ==============================================
 
 The executor never waits on a solve. Callbacks only validate, adapt (:mod:`msg_adapters`)
-and store (:mod:`rcs_planner.tracks`), and tell the :class:`~rcs_planner.scheduler.ReplanScheduler`
+and store (:mod:`rcs_planner.ros.tracks`), and tell the :class:`~rcs_planner.ros.scheduler.ReplanScheduler`
 what changed; the scheduler decides when a plan is due (settle time, rate cap, start-up
 wait); the node then builds the scene of the newest data and hands it to the
-:class:`~rcs_planner.worker.PlanningWorker`, a thread that owns the planner. The worker
+:class:`~rcs_planner.ros.worker.PlanningWorker`, a thread that owns the planner. The worker
 publishes each solved path and trajectory at once (rclpy publishers are thread-safe); the
 rest of its results (collision probability, markers, diagnostics) come back through a guard
 condition to the executor. So subscriptions, parameter services and ``/diagnostics`` are
@@ -39,7 +39,7 @@ Without ``odom``, the parameter ``start`` is the robot position; the drift check
 off and the previous plan warm-starts the next one unshifted (the robot is not moving).
 
 Failures never stop the node and never replace the last good plan: they are reported on
-``/diagnostics`` and in throttled warnings. See :mod:`rcs_planner.parameters` and
+``/diagnostics`` and in throttled warnings. See :mod:`rcs_planner.ros.parameters` and
 ``config/rcs_planner.yaml`` for the parameters; those that fix the structure of the
 optimisation problem are read-only.
 """
@@ -91,7 +91,19 @@ from msg_adapters import (
     trajectory_from_plan,
     yaw_from_quaternion,
 )
-from rcs_planner.parameters import (
+from rcs_planner.core.sqp import SqpOptions
+from rcs_planner.planning.obstacles import (
+    ObstacleArrays,
+    drift,
+    implausible,
+    inside_safe_distance,
+    reference_path,
+    select_relevant_index,
+)
+from rcs_planner.planning.plan import Plan
+from rcs_planner.planning.planner import REAL_TIME_FEASIBILITY_TOL, REAL_TIME_TOL, PlannerSettings, ScenePlanner
+from rcs_planner.planning.scene import Agent, MonteCarloConfig, RiskConfig, Scene, validate_scene
+from rcs_planner.ros.parameters import (
     COLD_PARAMETERS,
     NODE_AGENT_MODELS,
     PARAMETERS,
@@ -99,22 +111,9 @@ from rcs_planner.parameters import (
     check_parameter,
     parse_frame_offsets,
 )
-from rcs_planner.plan import Plan
-from rcs_planner.planner import REAL_TIME_FEASIBILITY_TOL, REAL_TIME_TOL, PlannerSettings, ScenePlanner
-from rcs_planner.scene import Agent, MonteCarloConfig, RiskConfig, Scene, validate_scene
-from rcs_planner.scheduler import ReplanScheduler, Ticket
-from rcs_planner.sqp import SqpOptions
-from rcs_planner.tracks import (
-    CloudSnapshot,
-    ObstacleArrays,
-    TrackTable,
-    drift,
-    implausible,
-    inside_safe_distance,
-    reference_path,
-    select_relevant_index,
-)
-from rcs_planner.worker import PlanEvent, PlanJob, PlanningWorker
+from rcs_planner.ros.scheduler import ReplanScheduler, Ticket
+from rcs_planner.ros.tracks import CloudSnapshot, TrackTable
+from rcs_planner.ros.worker import PlanEvent, PlanJob, PlanningWorker
 
 __all__ = ["NODE_AGENT_MODELS", "PARAMETERS", "RcsPlannerNode", "check_parameter", "main"]
 

@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .scene import Obstacle, load_scene, resolve_scenario, scenario_dir
+from rcs_planner.planning.scene import Obstacle, load_scene, resolve_scenario, scenario_dir
 
 
 def _config_file() -> Path:
@@ -61,7 +61,7 @@ def stop_processes(procs: list[subprocess.Popen], timeout: float = 20.0) -> list
 
 def main(argv: list[str] | None = None) -> int:
     """Run the demonstration; returns the exit status."""
-    parser = argparse.ArgumentParser(prog="python -m rcs_planner.demo", description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(prog="python -m rcs_planner.tools.demo", description=__doc__.splitlines()[0])
     parser.add_argument("--scenario", default="multi_n3.yaml")
     parser.add_argument("--duration", type=float, default=10.0, help="seconds of replanning to watch")
     parser.add_argument("--timeout", type=float, default=120.0, help="longest wait for the first plan, s")
@@ -84,11 +84,11 @@ def main(argv: list[str] | None = None) -> int:
     from msg_adapters import obstacle_from_odometry, plan_arrays_from_path, stamp_to_seconds
 
     safe = scene.safe_distance
-    planner_cmd = [sys.executable, "-m", "rcs_planner.node", "--ros-args", "--params-file", str(_config_file()),
+    planner_cmd = [sys.executable, "-m", "rcs_planner.ros.node", "--ros-args", "--params-file", str(_config_file()),
                    "-p", f"safe_distance:={float(safe)}", "-p", f"max_speed:={float(scene.agent.max_speed)}",
                    "-p", f"start:=[{scene.agent.start[0]:.6f}, {scene.agent.start[1]:.6f}]",
                    "-p", f"risk.weight:={float(scene.risk.weight)}"]
-    fake_cmd = [sys.executable, "-m", "rcs_planner.fake_obstacles", "--ros-args", "-p", f"scenario:={scenario}"]
+    fake_cmd = [sys.executable, "-m", "rcs_planner.ros.fake_obstacles", "--ros-args", "-p", f"scenario:={scenario}"]
     print(f"demo: {scene.name} on ROS_DOMAIN_ID {env['ROS_DOMAIN_ID']}, watching {args.duration:g} s of replanning")
     procs = [subprocess.Popen(cmd, env=env, stdin=subprocess.DEVNULL) for cmd in (planner_cmd, fake_cmd)]
     context = rclpy.Context()
@@ -163,10 +163,10 @@ def _draw(scene, path, obstacles: dict, out: Path, plan_arrays_from_path, stamp_
     """Draw the latest plan with the obstacles, as estimated, propagated to the plan start."""
     from dataclasses import replace
 
-    from .cli import plot_plan
-    from .plan import Plan
-    from .risk import collision_probability, min_clearance
-    from .solver import Status
+    from rcs_planner.core.solver import Status
+    from rcs_planner.planning.plan import Plan
+    from rcs_planner.planning.risk import collision_probability, min_clearance
+    from rcs_planner.tools.cli import plot_plan
 
     t, x, y, yaw = plan_arrays_from_path(path)
     t0 = stamp_to_seconds(path.header.stamp)

@@ -23,14 +23,14 @@ from pathlib import Path
 
 import numpy as np
 
-from .budget import check_risk_budget, check_time_budget, plan_within_budget
-from .plan import Plan
-from .planner import PlannerSettings, ScenePlanner, constraint_form_of, method_of
-from .relevance import RELEVANCE
-from .scene import Scene, SceneError, load_scene, resolve_scenario
-from .sensitivity import PENALTY_MODES
-from .solver import SolverOptions, Status
-from .sqp import SqpOptions
+from rcs_planner.core.relevance import RELEVANCE
+from rcs_planner.core.sensitivity import PENALTY_MODES
+from rcs_planner.core.solver import SolverOptions, Status
+from rcs_planner.core.sqp import SqpOptions
+from rcs_planner.planning.budget import check_risk_budget, check_time_budget, plan_within_budget
+from rcs_planner.planning.plan import Plan
+from rcs_planner.planning.planner import PlannerSettings, ScenePlanner, constraint_form_of, method_of
+from rcs_planner.planning.scene import Scene, SceneError, load_scene, resolve_scenario
 
 EXIT_SOLVED, EXIT_NOT_SOLVED, EXIT_BAD_INPUT = 0, 1, 2
 

@@ -1,7 +1,7 @@
 """SQP solves of the desensitized problem: the fast path for warm re-solves and cold starts.
 
-:class:`SqpSolver` solves the problem that :class:`~rcs_planner.solver.RcsSolver` hands
-to Ipopt, transcribed by the same :class:`~rcs_planner.transcription.MultipleShooting`
+:class:`SqpSolver` solves the problem that :class:`~rcs_planner.core.solver.RcsSolver` hands
+to Ipopt, transcribed by the same :class:`~rcs_planner.core.transcription.MultipleShooting`
 (same RK4 sub-steps, constraint points and quadrature), with a structure-exploiting
 sequential quadratic programming method in the manner of acados' SQP:
 
@@ -24,7 +24,7 @@ sequential quadratic programming method in the manner of acados' SQP:
   the paper's rule rho~(min(g, 0)), which is not twice differentiable at active rows.
 
 It supports free or fixed final time, families, every penalty mode and relevance
-function. Collocation needs :class:`~rcs_planner.solver.RcsSolver`.
+function. Collocation needs :class:`~rcs_planner.core.solver.RcsSolver`.
 """
 
 from __future__ import annotations
@@ -38,11 +38,11 @@ from typing import Sequence
 import casadi as ca
 import numpy as np
 
-from .codegen import CompiledFunctions
-from .ocp import FreeTime, MemberValues, OptimalControlProblem
-from .sensitivity import SensitivityModel
-from .solver import Guess, Result, RiskSettings, Status, pick_best, solve_parameters
-from .transcription import MultipleShooting, ParameterLayout, total_rows
+from rcs_planner.core.codegen import CompiledFunctions
+from rcs_planner.core.ocp import FreeTime, MemberValues, OptimalControlProblem
+from rcs_planner.core.sensitivity import SensitivityModel
+from rcs_planner.core.solver import Guess, Result, RiskSettings, Status, pick_best, solve_parameters
+from rcs_planner.core.transcription import MultipleShooting, ParameterLayout, total_rows
 
 
 @dataclass
@@ -163,9 +163,9 @@ class _Family:
 class SqpSolver:
     """Builds the interval functions of a problem once and solves it by SQP for changing data.
 
-    The interface is that of :class:`~rcs_planner.solver.RcsSolver`: :meth:`solve` takes
+    The interface is that of :class:`~rcs_planner.core.solver.RcsSolver`: :meth:`solve` takes
     data, guesses, nominal values, variances, the weight, a warm start, time bounds and
-    members, and returns a :class:`~rcs_planner.solver.Result`.
+    members, and returns a :class:`~rcs_planner.core.solver.Result`.
     """
 
     def __init__(self, ocp: OptimalControlProblem, risk: RiskSettings | None = None,

@@ -15,7 +15,7 @@ or the parameter variances. Only the structurally non-zero entries of S become s
 a state whose dynamics do not depend on p, directly or through other states, has an
 identically zero sensitivity and costs nothing.
 
-A family's member (see :class:`~rcs_planner.ocp.Family`) adds its own rows: with member
+A family's member (see :class:`~rcs_planner.core.ocp.Family`) adds its own rows: with member
 parameters m, S_g = [dg/dx S + dg/dp, dg/dm] and the penalty weights [q; q_m]. Its terms
 are separate functions of one member, so a solver can evaluate only the members that exist.
 """
@@ -27,8 +27,8 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from .ocp import FamilyFunctions, ProblemFunctions
-from .relevance import DEFAULT_RELEVANCE, RELEVANCE, check_relevance, relevance
+from rcs_planner.core.ocp import FamilyFunctions, ProblemFunctions
+from rcs_planner.core.relevance import DEFAULT_RELEVANCE, RELEVANCE, check_relevance, relevance
 
 PENALTY_MODES = ("none", "rcs", "constraint_sensitivity", "doc")
 

@@ -1,0 +1,1 @@
+"""The core: generic optimal control with the sensitivity penalty (CasADi and NumPy only)."""

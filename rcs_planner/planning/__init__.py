@@ -1,0 +1,1 @@
+"""Planning: scenes of moving discs to core problems, plans, risk and budgets (no ROS)."""

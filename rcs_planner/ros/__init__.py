@@ -1,0 +1,1 @@
+"""The ROS layer: the lifecycle planner node, its parameters, scheduler, worker, reporting and tracks."""
