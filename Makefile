@@ -15,7 +15,7 @@ PIP_FILTER := 2>&1 | { grep -v -e 'is ignored' -e 'because it is not a directory
 SHELL := /bin/bash
 .SHELLFLAGS := -eu -o pipefail -c
 
-.PHONY: all venv test demo bench experiments clean
+.PHONY: all venv test test-fast demo bench experiments clean
 
 all: test
 
@@ -43,6 +43,15 @@ test: $(STAMP)
 	$(BIN)/ruff check . || status=$$?; \
 	echo "+ pytest test -q $(PYTEST_ARGS)"; \
 	$(BIN)/python -m pytest test -q $(PYTEST_ARGS) || status=$$?; \
+	exit $$status
+
+# The pure tests only (no process spawns, no colcon, no gcc): a quick check while editing.
+test-fast: $(STAMP)
+	@status=0; \
+	echo "+ ruff check ."; \
+	$(BIN)/ruff check . || status=$$?; \
+	echo "+ pytest test -q -m 'not slow' $(PYTEST_ARGS)"; \
+	$(BIN)/python -m pytest test -q -m "not slow" $(PYTEST_ARGS) || status=$$?; \
 	exit $$status
 
 demo: $(STAMP)

@@ -178,10 +178,7 @@ def arrays_from_trajectory(traj: MultiDOFJointTrajectory) -> dict[str, np.ndarra
 # ----------------------------------------------------------------------------- markers
 def crossing_time(plan: Plan, obstacle: Obstacle) -> float:
     """The knot time at which the plan is closest to the obstacle's nominal (constant-velocity) position."""
-    t, x, y = _knots(plan)
-    d = np.hypot(x - (obstacle.position[0] + t * obstacle.velocity[0]),
-                 y - (obstacle.position[1] + t * obstacle.velocity[1]))
-    return float(t[int(np.argmin(d))])
+    return plan.closest_approach_time([obstacle])
 
 
 def _color(r: float, g: float, b: float, a: float = 1.0) -> ColorRGBA:

@@ -9,13 +9,13 @@ import numpy as np
 import pytest
 
 from rcs_planner.planning import risk
+from rcs_planner.planning.exact_risk import exact_collision_probability, plan_collision_risk
 from rcs_planner.planning.risk import (
     check_times,
     clearance_profile,
     collision_probability,
     collision_probability_loop,
     min_clearance,
-    plan_collision_probability,
     plan_min_clearance,
     sample_velocities,
 )
@@ -237,9 +237,13 @@ def test_scene_and_plan_wrappers():
     scene = Scene(safe_distance=0.6, obstacles=tuple(obstacles), monte_carlo=MonteCarloConfig(samples=300, seed=4))
     plan = SimpleNamespace(t=t, x=xy[:, 0], y=xy[:, 1])  # the wrappers read only the knots
     r_scene = [0.6, 0.8, 0.6]
-    assert plan_collision_probability(scene, plan) == collision_probability(t, xy, obstacles, r_scene, 300, 4)
-    assert plan_collision_probability(scene, plan, samples=100, seed=1) == collision_probability(
-        t, xy, obstacles, r_scene, 100, 1)
+    # the plan's P_c uses each obstacle's own safe distance, and the scene's samples and seed
+    for kw, (n, seed) in (({}, (300, 4)), ({"samples": 100, "seed": 1}, (100, 1))):
+        est = plan_collision_risk(scene, t, xy, **kw)
+        if est.method == "monte_carlo":
+            assert est.value == collision_probability(t, xy, obstacles, r_scene, n, seed)
+        else:
+            assert est.value == pytest.approx(exact_collision_probability(t, xy, obstacles, r_scene), abs=1e-12)
     assert plan_min_clearance(scene, plan) == min_clearance(t, xy, obstacles, r_scene)
     assert plan_min_clearance(scene, plan) != min_clearance(t, xy, obstacles, 0.6)
 

@@ -171,9 +171,14 @@ class Result:
 
     def penalty_integral(self, target: str = "S_r") -> float:
         """Trapezoidal integral over the knots of sum of squares of ``S``, ``S_g`` or ``S_r``."""
-        values = getattr(self, target)
-        sq = np.sum(values.reshape(values.shape[0], -1) ** 2, axis=1)
+        sq = squared_norms(getattr(self, target))
         return float(np.sum(0.5 * (sq[1:] + sq[:-1]) * np.diff(self.t)))
+
+
+def squared_norms(history: np.ndarray) -> np.ndarray:
+    """The squared Frobenius norm at each knot of a (K, rows, cols) history: ||vec S_r(t_k)||^2."""
+    history = np.asarray(history, dtype=float)
+    return np.sum(history.reshape(history.shape[0], -1) ** 2, axis=1)
 
 
 _QUIET = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes"}

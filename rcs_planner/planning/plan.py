@@ -79,3 +79,18 @@ class Plan:
         if h.size > 1:
             h[-1] = h[-2]
         return h
+
+    def closest_approach_time(self, obstacles, safe_distances=None, samples: int | None = None) -> float:
+        """The time at which the plan comes closest to any of ``obstacles`` (nominal constant-velocity
+        motion), less each one's safe distance (zero when not given): among the knots, or among
+        ``samples`` equally spaced times when given. The crossing time of one obstacle."""
+        obstacles = list(obstacles)
+        if not obstacles:
+            raise ValueError("obstacles: at least one is needed")
+        radii = np.zeros(len(obstacles)) if safe_distances is None else np.asarray(safe_distances, dtype=float)
+        t = self.t if samples is None else np.linspace(0.0, self.travel_time, int(samples))
+        pos = self.position_at(t)
+        best = np.full(t.size, np.inf)
+        for ob, r in zip(obstacles, radii):
+            best = np.minimum(best, np.hypot(*(pos - ob.position_at(t)).T) - r)
+        return float(t[int(np.argmin(best))])

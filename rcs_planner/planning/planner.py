@@ -34,7 +34,16 @@ import casadi as ca
 import numpy as np
 
 from rcs_planner.core.ocp import FreeTime, MemberValues, OptimalControlProblem
-from rcs_planner.core.solver import Guess, RcsSolver, Result, RiskSettings, SolverOptions, check_weight, pick_best
+from rcs_planner.core.solver import (
+    Guess,
+    RcsSolver,
+    Result,
+    RiskSettings,
+    SolverOptions,
+    check_weight,
+    pick_best,
+    squared_norms,
+)
 from rcs_planner.core.sqp import SqpOptions, SqpSolver
 from rcs_planner.core.transcription import DirectCollocation, MultipleShooting
 from rcs_planner.planning.exact_risk import RiskEstimate, plan_collision_risk
@@ -383,7 +392,7 @@ class ScenePlanner:
             speed = np.append(s, s[-1])
         elif prob.model == "constant_speed":
             speed = np.full(x.size, vmax)
-        sens = np.sqrt(np.sum(result.S_r.reshape(result.S_r.shape[0], -1) ** 2, axis=1))
+        sens = np.sqrt(squared_norms(result.S_r))
         obstacles = list(scene.obstacles)
         radii = [scene.safe_distance_of(o) for o in obstacles]
         xy = np.column_stack([x, y])

@@ -38,7 +38,6 @@ __all__ = [
     "collision_probability_loop",
     "clearances",
     "min_clearance",
-    "plan_collision_probability",
     "plan_min_clearance",
     "sample_velocities",
 ]
@@ -363,15 +362,6 @@ def clearance_profile(t, t_knots, xy_knots, obstacles: Sequence[Obstacle], safe_
 # ----------------------------------------------------------------------------- Scene / Plan wrappers
 def _scene_safe_distances(scene: Scene) -> list[float]:
     return [scene.safe_distance_of(ob) for ob in scene.obstacles]
-
-
-def plan_collision_probability(scene: Scene, plan: Plan, samples: int | None = None,
-                               seed: int | None = None) -> float:
-    """P_c of ``plan`` in ``scene``; ``samples`` and ``seed`` default to ``scene.monte_carlo``."""
-    samples = scene.monte_carlo.samples if samples is None else samples
-    seed = scene.monte_carlo.seed if seed is None else seed
-    xy = np.column_stack([np.asarray(plan.x, dtype=float), np.asarray(plan.y, dtype=float)])
-    return collision_probability(plan.t, xy, scene.obstacles, _scene_safe_distances(scene), samples, seed)
 
 
 def plan_min_clearance(scene: Scene, plan: Plan) -> float:

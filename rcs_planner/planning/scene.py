@@ -314,7 +314,7 @@ def scenario_dir() -> Path:
                 return share
         except (PackageNotFoundError, ValueError, OSError):  # not installed in an ament prefix
             pass
-    return Path(__file__).resolve().parent.parent / "config" / "scenarios"
+    return Path(__file__).resolve().parents[2] / "config" / "scenarios"  # rcs_planner/planning/scene.py
 
 
 def resolve_scenario(name_or_path: str | Path) -> Path:

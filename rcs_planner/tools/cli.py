@@ -192,10 +192,8 @@ def plot_plan(scene: Scene, plan: Plan, path: Path) -> None:
     for i, ob in enumerate(scene.obstacles):
         track = ob.position_at(np.linspace(0.0, t_end, 50))
         ax.plot(track[:, 0], track[:, 1], "--", color="gray", lw=0.8, label="obstacle tracks" if i == 0 else None)
-        centres = ob.position_at(plan.t)
-        k = int(np.argmin(np.hypot(plan.x - centres[:, 0], plan.y - centres[:, 1])))
-        tc = float(plan.t[k])
-        c = centres[k]
+        tc = plan.closest_approach_time([ob])
+        c = ob.position_at(tc)
         r = scene.safe_distance_of(ob)
         sx, sy = (math.sqrt(v) * tc for v in ob.velocity_variance)
         for n_sigma, alpha in ((2, 0.15), (1, 0.3)):

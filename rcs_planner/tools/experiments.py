@@ -35,6 +35,7 @@ import numpy as np
 from rcs_planner.core.ocp import OptimalControlProblem
 from rcs_planner.core.relevance import RELEVANCE, relevance_numpy
 from rcs_planner.core.sensitivity import SensitivityModel
+from rcs_planner.core.solver import squared_norms
 from rcs_planner.planning.budget import plan_within_budget
 from rcs_planner.planning.exact_risk import risk_limit
 from rcs_planner.planning.plan import Plan
@@ -142,11 +143,7 @@ class Context:
 
 def scenario(name: str) -> Scene:
     """A reference scenario by name (``single_obstacle``, ``multi_n3``, ...)."""
-    try:
-        folder = scenario_dir()
-    except OSError:  # an ament index without AMENT_PREFIX_PATH: fall back to the source tree
-        folder = Path(__file__).resolve().parent.parent / "config" / "scenarios"
-    return load_scene(folder / f"{name}.yaml")
+    return load_scene(scenario_dir() / f"{name}.yaml")
 
 
 def _pyplot():
@@ -208,7 +205,7 @@ def write_table(ctx: Context, name: str, rows: Sequence[dict], columns: Sequence
 
 def _sq_history(values: np.ndarray) -> np.ndarray:
     """Sum of squares over (constraints, parameters) at each knot of a (K, ng, np) history."""
-    return np.sum(values.reshape(values.shape[0], -1) ** 2, axis=1)
+    return squared_norms(values)
 
 
 def plan_row(scene: Scene, plan: Plan, samples: int, **labels: Any) -> dict:
@@ -260,13 +257,8 @@ def _same_limits(axes) -> None:
 
 
 def _closest_time(scene: Scene, plan: Plan) -> float:
-    """Time of the plan's closest approach to any nominal obstacle."""
-    t = np.linspace(0.0, plan.travel_time, 2001)
-    pos = plan.position_at(t)
-    best = np.full(t.size, np.inf)
-    for ob in scene.obstacles:
-        best = np.minimum(best, np.hypot(*(pos - ob.position_at(t)).T) - scene.safe_distance_of(ob))
-    return float(t[int(np.argmin(best))])
+    """Time of the plan's closest approach to any nominal obstacle, less its safe distance."""
+    return plan.closest_approach_time(scene.obstacles, [scene.safe_distance_of(o) for o in scene.obstacles], 2001)
 
 
 # ----------------------------------------------------------------------------- 1. sensitivity maps
