@@ -44,6 +44,11 @@ _IPOPT_STATUS = {
 }
 
 
+def ipopt_status(return_status: str) -> Status:
+    """The :class:`Status` of an Ipopt ``return_status`` (anything unlisted is ``FAILED``)."""
+    return _IPOPT_STATUS.get(return_status, Status.FAILED)
+
+
 @dataclass
 class RiskSettings:
     """The sensitivity penalty added to the nominal cost."""
@@ -364,7 +369,7 @@ class RcsSolver:
             return self._failed(P, w0, str(exc), time.perf_counter() - start)
         elapsed = time.perf_counter() - start
         stats = solver.stats()
-        status = _IPOPT_STATUS.get(stats.get("return_status", ""), Status.FAILED)
+        status = ipopt_status(stats.get("return_status", ""))
         return self._result(P, sol, stats, status, elapsed, lbw, ubw)
 
     def _violation(self, w: np.ndarray, g: np.ndarray, lbw, ubw) -> float:

@@ -45,7 +45,7 @@ import casadi as ca
 import numpy as np
 
 from rcs_planner.core.relevance import check_relevance, relevance
-from rcs_planner.core.solver import Guess
+from rcs_planner.core.solver import Guess, ipopt_status
 from rcs_planner.planning.scene import Scene
 
 __all__ = ["PEERS", "PeerProblem", "PeerResult", "simpson_weights", "solve_opti", "solve_peer", "solve_slsqp"]
@@ -290,18 +290,8 @@ def solve_opti(problem: PeerProblem, guess: Guess, time_cap: float = 60.0, tol: 
                       message or ret, viol, int(stats.get("n_call_nlp_f", 0)))
 
 
-_IPOPT = {
-    "Solve_Succeeded": "solved",
-    "Solved_To_Acceptable_Level": "solved",
-    "Maximum_Iterations_Exceeded": "iteration_limit",
-    "Maximum_WallTime_Exceeded": "time_limit",
-    "Maximum_CpuTime_Exceeded": "time_limit",
-    "Infeasible_Problem_Detected": "infeasible",
-}
-
-
 def _ipopt_status(return_status: str) -> str:
-    return _IPOPT.get(return_status, "failed")
+    return ipopt_status(return_status).value
 
 
 # ----------------------------------------------------------------------------- single shooting (numpy)
