@@ -67,7 +67,7 @@ from rcs_planner.core.solver import Guess, Result
 from rcs_planner.core.sqp import SqpOptions
 from rcs_planner.planning.guesses import initial_guesses
 from rcs_planner.planning.plan import Plan
-from rcs_planner.planning.planner import (
+from rcs_planner.planning.planner import time_bounds, (
     REAL_TIME_FEASIBILITY_TOL,
     REAL_TIME_TOL,
     PlannerSettings,
@@ -164,11 +164,6 @@ def scene_to_dict(scene: Scene) -> dict:
                  "constraint_power": scene.risk.constraint_power},
         "monte_carlo": {"samples": scene.monte_carlo.samples, "seed": scene.monte_carlo.seed},
     }
-
-
-def time_bounds(scene: Scene) -> tuple[float, float]:
-    """Bounds of the final time the planner uses for ``scene`` (the peers use the same rule)."""
-    return PeerProblem.from_scene(scene).time_bounds
 
 
 # ----------------------------------------------------------------------------- statistics and text

@@ -46,6 +46,7 @@ import numpy as np
 
 from rcs_planner.core.relevance import check_relevance, relevance
 from rcs_planner.core.solver import Guess, ipopt_status
+from rcs_planner.planning.planner import time_bounds as planner_time_bounds
 from rcs_planner.planning.scene import Scene
 
 __all__ = ["PEERS", "PeerProblem", "PeerResult", "simpson_weights", "solve_opti", "solve_peer", "solve_slsqp"]
@@ -98,8 +99,7 @@ class PeerProblem:
         start = np.asarray(ag.start, dtype=float)
         goal = np.asarray(ag.goal, dtype=float)
         if time_bounds is None:
-            straight = float(np.hypot(*(goal - start))) / ag.max_speed
-            time_bounds = (max(1e-2, 0.999 * straight), max(10.0, 20.0 * straight))
+            time_bounds = planner_time_bounds(scene)
         obs = scene.obstacles
         return cls(
             start=start,
