@@ -67,12 +67,13 @@ from rcs_planner.core.solver import Guess, Result
 from rcs_planner.core.sqp import SqpOptions
 from rcs_planner.planning.guesses import initial_guesses
 from rcs_planner.planning.plan import Plan
-from rcs_planner.planning.planner import time_bounds, (
+from rcs_planner.planning.planner import (
     REAL_TIME_FEASIBILITY_TOL,
     REAL_TIME_TOL,
     PlannerSettings,
     ScenePlanner,
     shifted_guess,
+    time_bounds,
 )
 from rcs_planner.planning.risk import check_times, collision_probability, collision_probability_loop, sample_velocities
 from rcs_planner.planning.scene import (
