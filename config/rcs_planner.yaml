@@ -1,68 +1,65 @@
-# Parameters of rcs_planner_node (rcs_planner/parameters.py holds the specification), loaded with
-#   --ros-args --params-file config/rcs_planner.yaml
-# The `/**:` key applies them to the node under any name and namespace (a namespace changes the
-# node's fully qualified name, so a plain `rcs_planner:` key would stop matching). Every value has
-# the type of the parameter: write doubles with a decimal point.
-#
-# (ro) read-only: fixes the structure of the optimisation problem, set at start-up only.
-# Everything else can be changed at run time (ros2 param set ...) and the next plan uses it.
+# Parameters of rcs_planner_node and fake_obstacle_publisher, generated from their one specification
+# (rcs_planner/ros/parameters.py) by: python -m rcs_planner.ros.parameters --yaml
+# Loaded with --ros-args --params-file config/rcs_planner.yaml. The `/**:` key applies the planner's
+# parameters to the node under any name and namespace. Every value has the type of the parameter:
+# write doubles with a decimal point. (ro): read-only, set at start-up only; the others can be
+# changed at run time (ros2 param set ...) and the next plan uses them.
 /**:
   ros__parameters:
-    autostart: true               # (ro) configure and activate at start-up; false: wait for lifecycle transitions
-    frame_id: map                 # (ro) planning frame; other frames are rejected (no tf2)
-    agent_model: unicycle         # (ro) unicycle | constant_speed
-    max_speed: 1.0                # m/s, [0.01, 100]
-    safe_distance: 1.0            # m, [0.01, 100]
-    start: [0.0, 0.0]             # m, robot position while no odom has arrived; |x|, |y| <= 1e7
-    goal_tolerance: 0.2           # m, goal reached (no more plans) within this distance; 0 never
-    goal_heading: ignore          # ignore | respect: end the plan with the goal pose's yaw
-    goal_heading_tolerance: 0.05  # rad, tolerance of a respected goal heading
-    robot_frame_offsets: [""]     # (ro) 'frame x y yaw' per frame of odom/pose other than frame_id (no tf2)
+    autostart: true  # (ro): configure and activate at start-up; false: wait for the lifecycle transitions
+    frame_id: map  # (ro): planning frame; obstacles, robot poses and goals in another frame are rejected (no tf2)
+    agent_model: unicycle  # (ro) unicycle | constant_speed: robot model: unicycle (heading and speed controls) or constant_speed (heading)
+    max_speed: 1.0  # [0.01, 100]: speed limit of the robot, m/s
+    safe_distance: 1.0  # [0.01, 100]: distance to keep from every obstacle centre (unless a cloud point gives its own radius), m
+    start: [0.0, 0.0]  # robot position [x, y] in frame_id while no odom or pose has arrived, m; each coordinate within +-1e+07
+    goal_tolerance: 0.2  # [0, 100]: the goal counts as reached (no more plans) this close to the robot, m; 0 never
+    goal_heading: ignore  # ignore | respect: ignore the goal pose's orientation, or respect it: the plan ends with the goal yaw within goal_heading_tolerance
+    goal_heading_tolerance: 0.05  # [0.001, 3.14]: tolerance of a respected goal heading, rad
+    robot_frame_offsets: [""]  # (ro): fixed planar transforms for robot poses in other frames, one 'frame x y yaw' each: the pose of that frame's origin in frame_id (m, m, rad); no tf2
     make_plan:
-      publish: false              # also publish the plans made for ~/make_plan on plan
+      publish: false  # publish the plans made for ~/make_plan on plan as well (they are always returned)
     risk:
-      weight: 0.33                # penalty weight alpha, [0, 1000]; 0 is time-optimal
-      mode: rcs                   # none | rcs | constraint_sensitivity | doc
-      relevance: logistic_derivative  # logistic_derivative | gaussian | hat | logistic | cauchy | inverse_square
-      constraint_power: 1.0       # (ro) lambda in r^lambda - d^lambda <= 0, [0.1, 10]
-      time_budget: 0.0            # 0: use weight; F >= 1: the lowest-risk plan with t_f <= F x nominal
-      max_collision_probability: 0.0  # 0: use weight; P in (0, 1): the fastest plan with P_c <= P
-    intervals: 40                 # (ro) control intervals, [2, 400]
-    substeps: 4                   # (ro) RK4 sub-steps per interval, [1, 20]
+      weight: 0.33  # [0, 1000]: weight alpha of the sensitivity penalty; 0 plans time-optimally
+      mode: rcs  # none | rcs | constraint_sensitivity | doc: sensitivity penalty
+      relevance: logistic_derivative  # logistic_derivative | gaussian | hat | logistic | cauchy | inverse_square: relevance function of the rcs penalty
+      constraint_power: 1.0  # (ro) [0.1, 10]: distance power lambda of the collision constraint r^lambda - d^lambda <= 0
+      time_budget: 0.0  # [0, 100]: 0: plan with risk.weight; a factor F >= 1: the lowest-risk plan with t_f <= F x the nominal travel time (a cold plan searches the weight, warm re-solves keep it)
+      max_collision_probability: 0.0  # [0, 1]: 0: plan with risk.weight; P in (0, 1): the fastest plan with P_c <= P, or status risk_unattainable with the safest plan found
+    intervals: 40  # (ro) [2, 400]: control intervals of the transcription
+    substeps: 4  # (ro) [1, 20]: RK4 sub-steps per interval; the collision constraints hold at each
     multistart:
-      max_starts: 4               # (ro) initial guesses of a cold plan, [1, 32]
+      max_starts: 4  # (ro) [1, 32]: most initial guesses (homotopy classes) of a cold plan
     solver:
-      max_time_s: 1.0             # (ro) wall-time limit of one solve, s
-      codegen: true               # (ro) compile the solver's functions to C in the background (about 1 s)
-    replan_rate_hz: 10.0          # Hz, highest planning rate, [0.01, 200]
+      max_time_s: 1.0  # (ro) [0.01, 600]: wall-time limit of one solve (one start of a plan), s
+      codegen: true  # (ro): compile the solver's functions to C in a background process, cached on disk by problem structure; interpreted until then, and without a compiler
+    replan_rate_hz: 10.0  # [0.01, 200]: highest planning rate; plans only follow changes, Hz
     replan:
-      settle_s: 0.005             # s, after a change, plan when no message came for this long, [0, 1]
-      drift_tolerance: 0.5        # m, replan when the robot is this far from the plan, [0.001, 1000]
-    obstacle_timeout_s: 2.0       # s, tracks without an update for this long are dropped
-    default_velocity_variance: 0.05  # m^2/s^2, for messages with an all-zero velocity covariance
-    max_obstacles: 20             # obstacle slots built at start-up; most obstacles per plan (the most relevant
-                                  # are kept), [0, 64]; can be lowered at run time, not raised
+      settle_s: 0.005  # [0, 1]: after a change, wait this long without another message before planning, so that one update of many tracks makes one plan, s
+      drift_tolerance: 0.5  # [0.001, 1000]: replan when the robot is farther than this from where the plan puts it now, m
+    obstacle_timeout_s: 2.0  # [0.01, 86400]: a track (or the cloud snapshot) is dropped after this long without an update, s
+    default_velocity_variance: 0.05  # [0, 100]: velocity variance of each component when a message gives none (all-zero covariance), m^2/s^2
+    max_obstacles: 20  # [0, 64]: obstacle slots of the problem built at start-up: the most obstacles per plan (the most relevant are kept); can be lowered at run time, not raised
     startup:
-      wait_for_obstacles_s: 0.5   # s, the first plan waits this long for obstacle data
-    workspace_radius_m: 1000.0    # m, a goal farther than this from the robot is refused
-    max_travel_time_s: 3600.0     # s, a goal not reachable (and a plan not done) within this is refused
-    max_future_s: 0.5             # s, estimates stamped further ahead of the node's clock are rejected
-    max_obstacle_speed: 20.0      # m/s, faster estimates are rejected as implausible
-    max_velocity_variance: 100.0  # m^2/s^2, larger velocity variances are rejected as implausible
-    max_cloud_points: 10000       # a PointCloud2 with more points is rejected whole
+      wait_for_obstacles_s: 0.5  # [0, 60]: the first plan waits up to this long after start-up for obstacle data, so that the first (latched) plan sees the obstacles already published, s
+    workspace_radius_m: 1000.0  # [1, 1e+06]: a goal farther than this from the robot is refused (WARN), m
+    max_travel_time_s: 3600.0  # [1, 1e+06]: a goal not reachable within this time at max_speed, and a plan that takes longer, are refused (WARN), s
+    max_future_s: 0.5  # [0, 60]: an obstacle estimate stamped more than this ahead of the node's clock is rejected (as is one older than obstacle_timeout_s), s
+    max_obstacle_speed: 20.0  # [0.01, 1000]: an obstacle estimate faster than this is rejected as implausible, m/s
+    max_velocity_variance: 100.0  # [0, 1e+06]: an obstacle velocity variance above this is rejected as implausible, m^2/s^2
+    max_cloud_points: 10000  # [1, 10000000]: a PointCloud2 with more points than this is rejected whole
     monte_carlo:
-      samples: 1000               # samples of the collision probability of each plan; 0 skips it
-      seed: 0
+      samples: 1000  # [0, 1000000]: Monte Carlo samples of the collision probability of each plan when it is not exact; 0 skips it
+      seed: 0  # [0, 2147483647]: seed of the Monte Carlo samples
 
-# The fake obstacle publisher (rcs_planner/fake_obstacles.py), for demonstrations and tests.
 /**/fake_obstacle_publisher:
   ros__parameters:
-    scenario: multi_n3.yaml       # a file, or a reference scenario in config/scenarios
-    mode: odometry                # odometry | pointcloud
-    rate_hz: 10.0
-    seed: 0                       # seed of the true obstacle velocities
-    nominal_only: false           # true: obstacles move with their nominal velocities
-    publish_goal: true
-    goal_period_s: 2.0
-    publish_robot: true
-    robot_frame_id: base_link
+    scenario: multi_n3.yaml  # (ro): scenario file, or the name of a reference scenario in config/scenarios
+    mode: odometry  # odometry | pointcloud: odometry: one Odometry per obstacle on obstacles; pointcloud: one PointCloud2 on obstacles_cloud
+    rate_hz: 10.0  # (ro) [0.1, 100]: publishing rate, Hz
+    frame_id: map  # (ro): frame of every message
+    seed: 0  # (ro): seed of the true obstacle velocities
+    nominal_only: false  # (ro): move the obstacles with their nominal velocities
+    publish_goal: true  # (ro): publish the scenario goal on goal_pose
+    goal_period_s: 2.0  # (ro) [0.1, 3600]: period of goal republishing, s
+    publish_robot: true  # (ro): publish a robot on odom that follows plan open loop
+    robot_frame_id: base_link  # (ro): child_frame_id of the robot odometry

@@ -280,7 +280,7 @@ def graph(context: Context) -> Iterator[Graph]:
 # ============================================================================= the running pair
 def test_plan_starts_at_robot_ends_at_goal_with_increasing_stamps(graph: Graph):
     found = graph.wait_plan(timeout_s=FIRST_PLAN_S)
-    assert found is not None, f"no plan; planner status {graph.planner.last_status}"
+    assert found is not None, f"no plan; planner status {graph.planner.report.last_status}"
     # the robot follows the plans on odom; wait until it has moved
     origin = graph.fake.scene.agent.start
     found = graph.wait_plan(lambda e, p: math.dist(e[2].agent.start, origin) > 0.1, timeout_s=WAIT_S)
@@ -394,7 +394,7 @@ def test_replans_around_a_new_obstacle(graph: Graph):
     try:
         found = graph.wait_plan(lambda e, p: "42" in [o.id for o in e[2].obstacles], timeout_s=FIRST_PLAN_S,
                                 after=now)
-        assert found is not None, f"no plan around the new obstacle; status {graph.planner.last_status}"
+        assert found is not None, f"no plan around the new obstacle; status {graph.planner.report.last_status}"
         (_, new_plan, scene), path = found
         assert len(scene.obstacles) == 4
         assert clearance_of(path, scene) >= -CLEARANCE_TOL
@@ -422,7 +422,7 @@ def test_max_obstacles_drops_the_least_relevant(graph: Graph):
         assert spin_until(graph.executor, lambda: any(
             status_values(s).get("dropped_obstacles") == "1" and status_values(s).get("status") == "solved"
             for s in graph.probe.statuses("rcs_planner")), WAIT_S)
-        assert graph.planner.dropped_obstacles == 1
+        assert graph.planner.report.dropped_obstacles == 1
     finally:
         graph.probe.repeat_cloud(None)
         assert graph.planner.set_parameters([Parameter("max_obstacles", value=10)])[0].successful
@@ -468,7 +468,7 @@ def _bad_tracks(now: float) -> list:
 def test_bad_input_is_rejected_with_a_reason_and_planning_goes_on(graph: Graph):
     planner, probe = graph.planner, graph.probe
     assert graph.wait_plan() is not None
-    before = planner.rejected_messages
+    before = planner.report.rejected_messages
     now = probe.now_s()
     for msg in _bad_tracks(now):
         probe.obstacles_pub.publish(msg)
@@ -476,9 +476,9 @@ def test_bad_input_is_rejected_with_a_reason_and_planning_goes_on(graph: Graph):
                                            Obstacle((math.inf, 2.0), (0.0, 0.0), id="6")], now, "map")
     probe.cloud_pub.publish(bad_cloud)
     probe.goal_pub.publish(goal_message(5.0, 5.0, frame_id="odom"))
-    assert spin_until(graph.executor, lambda: planner.rejected_messages >= before + 6, WAIT_S), \
-        list(planner.rejections)
-    texts = list(planner.rejections)[-(planner.rejected_messages - before):]
+    assert spin_until(graph.executor, lambda: planner.report.rejected_messages >= before + 6, WAIT_S), \
+        list(planner.report.rejections)
+    texts = list(planner.report.rejections)[-(planner.report.rejected_messages - before):]
 
     def one(*words: str) -> str:
         hits = [t for t in texts if all(w in t for w in words)]

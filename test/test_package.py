@@ -474,3 +474,66 @@ def test_colcon_build(tmp_path):
     )
     assert lookup.returncode == 0, lookup.stderr
     assert Path(lookup.stdout.strip()) == prefix / "share" / "rcs_planner"
+
+
+# ---------------------------------------------------------------------------------------------
+# one source of truth for the parameters
+
+
+def _between(text: str, start: str, end: str) -> str:
+    i = text.index(start)
+    i = text.index("\n", i) + 1
+    return text[i:text.index(end, i)]
+
+
+def test_params_file_is_generated_from_the_parameter_table():
+    from rcs_planner.ros.parameters import render_yaml
+
+    assert (REPO / "config" / "rcs_planner.yaml").read_text(encoding="utf-8") == render_yaml(), \
+        "config/rcs_planner.yaml differs from the table: python -m rcs_planner.ros.parameters --yaml"
+
+
+def test_params_file_holds_every_default_of_the_table():
+    import yaml
+
+    from rcs_planner.ros.parameters import FAKE_PUBLISHER_PARAMETERS, PLANNER_PARAMETERS
+
+    data = yaml.safe_load((REPO / "config" / "rcs_planner.yaml").read_text(encoding="utf-8"))
+
+    def flat(d: dict, prefix: str = "") -> dict:
+        out = {}
+        for k, v in d.items():
+            out.update(flat(v, f"{prefix}{k}.") if isinstance(v, dict) else {f"{prefix}{k}": v})
+        return out
+
+    planner = flat(data["/**"]["ros__parameters"])
+    fake = flat(data["/**/fake_obstacle_publisher"]["ros__parameters"])
+    assert planner == {p.name: p.default for p in PLANNER_PARAMETERS}
+    assert fake == {p.name: p.default for p in FAKE_PUBLISHER_PARAMETERS}
+    for spec in PLANNER_PARAMETERS:  # the YAML types are the parameter types (doubles with a point)
+        assert type(planner[spec.name]) is type(spec.default), spec.name
+
+
+def test_readme_parameter_tables_match_the_table():
+    from rcs_planner.ros.parameters import FAKE_PUBLISHER_PARAMETERS, PLANNER_PARAMETERS, render_markdown
+
+    readme = (REPO / "README.md").read_text(encoding="utf-8")
+    assert _between(readme, "<!-- parameters:", "<!-- /parameters -->") == render_markdown(PLANNER_PARAMETERS), \
+        "README's parameter table differs: python -m rcs_planner.ros.parameters --markdown"
+    assert _between(readme, "<!-- fake parameters:", "<!-- /fake parameters -->") == \
+        render_markdown(FAKE_PUBLISHER_PARAMETERS), "python -m rcs_planner.ros.parameters --markdown-fake"
+
+
+def test_descriptors_come_from_the_table():
+    from rcs_planner.ros.parameters import PARAMETERS, PLANNER_PARAMETERS, check_parameter
+
+    assert [name for name, _, _ in PARAMETERS] == [p.name for p in PLANNER_PARAMETERS]
+    for (name, default, d), spec in zip(PARAMETERS, PLANNER_PARAMETERS):
+        assert default == spec.default and d.read_only == spec.read_only and d.description
+        if spec.floats is not None:
+            assert (d.floating_point_range[0].from_value, d.floating_point_range[0].to_value) == spec.floats
+        if spec.ints is not None:
+            assert (d.integer_range[0].from_value, d.integer_range[0].to_value) == spec.ints
+        if spec.choices is not None:  # every choice is accepted, anything else is refused naming the parameter
+            assert all(check_parameter(name, c) is None for c in spec.choices)
+            assert name in (check_parameter(name, "no such choice") or "")

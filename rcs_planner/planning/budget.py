@@ -26,7 +26,7 @@ from rcs_planner.planning.plan import Plan
 from rcs_planner.planning.planner import ScenePlanner, attach_risk
 from rcs_planner.planning.scene import Scene
 
-__all__ = ["BudgetResult", "check_risk_budget", "check_time_budget", "plan_within_budget"]
+__all__ = ["RISK_UNATTAINABLE", "BudgetResult", "check_risk_budget", "check_time_budget", "plan_within_budget"]
 
 #: the weights tried in turn, after the nominal plan
 LADDER = (0.03, 0.1, 0.3, 1.0, 3.0, 10.0, 30.0)
@@ -56,6 +56,10 @@ def check_risk_budget(value: float, name: str = "risk_budget") -> float:
     if not (0.0 < p < 1.0):
         raise ValueError(f"{name}: must be a collision probability in (0, 1), got {value!r}")
     return p
+
+
+#: the status of a risk budget that no plan found meets (the safest plan is returned)
+RISK_UNATTAINABLE = "risk_unattainable"
 
 
 @dataclass
@@ -171,5 +175,5 @@ def plan_within_budget(planner: ScenePlanner, scene: Scene, *, time_budget: floa
     status = "solved"
     if best is None:  # risk budget missed by every plan: the safest one
         best_weight, best = min(candidates, key=lambda wp: (wp[1].collision_probability, wp[1].travel_time))
-        status = "risk_unattainable"
+        status = RISK_UNATTAINABLE
     return BudgetResult(best, status, float(best_weight), t_nominal, budget, solves, tried)

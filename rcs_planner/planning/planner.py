@@ -157,6 +157,9 @@ def _freeze(value):
 
 
 #: settings that do not change the problem (only how plans are made or checked)
+#: risk settings that are data of a solve, not structure
+_RISK_DATA = frozenset({"weight"})
+
 _RUN_SETTINGS = frozenset({"monte_carlo", "max_starts", "workers", "slots", "warm_tol", "warm_feasibility_tol",
                            "start_tol", "start_max_iter"})
 
@@ -188,8 +191,10 @@ def problem_key(scene: Scene, settings: PlannerSettings) -> tuple:
     slots = max(settings.slots, n) if method_of(settings, form) == "sqp" else n
     shaping = tuple((f.name, _freeze(getattr(settings, f.name))) for f in fields(settings)
                     if f.name not in _RUN_SETTINGS)
-    return (scene.agent.model, form, slots, r.mode, r.relevance, float(r.constraint_power),
-            float(r.super_gaussian_order) if form == "track" else None, shaping)
+    # every risk setting but the weight (data) shapes the problem; the track order only the track form
+    risk = tuple((f.name, getattr(r, f.name)) for f in fields(r)
+                 if f.name not in _RISK_DATA and (f.name != "super_gaussian_order" or form == "track"))
+    return (scene.agent.model, form, slots, risk, shaping)
 
 
 class _SceneProblem:
@@ -315,6 +320,19 @@ class ScenePlanner:
                 self._problems.popitem(last=False)
         self._problems.move_to_end(key)
         return prob
+
+    @property
+    def codegen_status(self) -> str:
+        """The compiled functions' status of the most recent problem (``off`` without one)."""
+        statuses = [getattr(p.solver, "codegen_status", "off") for p in self._problems.values()]
+        return statuses[-1] if statuses else "off"
+
+    def close(self) -> None:
+        """Stop the background work of every problem's solver (compilers)."""
+        for prob in list(self._problems.values()):
+            close = getattr(prob.solver, "close", None)
+            if close is not None:
+                close()
 
     def has_problem(self, scene: Scene) -> bool:
         """True when the problem of ``scene``'s structure is built (planning builds nothing)."""
@@ -501,8 +519,9 @@ def final_heading_bounds(scene: Scene) -> tuple[float, float] | None:
 def plan_risk_estimate(scene: Scene, plan: Plan, samples: int | None = None,
                        seed: int | None = None) -> RiskEstimate:
     """The collision probability of ``plan`` in ``scene``: exact (intervals of colliding speeds) when
-    every obstacle has at most one uncertain velocity component, else the Monte Carlo estimate of
-    the SCENARIOS.md definition with its standard error (``samples``, ``seed``: the scene's when None)."""
+    every obstacle has at most one uncertain velocity component, else the Monte Carlo estimate
+    (:func:`~rcs_planner.planning.risk.collision_probability`) with its standard error
+    (``samples``, ``seed``: the scene's when None)."""
     return plan_collision_risk(scene, plan.t, plan.positions, samples, seed)
 
 

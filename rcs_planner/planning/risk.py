@@ -1,6 +1,7 @@
 """Risk of an open-loop plan: Monte Carlo collision probability and exact clearance.
 
-The collision probability follows "The Monte Carlo check" of the scenario schema: draw
+The collision probability is the Monte Carlo check of the scenario files (README, "Command
+line"; ``monte_carlo`` in ``config/scenarios/*.yaml``): draw
 velocity samples per obstacle (nominal + N(0, diag(velocity_variance))), move every
 obstacle with its drawn velocity, follow the plan open loop (linear interpolation
 between knots) and count a sample as a collision when any obstacle comes closer than

@@ -175,7 +175,8 @@ def _choice(value: Any, key: str, choices, source: str | None) -> str:
 
 
 def scene_from_dict(data: Any, source: str | None = None) -> Scene:
-    """Build and validate a Scene from a parsed scenario mapping."""
+    """Build and validate a Scene from a parsed scenario mapping: the keys and the value types are read
+    here, every rule on the values is checked once, by :func:`validate_scene`."""
     top = _mapping(data, "", _TOP_KEYS, source)
     if not isinstance(data, dict):
         raise _err("scenario", "expected a mapping at the top level", source)
@@ -186,12 +187,12 @@ def scene_from_dict(data: Any, source: str | None = None) -> Scene:
     a = _mapping(top.get("agent"), "agent", _AGENT_KEYS, source)
     da = Agent()
     agent = Agent(
-        model=_choice(a.get("model", da.model), "agent.model", AGENT_MODELS, source),
+        model=a.get("model", da.model),
         start=_pair(a.get("start", list(da.start)), "agent.start", source),
         goal=_pair(a.get("goal", list(da.goal)), "agent.goal", source),
-        max_speed=_number(a.get("max_speed", da.max_speed), "agent.max_speed", source, positive=True),
+        max_speed=_number(a.get("max_speed", da.max_speed), "agent.max_speed", source),
     )
-    safe = _number(top.get("safe_distance", defaults.safe_distance), "safe_distance", source, positive=True)
+    safe = _number(top.get("safe_distance", defaults.safe_distance), "safe_distance", source)
     obs_raw = top.get("obstacles", [])
     if obs_raw is None:
         obs_raw = []
@@ -215,30 +216,27 @@ def scene_from_dict(data: Any, source: str | None = None) -> Scene:
             Obstacle(
                 position=_pair(o["position"], f"{key}.position", source),
                 velocity=_pair(o["velocity"], f"{key}.velocity", source),
-                velocity_variance=_pair(o.get("velocity_variance", [0.0, 0.0]), f"{key}.velocity_variance",
-                                        source, non_negative=True),
+                velocity_variance=_pair(o.get("velocity_variance", [0.0, 0.0]), f"{key}.velocity_variance", source),
                 id=str(oid),
-                track_half_width=None if thw is None else _number(thw, f"{key}.track_half_width", source,
-                                                                  positive=True),
-                radius=None if radius is None else _number(radius, f"{key}.radius", source, positive=True),
+                track_half_width=None if thw is None else _number(thw, f"{key}.track_half_width", source),
+                radius=None if radius is None else _number(radius, f"{key}.radius", source),
             )
         )
     r = _mapping(top.get("risk"), "risk", _RISK_KEYS, source)
     dr = RiskConfig()
     risk = RiskConfig(
-        weight=_number(r.get("weight", dr.weight), "risk.weight", source, minimum=0.0),
-        mode=_choice(r.get("mode", dr.mode), "risk.mode", PENALTY_MODES, source),
-        relevance=_choice(r.get("relevance", dr.relevance), "risk.relevance", list(RELEVANCE), source),
-        constraint_power=_number(r.get("constraint_power", dr.constraint_power), "risk.constraint_power", source,
-                                 positive=True),
+        weight=_number(r.get("weight", dr.weight), "risk.weight", source),
+        mode=r.get("mode", dr.mode),
+        relevance=r.get("relevance", dr.relevance),
+        constraint_power=_number(r.get("constraint_power", dr.constraint_power), "risk.constraint_power", source),
         super_gaussian_order=_number(r.get("super_gaussian_order", dr.super_gaussian_order),
-                                     "risk.super_gaussian_order", source, positive=True),
+                                     "risk.super_gaussian_order", source),
     )
     m = _mapping(top.get("monte_carlo"), "monte_carlo", _MC_KEYS, source)
     dm = MonteCarloConfig()
     mc = MonteCarloConfig(
-        samples=_integer(m.get("samples", dm.samples), "monte_carlo.samples", source, 1),
-        seed=_integer(m.get("seed", dm.seed), "monte_carlo.seed", source, 0),
+        samples=m.get("samples", dm.samples),
+        seed=m.get("seed", dm.seed),
     )
     scene = Scene(name=name, agent=agent, safe_distance=safe, obstacles=tuple(obstacles), risk=risk,
                   monte_carlo=mc)
@@ -264,6 +262,8 @@ def validate_scene(scene: Scene, source: str | None = None) -> None:
     _number(scene.risk.weight, "risk.weight", source, minimum=0.0)
     _number(scene.risk.constraint_power, "risk.constraint_power", source, positive=True)
     _number(scene.risk.super_gaussian_order, "risk.super_gaussian_order", source, positive=True)
+    _integer(scene.monte_carlo.samples, "monte_carlo.samples", source, 1)
+    _integer(scene.monte_carlo.seed, "monte_carlo.seed", source, 0)
     if ag.model == "line" and (ag.start[1] != 0.0 or ag.goal[1] != 0.0):
         raise _err("agent.goal" if ag.goal[1] != 0.0 else "agent.start",
                    "the line model moves on the x-axis: y must be 0", source)

@@ -26,11 +26,9 @@ from __future__ import annotations
 import math
 
 import numpy as np
-import rclpy
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Odometry, Path
-from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, SetParametersResult
-from rclpy.executors import ExternalShutdownException
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -45,8 +43,8 @@ from msg_adapters import (
     stamp_to_seconds,
 )
 from rcs_planner.planning.scene import Obstacle, Scene, load_scene, resolve_scenario
-
-MODES = ("odometry", "pointcloud")
+from rcs_planner.ros.parameters import FAKE_PUBLISHER_PARAMETERS, check_choice, descriptor
+from rcs_planner.ros.runtime import run_node
 
 #: tracker output: sensor data, best effort
 OBSTACLE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.BEST_EFFORT,
@@ -71,13 +69,6 @@ def draw_true_velocities(scene: Scene, seed: int, nominal_only: bool = False) ->
     return nominal + np.random.default_rng(seed).standard_normal(nominal.shape) * sigma
 
 
-def _descriptor(description: str, *, read_only: bool = True, floats: tuple[float, float] | None = None
-                ) -> ParameterDescriptor:
-    d = ParameterDescriptor(description=description, read_only=read_only)
-    if floats is not None:
-        d.floating_point_range = [FloatingPointRange(from_value=floats[0], to_value=floats[1], step=0.0)]
-    return d
-
 
 class FakeObstaclePublisher(Node):
     """Publishes a scenario's obstacles (and optionally its goal and an open-loop robot)."""
@@ -85,19 +76,8 @@ class FakeObstaclePublisher(Node):
     def __init__(self, node_name: str = "fake_obstacle_publisher", **kwargs) -> None:
         super().__init__(node_name, **kwargs)
         self.add_on_set_parameters_callback(self._validate_parameters)
-        declare = self.declare_parameter
-        declare("scenario", "multi_n3.yaml", _descriptor("Scenario file, or the name of a reference scenario."))
-        declare("mode", "odometry", _descriptor(
-            "odometry: one Odometry per obstacle on obstacles; pointcloud: one PointCloud2 on obstacles_cloud.",
-            read_only=False))
-        declare("rate_hz", 10.0, _descriptor("Publishing rate, Hz.", floats=(0.1, 100.0)))
-        declare("frame_id", "map", _descriptor("Frame of every message."))
-        declare("seed", 0, _descriptor("Seed of the true obstacle velocities."))
-        declare("nominal_only", False, _descriptor("Move the obstacles with their nominal velocities."))
-        declare("publish_goal", True, _descriptor("Publish the scenario goal on goal_pose."))
-        declare("goal_period_s", 2.0, _descriptor("Period of goal republishing, s.", floats=(0.1, 3600.0)))
-        declare("publish_robot", True, _descriptor("Publish a robot on odom that follows plan open loop."))
-        declare("robot_frame_id", "base_link", _descriptor("child_frame_id of the robot odometry."))
+        for spec in FAKE_PUBLISHER_PARAMETERS:
+            self.declare_parameter(spec.name, spec.default, descriptor(spec))
 
         self.frame_id: str = self.get_parameter("frame_id").value
         self.robot_frame_id: str = self.get_parameter("robot_frame_id").value
@@ -127,11 +107,9 @@ class FakeObstaclePublisher(Node):
             f"in frame {self.frame_id!r}")
 
     def _validate_parameters(self, parameters: list[Parameter]) -> SetParametersResult:
-        for p in parameters:
-            if p.name == "mode" and p.value not in MODES:
-                return SetParametersResult(successful=False,
-                                           reason=f"mode: expected one of {list(MODES)}, got {p.value!r}")
-        return SetParametersResult(successful=True)
+        specs = {spec.name: spec for spec in FAKE_PUBLISHER_PARAMETERS}
+        reasons = [why for p in parameters if p.name in specs and (why := check_choice(specs[p.name], p.value))]
+        return SetParametersResult(successful=not reasons, reason="; ".join(reasons))
 
     def _now(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9
@@ -203,23 +181,7 @@ class FakeObstaclePublisher(Node):
 
 def main(args: list[str] | None = None) -> None:
     """Run the fake obstacle publisher until SIGINT or SIGTERM."""
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = FakeObstaclePublisher()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except RuntimeError:
-        # rclpy's signal handler shuts the context down from another thread, at any moment: a
-        # publish or the executor's next wait set then raises RCLError (a RuntimeError). That is
-        # the shutdown asked for, not a failure.
-        if rclpy.ok():
-            raise
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+    run_node(FakeObstaclePublisher, "fake_obstacle_publisher", args)
 
 
 if __name__ == "__main__":

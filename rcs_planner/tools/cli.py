@@ -27,7 +27,7 @@ from rcs_planner.core.relevance import RELEVANCE
 from rcs_planner.core.sensitivity import PENALTY_MODES
 from rcs_planner.core.solver import SolverOptions, Status
 from rcs_planner.core.sqp import SqpOptions
-from rcs_planner.planning.budget import check_risk_budget, check_time_budget, plan_within_budget
+from rcs_planner.planning.budget import RISK_UNATTAINABLE, check_risk_budget, check_time_budget, plan_within_budget
 from rcs_planner.planning.plan import Plan
 from rcs_planner.planning.planner import PlannerSettings, ScenePlanner, constraint_form_of, method_of
 from rcs_planner.planning.scene import Scene, SceneError, load_scene, resolve_scenario
@@ -259,13 +259,13 @@ def main(argv: list[str] | None = None) -> int:
     if args.json is not None:
         data = plan_to_dict(scene, plan, build_time)
         if budgeted is not None:
-            data.update(status=budgeted.status if budgeted.status == "risk_unattainable" else data["status"],
+            data.update(status=budgeted.status if budgeted.status == RISK_UNATTAINABLE else data["status"],
                         weight_used=budgeted.weight_used, nominal_travel_time=budgeted.nominal_travel_time,
                         budget=dict(budgeted.budget, solves=budgeted.solves))
         args.json.write_text(json.dumps(data, indent=2) + "\n")
     if args.plot is not None:
         plot_plan(scene, plan, args.plot)
-    if budgeted is not None and budgeted.status == "risk_unattainable":
+    if budgeted is not None and budgeted.status == RISK_UNATTAINABLE:
         return EXIT_NOT_SOLVED
     return EXIT_SOLVED if plan.solved else EXIT_NOT_SOLVED
 

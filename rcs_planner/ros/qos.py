@@ -1,0 +1,27 @@
+"""The quality of service of each topic of rcs_planner_node, chosen per topic."""
+
+from __future__ import annotations
+
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+#: queue of the ``obstacles`` subscription: a tracker's burst of this many tracks is kept whole
+OBSTACLE_QUEUE_DEPTH = 1000
+#: tracked obstacles: best effort (matches reliable and best-effort trackers); deep enough to
+#: keep the latest message of every track of a large update
+OBSTACLE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=OBSTACLE_QUEUE_DEPTH,
+                          reliability=ReliabilityPolicy.BEST_EFFORT, durability=DurabilityPolicy.VOLATILE)
+#: obstacle clouds: only the newest snapshot matters
+CLOUD_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=2, reliability=ReliabilityPolicy.BEST_EFFORT,
+                       durability=DurabilityPolicy.VOLATILE)
+#: robot odometry: only the newest state matters
+ODOM_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=5, reliability=ReliabilityPolicy.BEST_EFFORT,
+                      durability=DurabilityPolicy.VOLATILE)
+#: goals are rare and must not be lost; volatile so that volatile publishers (rviz) match
+GOAL_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=5, reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.VOLATILE)
+#: plan, trajectory and markers: latched, so late subscribers get the current plan
+PLAN_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
+#: diagnostics as diagnostic_updater publishes them
+DIAGNOSTICS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE,
+                             durability=DurabilityPolicy.VOLATILE)

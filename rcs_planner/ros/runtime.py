@@ -1,0 +1,67 @@
+"""Running the package's nodes: spin until SIGINT or SIGTERM, and a lifecycle service that cannot crash."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import rclpy
+from rclpy.exceptions import ParameterException
+from rclpy.executors import ExternalShutdownException
+from rclpy.logging import get_logger
+from rclpy.node import Node
+
+__all__ = ["guard_change_state", "run_node"]
+
+
+def run_node(make: Callable[[], Node], name: str, args: list[str] | None = None) -> None:
+    """``rclpy.init``, build the node with ``make()``, spin it until SIGINT or SIGTERM, destroy it and
+    shut down. A bad parameter at start-up ends the process with status 1 and the reason, without
+    a traceback."""
+    rclpy.init(args=args)
+    node = None
+    failed = False
+    try:
+        node = make()
+        while rclpy.ok():
+            try:
+                rclpy.spin(node)
+            except (KeyboardInterrupt, ExternalShutdownException):
+                break
+            except RuntimeError:
+                # rclpy's signal handler shuts the context down from another thread, at any moment: a
+                # publish or the executor's next wait set then raises RCLError (a RuntimeError). That
+                # is the shutdown asked for, not a failure.
+                if not rclpy.ok():
+                    break
+                raise
+    except ParameterException as exc:  # bad parameter value at start-up: say which, without a traceback
+        get_logger(name).fatal(f"invalid parameters: {exc}")
+        failed = True
+    except KeyboardInterrupt:  # SIGINT while the node was being built
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    if failed:
+        raise SystemExit(1)
+
+
+def guard_change_state(node: Node, warn: Callable[[str, str], None]) -> None:
+    """rclpy's lifecycle ``change_state`` service raises (and ends the process) for a transition that
+    the current state does not have: answer such a request with ``success: false`` and a warning."""
+    service = getattr(node, "_service_change_state", None)
+    if service is None:
+        return
+    original = service.callback
+
+    def change_state(request, response):
+        try:
+            return original(request, response)
+        except RuntimeError as exc:  # RCLError: the transition is not registered for this state
+            warn("lifecycle", f"change_state: transition {request.transition.id} "
+                              f"{request.transition.label!r} refused: {exc}")
+            response.success = False
+            return response
+
+    service.callback = change_state
