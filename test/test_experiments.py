@@ -1,4 +1,4 @@
-"""Smoke tests of the experiments module: quick runs of the cheap experiments into a tmp folder."""
+"""Smoke tests of the experiments package: quick runs of the cheap experiments into a tmp folder."""
 
 from __future__ import annotations
 
@@ -12,12 +12,13 @@ import pytest
 
 pytest.importorskip("matplotlib")
 
-from rcs_planner.tools import experiments  # noqa: E402
-from rcs_planner.tools.experiments import Progress, best_reduction, main, pareto_front  # noqa: E402
+from rcs_planner.tools.experiments import budget_study, common, main, runner  # noqa: E402
+from rcs_planner.tools.experiments.common import Progress, best_reduction, pareto_front  # noqa: E402
 
 
 @pytest.fixture(scope="module")
 def quick_run(tmp_path_factory):
+    """A quick run of two experiments (their plan sweeps, figures and RESULTS.md): the tests using it are slow."""
     out = tmp_path_factory.mktemp("experiments")
     status = main(["--out", str(out), "--quick", "--only", "sensitivity_map", "car_vs_train"])
     return out, status
@@ -27,6 +28,7 @@ def _headline(out, name):
     return json.loads((out / "results" / f"{name}.json").read_text())
 
 
+@pytest.mark.slow
 def test_main_writes_figures_tables_and_results(quick_run):
     out, status = quick_run
     assert status == 0
@@ -44,6 +46,7 @@ def test_main_writes_figures_tables_and_results(quick_run):
     assert not re.search(r"\bnan\b", text, re.IGNORECASE)
 
 
+@pytest.mark.slow
 def test_sensitivity_map_numbers(quick_run):
     out, _ = quick_run
     h = _headline(out, "sensitivity_map")
@@ -62,6 +65,7 @@ def test_sensitivity_map_numbers(quick_run):
     assert decay[2.0]["max_abs_Sr"] < 0.5 * h["max_abs_Sr"]
 
 
+@pytest.mark.slow
 def test_car_vs_train_numbers(quick_run):
     out, _ = quick_run
     h = _headline(out, "car_vs_train")
@@ -116,7 +120,7 @@ def test_unknown_experiment_is_refused(tmp_path, capsys):
         main(["--out", str(tmp_path), "--only", "no_such_experiment"])
     assert exc.value.code != 0
     assert "no_such_experiment" in capsys.readouterr().err
-    assert set(experiments.EXPERIMENTS) >= {"sensitivity_map", "multi_obstacle"}
+    assert set(runner.EXPERIMENTS) >= {"sensitivity_map", "multi_obstacle"}
 
 
 def test_front_dominance_is_computed_from_the_points():
@@ -125,16 +129,16 @@ def test_front_dominance_is_computed_from_the_points():
     rcs = [(31.0, 0.2), (33.0, 0.1)]
     inflation = [(31.5, 0.25), (33.5, 0.05)]
     # within 1.1 x 30 = 33 s: RCS 0.1 against 0.25, but within 1.2 x: 0.1 against 0.05
-    assert experiments.front_dominates(rcs, inflation, nominal_t, nominal_p, budgets=[1.0, 1.05, 1.1])
-    assert not experiments.front_dominates(rcs, inflation, nominal_t, nominal_p, budgets=[1.0, 1.1, 1.2])
-    assert experiments.front_dominates([], [], nominal_t, nominal_p)
+    assert common.front_dominates(rcs, inflation, nominal_t, nominal_p, budgets=[1.0, 1.05, 1.1])
+    assert not common.front_dominates(rcs, inflation, nominal_t, nominal_p, budgets=[1.0, 1.1, 1.2])
+    assert common.front_dominates([], [], nominal_t, nominal_p)
 
 
 def test_unseen_layouts_have_one_uncertain_component_each():
     from rcs_planner.planning.exact_risk import exactly_computable
     from rcs_planner.planning.scene import validate_scene
 
-    layouts = experiments.unseen_layouts()
+    layouts = budget_study.unseen_layouts()
     assert len({s.name for s in layouts}) == len(layouts) >= 4
     for scene in layouts:
         validate_scene(scene)

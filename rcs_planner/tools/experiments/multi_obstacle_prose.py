@@ -1,0 +1,127 @@
+"""The text of RESULTS.md for the multi-obstacle trade-off: the reductions within the time budget, the
+comparison with the paper, and what the risk limit, the budget plans and the budget study show."""
+
+from __future__ import annotations
+
+import math
+
+from rcs_planner.tools.experiments.common import PAPER_REDUCTION, TIME_BUDGET, metres, pct, span
+
+
+def prose(h: dict) -> str:
+    """The RESULTS.md text of the multi-obstacle trade-off, from its headline numbers."""
+    head = h["headline"]
+    parts, beyond = [], []
+    for n, v in head.items():
+        m = v["methods"]
+        parts.append(f"N = {n}: RCS {pct(m['rcs']['reduction'])}, inflation {pct(m['inflation']['reduction'])}, "
+                     f"naive {pct(m['constraint_sensitivity']['reduction'])}, DOC {pct(m['doc']['reduction'])}")
+        u = m["rcs"].get("unbounded")
+        if u and not math.isnan(u["T"]):
+            beyond.append(f"{pct(u['reduction'])} at +{100 * (u['T'] / v['nominal']['T'] - 1):.1f}% t_f "
+                          f"for N = {n}")
+    small = {n: v["methods"]["rcs"]["reduction"] for n, v in head.items() if n in ("2", "3")}
+    verdict = ""
+    if small:
+        verdict = (f"For N = 2 and 3 the paper reports a {pct(PAPER_REDUCTION)} reduction; we measure "
+                   + " and ".join(f"{pct(x)} (N = {n})" for n, x in small.items())
+                   + (", well short of it. " if max(small.values()) < PAPER_REDUCTION - 0.05 else ". "))
+    if beyond:
+        verdict += ("Without the time budget the largest RCS reductions in the sweep are " + "; ".join(beyond)
+                    + ". ")
+    wins = [n for n, v in head.items() if v["methods"]["rcs"]["reduction"] > v["methods"]["inflation"]["reduction"]]
+    losses = [n for n in head if n not in wins]
+    if wins and losses:
+        compare = (f"Within the budget RCS does better than the constant inflation of the safe distance for "
+                   f"N = {', '.join(wins)} and not for N = {', '.join(losses)}. ")
+    elif wins:
+        compare = "Within the budget RCS does better than the constant inflation of the safe distance for every N. "
+    else:
+        compare = "Within the budget RCS does not do better than the constant inflation of the safe distance. "
+    naive = [r for r in h["rows"] if r["method"] == "constraint_sensitivity" and r["status"] == "solved"]
+    naive_text = ""
+    if naive:
+        above = sum(r["P_c"] > head[str(r["N"])]["nominal"]["P_c"] for r in naive)
+        naive_text = (
+            f"The naive S_g penalty saturates as on the single obstacle: all its plans touch the constraint "
+            f"(largest clearance {metres(max(r['min_clearance'] for r in naive))} m), and {above} of its "
+            f"{len(naive)} plans have a higher P_c than the nominal one. "
+        )
+    doc_note = ("DOC penalises S, which is identically zero here (the agent's dynamics do not involve the "
+                f"obstacle speeds; largest |S| found {h['doc_S_max']:.1g}), so it returns the nominal plan for "
+                "every weight and reduces nothing.")
+    return (
+        "P_c exact (obstacle speed variance 0.1, see below); plans "
+        f"with max_starts = {h['max_starts']}; RCS alpha in {{{', '.join(f'{w:g}' for w in h['weights'])}}}, "
+        f"naive alpha in {{{', '.join(f'{w:g}' for w in h.get('naive_weights', h['weights']))}}}, inflation delta in "
+        f"{{{', '.join(f'{d:g}' for d in h['deltas'])}}} m. Best P_c reduction relative to the nominal plan "
+        f"(alpha = 0) among the plans with t_f at most {pct(TIME_BUDGET)} above nominal: "
+        + "; ".join(parts) + ". " + verdict + compare + prose_limits(h)
+        + "The paper's multi-obstacle layout is not available; the reference files are a reconstruction "
+        "(obstacle i of N at x = 30 i / (N + 1), 5 m off the axis on alternating sides, moving towards it at "
+        "0.25 m/s), so the two set-ups need not be the same. "
+        + naive_text + doc_note
+    )
+
+
+def prose_limits(h: dict) -> str:
+    """What the risk limit, the time-budget plans, the sigma = 0.1 reading and the unseen layouts show."""
+    head = h["headline"]
+    if not all("limit" in v for v in head.values()):
+        return ""
+    out = [
+        "Method: the collision probability is exact (`rcs_planner.planning.exact_risk`): an obstacle with one "
+        "uncertain "
+        "velocity component u ~ N(0, sigma^2) collides with the plan, during a stay of the agent in the strip "
+        "across the obstacle's uncertain direction, for one interval of u; the intervals of all stays are merged "
+        "and their Gaussian mass taken, and obstacles are independent. The Monte Carlo check agrees with it within "
+        "3 standard errors on random paths (a test). The *limit* is the lowest exact P_c found among full-speed "
+        "paths within the time budget: a scan of one-swing paths (lateral offset, where the swing starts and ends) "
+        "then a coordinate search on 9 free lateral waypoints, always scaled to use the whole budget; it is the "
+        "best path this search finds, so a plan can beat it. The *lower bound* holds for every path within the "
+        "budget: every path crosses the track of each obstacle that moves only along its uncertain direction, and "
+        "at the crossing (q, t) the obstacle collides for every u in an interval of width 2 r / t; the smallest "
+        "Gaussian mass of that interval over the crossings the agent can reach in time bounds the obstacle's "
+        "P_c from below.",
+    ]
+    for key in ("1.1", "1.2"):
+        items = []
+        for n, v in head.items():
+            lim, bud = v["limit"].get(key), v["rcs_budget"].get(key)
+            if lim is None or bud is None:
+                continue
+            share = bud["reduction"] / lim["reduction"] if lim["reduction"] > 0 else math.nan
+            items.append(f"N = {n}: RCS {pct(bud['reduction'])} against the limit's {pct(lim['reduction'])} "
+                         f"({pct(share)} of it; no path beats {pct(lim['lb_reduction'])})")
+        if items:
+            out.append(f"Within +{(float(key) - 1) * 100:.0f}% t_f, the time-budget plans (`--time-budget`) "
+                       "reach: " + "; ".join(items) + ".")
+    shares = [v["rcs_budget"][k]["reduction"] / v["limit"][k]["reduction"] for v in head.values()
+              for k in ("1.1", "1.2") if k in v["limit"] and v["limit"][k]["reduction"] > 0]
+    if shares:
+        met = sum(x >= 0.9 for x in shares)
+        out.append(f"The target of 90% of the limit's reduction is met in {met} of these {len(shares)} cases.")
+    dom = [n for n, v in head.items() if v.get("dominates_inflation")]
+    rest = [n for n in head if n not in dom]
+    if dom:
+        out.append("The RCS front (the weight sweep and the budget plans) reaches a P_c at most that of the radius "
+                   f"inflation within every budget from +0% to +30% for N = {', '.join(dom)}"
+                   + (f", and not for N = {', '.join(rest)}." if rest else "."))
+    else:
+        out.append("The RCS front (the weight sweep and the budget plans) does not reach the radius inflation's P_c "
+                   "within every budget from +0% to +30% for any N.")
+    sd = [r for rows in h.get("sd01", []) for r in rows if r["budget"] == 1.1]
+    if sd:
+        out.append("With the sigma = 0.1 reading (`multi_n*_sd01.yaml`), within +10%: " + "; ".join(
+            f"{r['label']}: RCS {pct(r['rcs_reduction'])} (limit {pct(r['limit_reduction'])})" for r in sd)
+            + ". " + ("The paper's 95% is reached for " + ", ".join(
+                r["label"] for r in sd if r["rcs_reduction"] >= PAPER_REDUCTION) if any(
+                r["rcs_reduction"] >= PAPER_REDUCTION for r in sd) else "The paper's 95% is not reached") + ".")
+    un = [r for rows in h.get("unseen", []) for r in rows]
+    if un:
+        ok = [r for r in un if r["share"] == r["share"]]
+        out.append(f"On {len(h['unseen'])} layouts the planner was never tuned on (diagonal motion, faster "
+                   "obstacles, later crossings, static obstacles, another heading), the time-budget plans reach "
+                   f"{span([100 * r['share'] for r in ok], 0)}% of the limit's reduction at +10% and +20% "
+                   f"({sum(r['share'] >= 0.9 for r in ok)} of {len(ok)} cases at 90% or more).")
+    return " ".join(out) + " "
