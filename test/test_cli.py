@@ -69,6 +69,7 @@ def test_not_solved_exits_1(tmp_path):
     assert main(["--scenario", str(path), "--max-starts", "2", "--samples", "10"]) == 1
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("mutate,key", [
     (lambda d: d.update(colour="red"), "colour"),
     (lambda d: d["agent"].update(model="hovercraft"), "agent.model"),
@@ -90,6 +91,7 @@ def test_bad_scenario_exits_2_naming_the_key(tmp_path, mutate, key):
     assert "Traceback" not in proc.stderr
 
 
+@pytest.mark.slow
 def test_bad_arguments_exit_2():
     for args in (["--scenario", "multi_n2", "--weight", "-1"], ["--scenario", "multi_n2", "--mode", "fancy"],
                  ["--weight", "1"]):

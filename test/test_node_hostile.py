@@ -41,6 +41,9 @@ from sensor_msgs.msg import PointCloud2, PointField
 from msg_adapters import odometry_from_obstacle, pointcloud_from_obstacles, stamp_to_seconds
 from rcs_planner.planning.scene import Obstacle
 
+#: every test here starts the node as a subprocess
+pytestmark = pytest.mark.slow
+
 GOAL = (20.0, 0.0)
 #: two obstacles crossing the straight start-goal line, as a tracker's cloud would report them
 SCENE = (Obstacle((7.0, 4.0), (0.0, -0.3), (0.0, 0.05), id="1"),

@@ -32,6 +32,9 @@ from ros_helpers import (
 from msg_adapters import DIAGNOSTIC_KEYS, pointcloud_from_obstacles
 from rcs_planner.planning.scene import Obstacle
 
+#: every test here starts the node as a subprocess
+pytestmark = pytest.mark.slow
+
 PLANNER_ARGS = ["--params-file", str(PARAMS_FILE), "-p", "intervals:=20", "-p", "substeps:=8",
                 "-p", "multistart.max_starts:=2", "-p", "monte_carlo.samples:=200", "-p", "replan_rate_hz:=5.0",
                 "-p", "solver.max_time_s:=10.0"]

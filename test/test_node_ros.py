@@ -36,6 +36,9 @@ from rosgraph_msgs.msg import Clock
 from msg_adapters import pointcloud_from_obstacles, quaternion_from_yaw, stamp_to_seconds, yaw_from_quaternion
 from rcs_planner.planning.scene import Obstacle
 
+#: every test here starts the node as a subprocess
+pytestmark = pytest.mark.slow
+
 BASE = ["--params-file", str(PARAMS_FILE), "-p", "intervals:=20", "-p", "multistart.max_starts:=2",
         "-p", "monte_carlo.samples:=100", "-p", "replan_rate_hz:=20.0", "-p", "solver.codegen:=false"]
 START_S = 60.0

@@ -192,6 +192,7 @@ def test_versions_agree(setup_kwargs):
 # (2) the planning core does not depend on ROS
 
 
+@pytest.mark.slow
 def test_pure_core_imports_without_rclpy():
     modules = PURE_CORE + [m for m in OPTIONAL_PURE_CORE if module_exists(m)]
     code = (
@@ -408,6 +409,7 @@ def colcon_command() -> list[str]:
     return [str(script)]
 
 
+@pytest.mark.slow
 def test_colcon_build(tmp_path):
     # The workspace holds only this package, so no package selection (colcon-package-selection) is needed.
     src = tmp_path / "src" / "rcs_planner"
