@@ -14,6 +14,7 @@ The pure helpers of the node (rcs_planner.ros.tracks and the parameter checks) a
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import math
 from collections.abc import Iterator
@@ -86,6 +87,18 @@ PARAMS_ARGS = ["--ros-args", "--params-file", str(PARAMS_FILE)]
 FIRST_PLAN_S = 60.0  # the first plan of a structure includes building its NLP
 WAIT_S = 30.0
 CLEARANCE_TOL = 0.01  # of the safe distance
+
+
+@contextlib.contextmanager
+def restored(node, *names: str):
+    """Run a block that changes parameters ``names`` of a shared node; they get their values back after
+    it, also when it fails, so that the next test meets the node as the fixture made it."""
+    before = [node.get_parameter(n).value for n in names]
+    try:
+        yield
+    finally:
+        results = node.set_parameters([Parameter(n, value=v) for n, v in zip(names, before)])
+        assert all(r.successful for r in results), [r.reason for r in results]
 
 
 def knots_plan(t, x, y) -> Plan:
@@ -721,75 +734,78 @@ def test_static_scene_is_not_replanned_without_changes(static: Static):
 
 def test_live_weight_change_alters_the_next_plan(static: Static):
     planner = static.planners["ns1"]
-    assert spin_until(static.executor, lambda: static.plans("ns1") > 0, FIRST_PLAN_S)
-    results = {}
-    for weight in (0.0, 2.0):
-        count = static.plans("ns1")
-        assert planner.set_parameters([Parameter("risk.weight", value=weight)])[0].successful
-        path = static.wait_new_plan("ns1", count)
-        assert path is not None
-        status = static.wait_status("ns1", lambda v, w=weight: v["status"] == "solved"
-                                    and float(v["weight"]) == w and "risk.weight" in v["trigger"])
-        assert status is not None
-        t, xy = path_xy(path)
-        results[weight] = (t[-1], xy)
-        assert float(status_values(status)["travel_time_s"]) == pytest.approx(t[-1], rel=1e-5)
-    (t0, xy0), (t2, xy2) = results[0.0], results[2.0]
-    assert t2 > t0 + 0.5  # a desensitized detour takes longer
-    assert np.max(np.abs(xy2[:, 1])) > np.max(np.abs(xy0[:, 1])) + 0.5  # and keeps farther from the obstacles
-    assert planner.set_parameters([Parameter("risk.weight", value=0.33)])[0].successful
+    with restored(planner, "risk.weight"):
+        assert spin_until(static.executor, lambda: static.plans("ns1") > 0, FIRST_PLAN_S)
+        results = {}
+        for weight in (0.0, 2.0):
+            count = static.plans("ns1")
+            assert planner.set_parameters([Parameter("risk.weight", value=weight)])[0].successful
+            path = static.wait_new_plan("ns1", count)
+            assert path is not None
+            status = static.wait_status("ns1", lambda v, w=weight: v["status"] == "solved"
+                                        and float(v["weight"]) == w and "risk.weight" in v["trigger"])
+            assert status is not None
+            t, xy = path_xy(path)
+            results[weight] = (t[-1], xy)
+            assert float(status_values(status)["travel_time_s"]) == pytest.approx(t[-1], rel=1e-5)
+        (t0, xy0), (t2, xy2) = results[0.0], results[2.0]
+        assert t2 > t0 + 0.5  # a desensitized detour takes longer
+        assert np.max(np.abs(xy2[:, 1])) > np.max(np.abs(xy0[:, 1])) + 0.5  # and keeps farther from the obstacles
+        assert planner.set_parameters([Parameter("risk.weight", value=0.33)])[0].successful
 
 
 def test_goal_or_robot_inside_an_obstacle_is_reported_without_a_plan(static: Static):
     planner, probe = static.planners["ns2"], static.probes["ns2"]
-    assert spin_until(static.executor, lambda: static.plans("ns2") > 0, FIRST_PLAN_S)
-    good_plan = planner.last_plan
-    count = static.plans("ns2")
-    probe.goal_pub.publish(goal_message(0.5, 10.3))
-    status = static.wait_status("ns2", lambda v: v["status"] == "goal_in_obstacle")
-    assert status is not None and status.level == DiagnosticStatus.WARN
-    assert "'7'" in status.message
-    assert planner.set_parameters([Parameter("start", value=[0.0, 9.5])])[0].successful
-    status = static.wait_status("ns2", lambda v: v["status"] == "robot_in_obstacle")
-    assert status is not None and status.level == DiagnosticStatus.ERROR
-    assert static.plans("ns2") == count and planner.last_plan is good_plan
-    assert planner.set_parameters([Parameter("start", value=[0.0, 0.0])])[0].successful
-    probe.goal_pub.publish(goal_message(*NS2_GOAL))
-    path = static.wait_new_plan("ns2", count, FIRST_PLAN_S)
-    assert path is not None
-    np.testing.assert_allclose(path_xy(path)[1][-1], NS2_GOAL, atol=1e-3)
+    with restored(planner, "start"):
+        assert spin_until(static.executor, lambda: static.plans("ns2") > 0, FIRST_PLAN_S)
+        good_plan = planner.last_plan
+        count = static.plans("ns2")
+        probe.goal_pub.publish(goal_message(0.5, 10.3))
+        status = static.wait_status("ns2", lambda v: v["status"] == "goal_in_obstacle")
+        assert status is not None and status.level == DiagnosticStatus.WARN
+        assert "'7'" in status.message
+        assert planner.set_parameters([Parameter("start", value=[0.0, 9.5])])[0].successful
+        status = static.wait_status("ns2", lambda v: v["status"] == "robot_in_obstacle")
+        assert status is not None and status.level == DiagnosticStatus.ERROR
+        assert static.plans("ns2") == count and planner.last_plan is good_plan
+        assert planner.set_parameters([Parameter("start", value=[0.0, 0.0])])[0].successful
+        probe.goal_pub.publish(goal_message(*NS2_GOAL))
+        path = static.wait_new_plan("ns2", count, FIRST_PLAN_S)
+        assert path is not None
+        np.testing.assert_allclose(path_xy(path)[1][-1], NS2_GOAL, atol=1e-3)
 
 
 def test_failed_solves_keep_the_last_good_plan(static: Static, monkeypatch: pytest.MonkeyPatch):
     planner = static.planners["ns2"]
-    assert spin_until(static.executor, lambda: static.plans("ns2") > 0, FIRST_PLAN_S)
-    spin_for(static.executor, 0.3)
-    good_plan, count = planner.last_plan, static.plans("ns2")
-    real_plan = planner.planner.plan
+    with restored(planner, "risk.weight"):
+        assert spin_until(static.executor, lambda: static.plans("ns2") > 0, FIRST_PLAN_S)
+        spin_for(static.executor, 0.3)
+        good_plan, count = planner.last_plan, static.plans("ns2")
+        real_plan = planner.planner.plan
 
-    def infeasible(scene, **kwargs):
-        return dataclasses.replace(real_plan(scene, **kwargs), status=Status.INFEASIBLE)
+        def infeasible(scene, **kwargs):
+            return dataclasses.replace(real_plan(scene, **kwargs), status=Status.INFEASIBLE)
 
-    monkeypatch.setattr(planner.planner, "plan", infeasible)
-    assert planner.set_parameters([Parameter("risk.weight", value=0.5)])[0].successful
-    status = static.wait_status("ns2", lambda v: v["status"] == "infeasible")
-    assert status is not None and status.level == DiagnosticStatus.ERROR
-    assert "keeping the last good plan" in status.message
+        monkeypatch.setattr(planner.planner, "plan", infeasible)
+        assert planner.set_parameters([Parameter("risk.weight", value=0.5)])[0].successful
+        status = static.wait_status("ns2", lambda v: v["status"] == "infeasible")
+        assert status is not None and status.level == DiagnosticStatus.ERROR
+        assert "keeping the last good plan" in status.message
 
-    def broken(scene, **kwargs):
-        raise RuntimeError("solver exploded")
+        def broken(scene, **kwargs):
+            raise RuntimeError("solver exploded")
 
-    monkeypatch.setattr(planner.planner, "plan", broken)
-    assert planner.set_parameters([Parameter("risk.weight", value=0.6)])[0].successful
-    status = static.wait_status("ns2", lambda v: v["status"] == "error")
-    assert status is not None and status.level == DiagnosticStatus.ERROR
-    assert "solver exploded" in status.message
-    spin_for(static.executor, 0.3)
-    assert static.plans("ns2") == count and planner.last_plan is good_plan  # nothing bad was published
-    monkeypatch.undo()
-    assert planner.set_parameters([Parameter("risk.weight", value=0.33)])[0].successful
-    assert static.wait_new_plan("ns2", count) is not None
-    assert planner.last_plan is not good_plan
+        monkeypatch.setattr(planner.planner, "plan", broken)
+        assert planner.set_parameters([Parameter("risk.weight", value=0.6)])[0].successful
+        status = static.wait_status("ns2", lambda v: v["status"] == "error")
+        assert status is not None and status.level == DiagnosticStatus.ERROR
+        assert "solver exploded" in status.message
+        spin_for(static.executor, 0.3)
+        assert static.plans("ns2") == count and planner.last_plan is good_plan  # nothing bad was published
+        monkeypatch.undo()
+        assert planner.set_parameters([Parameter("risk.weight", value=0.33)])[0].successful
+        assert static.wait_new_plan("ns2", count) is not None
+        assert planner.last_plan is not good_plan
 
 
 def test_drift_from_the_plan_triggers_a_replan_from_the_robot(static: Static):
@@ -813,46 +829,48 @@ def test_drift_from_the_plan_triggers_a_replan_from_the_robot(static: Static):
 
 def test_one_update_of_many_tracks_makes_one_plan_and_plans_follow_the_rate_limit(static: Static):
     planner, probe = static.planners["ns2"], static.probes["ns2"]
-    assert spin_until(static.executor, lambda: static.plans("ns2") > 0, FIRST_PLAN_S)
-    assert planner.set_parameters([Parameter("replan.settle_s", value=0.1)])[0].successful
-    spin_for(static.executor, 0.5)
-    # one tracker update: three tracks, one Odometry each, published back to back
-    tracks = [Obstacle((4.0 + 3.0 * k, 12.0 + k), (0.0, 0.0), (0.05, 0.05), id=f"t{k}") for k in range(3)]
-    count = static.plans("ns2")
-    stamp = probe.now_s()
-    for track in tracks:
-        probe.obstacles_pub.publish(odometry_from_obstacle(track, stamp, "map"))
-    assert static.wait_new_plan("ns2", count) is not None
-    spin_for(static.executor, 1.0)  # five periods at 5 Hz: no second plan for the same update
-    assert static.plans("ns2") == count + 1
-    assert {"t0", "t1", "t2"} <= {o.id for o in planner.last_scene.obstacles}
-    # a stream of changes faster than replan_rate_hz: plans start at least one period apart
-    period = 1.0 / planner.get_parameter("replan_rate_hz").value
-    assert planner.set_parameters([Parameter("replan.settle_s", value=0.0)])[0].successful
-    first = len(planner.history)
-    for k in range(60):
-        moved = dataclasses.replace(tracks[0], position=(4.0 + 0.01 * k, 12.0))
-        probe.obstacles_pub.publish(odometry_from_obstacle(moved, probe.now_s(), "map"))
-        spin_for(static.executor, 0.02, step_s=0.005)
-    spin_until(static.executor, lambda: len(planner.history) > first + 2, WAIT_S)
-    starts = [start for start, _plan, _scene in list(planner.history)[first - 1:]]
-    assert len(starts) >= 3
-    assert min(np.diff(starts)) >= period * (1.0 - 1e-6)
-    assert planner.set_parameters([Parameter("replan.settle_s", value=0.005)])[0].successful
+    with restored(planner, "replan.settle_s"):
+        assert spin_until(static.executor, lambda: static.plans("ns2") > 0, FIRST_PLAN_S)
+        assert planner.set_parameters([Parameter("replan.settle_s", value=0.1)])[0].successful
+        spin_for(static.executor, 0.5)
+        # one tracker update: three tracks, one Odometry each, published back to back
+        tracks = [Obstacle((4.0 + 3.0 * k, 12.0 + k), (0.0, 0.0), (0.05, 0.05), id=f"t{k}") for k in range(3)]
+        count = static.plans("ns2")
+        stamp = probe.now_s()
+        for track in tracks:
+            probe.obstacles_pub.publish(odometry_from_obstacle(track, stamp, "map"))
+        assert static.wait_new_plan("ns2", count) is not None
+        spin_for(static.executor, 1.0)  # five periods at 5 Hz: no second plan for the same update
+        assert static.plans("ns2") == count + 1
+        assert {"t0", "t1", "t2"} <= {o.id for o in planner.last_scene.obstacles}
+        # a stream of changes faster than replan_rate_hz: plans start at least one period apart
+        period = 1.0 / planner.get_parameter("replan_rate_hz").value
+        assert planner.set_parameters([Parameter("replan.settle_s", value=0.0)])[0].successful
+        first = len(planner.history)
+        for k in range(60):
+            moved = dataclasses.replace(tracks[0], position=(4.0 + 0.01 * k, 12.0))
+            probe.obstacles_pub.publish(odometry_from_obstacle(moved, probe.now_s(), "map"))
+            spin_for(static.executor, 0.02, step_s=0.005)
+        spin_until(static.executor, lambda: len(planner.history) > first + 2, WAIT_S)
+        starts = [start for start, _plan, _scene in list(planner.history)[first - 1:]]
+        assert len(starts) >= 3
+        assert min(np.diff(starts)) >= period * (1.0 - 1e-6)
+        assert planner.set_parameters([Parameter("replan.settle_s", value=0.005)])[0].successful
 
 
 def test_a_time_budget_plans_the_lowest_risk_path_within_it(static: Static):
     """risk.time_budget makes the next plan a budget search: its travel time stays within the budget of
     the nominal one, and /diagnostics reports the weight it chose; 0 turns it off again."""
     planner = static.planners["ns2"]
-    assert spin_until(static.executor, lambda: static.plans("ns2") > 0, FIRST_PLAN_S)
-    assert planner.set_parameters([Parameter("risk.time_budget", value=0.5)])[0].successful is False
-    assert planner.set_parameters([Parameter("risk.time_budget", value=1.1)])[0].successful
-    status = static.wait_status("ns2", lambda v: v.get("budget_status") == "solved", FIRST_PLAN_S)
-    assert status is not None
-    values = status_values(status)
-    assert values["budget"] == "time 1.1" and float(values["weight"]) > 0.0
-    assert float(values["travel_time_s"]) <= 1.1 * float(values["nominal_travel_time_s"]) * (1 + 1e-9)
-    assert 1 <= int(values["budget_solves"]) <= 100
-    assert values["collision_probability_method"] in ("exact", "monte_carlo")
-    assert planner.set_parameters([Parameter("risk.time_budget", value=0.0)])[0].successful
+    with restored(planner, "risk.time_budget"):
+        assert spin_until(static.executor, lambda: static.plans("ns2") > 0, FIRST_PLAN_S)
+        assert planner.set_parameters([Parameter("risk.time_budget", value=0.5)])[0].successful is False
+        assert planner.set_parameters([Parameter("risk.time_budget", value=1.1)])[0].successful
+        status = static.wait_status("ns2", lambda v: v.get("budget_status") == "solved", FIRST_PLAN_S)
+        assert status is not None
+        values = status_values(status)
+        assert values["budget"] == "time 1.1" and float(values["weight"]) > 0.0
+        assert float(values["travel_time_s"]) <= 1.1 * float(values["nominal_travel_time_s"]) * (1 + 1e-9)
+        assert 1 <= int(values["budget_solves"]) <= 100
+        assert values["collision_probability_method"] in ("exact", "monte_carlo")
+        assert planner.set_parameters([Parameter("risk.time_budget", value=0.0)])[0].successful
