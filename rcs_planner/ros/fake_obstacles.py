@@ -31,7 +31,6 @@ from nav_msgs.msg import Odometry, Path
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import PointCloud2
 
 from msg_adapters import (
@@ -44,20 +43,8 @@ from msg_adapters import (
 )
 from rcs_planner.planning.scene import Obstacle, Scene, load_scene, resolve_scenario
 from rcs_planner.ros.parameters import FAKE_PUBLISHER_PARAMETERS, check_choice, descriptor
+from rcs_planner.ros.qos import DRIVER_ODOM_QOS, LATCHED_GOAL_QOS, PLAN_QOS, TRACKER_QOS
 from rcs_planner.ros.runtime import run_node
-
-#: tracker output: sensor data, best effort
-OBSTACLE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.BEST_EFFORT,
-                          durability=DurabilityPolicy.VOLATILE)
-#: robot odometry, as a base driver publishes it (reliable; best-effort subscribers match too)
-ODOM_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE,
-                      durability=DurabilityPolicy.VOLATILE)
-#: the goal, latched for late subscribers that ask for transient local
-GOAL_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
-#: the planner's latched plan
-PLAN_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
 def draw_true_velocities(scene: Scene, seed: int, nominal_only: bool = False) -> np.ndarray:
@@ -91,14 +78,14 @@ class FakeObstaclePublisher(Node):
         self.start_time = self._now()
         self._plan: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = None
 
-        self._odometry_pub = self.create_publisher(Odometry, "obstacles", OBSTACLE_QOS)
-        self._cloud_pub = self.create_publisher(PointCloud2, "obstacles_cloud", OBSTACLE_QOS)
+        self._odometry_pub = self.create_publisher(Odometry, "obstacles", TRACKER_QOS)
+        self._cloud_pub = self.create_publisher(PointCloud2, "obstacles_cloud", TRACKER_QOS)
         self._robot_pub = None
         if self.get_parameter("publish_robot").value:
-            self._robot_pub = self.create_publisher(Odometry, "odom", ODOM_QOS)
+            self._robot_pub = self.create_publisher(Odometry, "odom", DRIVER_ODOM_QOS)
             self.create_subscription(Path, "plan", self._on_plan, PLAN_QOS)
         if self.get_parameter("publish_goal").value:
-            self._goal_pub = self.create_publisher(PoseStamped, "goal_pose", GOAL_QOS)
+            self._goal_pub = self.create_publisher(PoseStamped, "goal_pose", LATCHED_GOAL_QOS)
             self._publish_goal()
             self.create_timer(self.get_parameter("goal_period_s").value, self._publish_goal)
         self.create_timer(1.0 / self.get_parameter("rate_hz").value, self._on_timer)

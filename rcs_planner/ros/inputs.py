@@ -21,6 +21,7 @@ from msg_adapters import (
     yaw_from_quaternion,
 )
 from rcs_planner.planning.obstacles import ObstacleArrays, implausible
+from rcs_planner.ros.parameters import NodeSettings
 from rcs_planner.ros.tracks import CloudSnapshot
 
 __all__ = ["InputCallbacks"]
@@ -31,46 +32,49 @@ class InputCallbacks:
     the node's ``report``, ``frame_id``, ``_frame_offsets``, ``_settings()``, ``_now()``, the stored
     inputs ``_tracks``, ``_cloud``, ``_goal``, ``_goal_yaw``, ``_robot``, and ``_scheduler``, ``_kick()``)."""
 
+    def _admitted(self, who: str, convert, s: NodeSettings, whole: str = "") -> tuple | None:
+        """``(converted, stamp, now)`` of a message that ``convert()`` adapts, or None when it is rejected
+        (a bad field, a stale or future stamp, an implausible speed or variance), with the reason; an
+        unstamped message (stamp 0) is seen now."""
+        topic = who.split(" ", 1)[0].rstrip(":")
+        try:
+            converted, stamp = convert()
+        except ValueError as exc:
+            self.report.reject(f"{topic}: {exc}")
+            return None
+        arrays = converted if isinstance(converted, ObstacleArrays) else ObstacleArrays.of([converted])
+        now = self._now()
+        label = f"{who} {str(arrays.ids[0])!r}" if whole == "" and len(arrays) else who
+        if self.report.stale(label, stamp, now, s.timeout, s.max_future):
+            return None
+        why = implausible(arrays, s.max_obstacle_speed, s.max_velocity_variance)
+        if why is not None:
+            self.report.reject(f"{topic}: {why}{whole}")
+            return None
+        return converted, stamp if stamp > 0.0 else now, now
+
     def _on_obstacle(self, msg: Odometry) -> None:
         s = self._settings()
-        try:
-            obstacle, stamp = obstacle_from_odometry(msg, s.default_variance, self.frame_id)
-        except ValueError as exc:
-            self.report.reject(f"obstacles: {exc}")
-            return
-        now = self._now()
-        if self.report.stale(f"obstacles: track {obstacle.id!r}", stamp, now, s.timeout, s.max_future):
-            return
-        why = implausible(ObstacleArrays.of([obstacle]), s.max_obstacle_speed, s.max_velocity_variance)
-        if why is not None:
-            self.report.reject(f"obstacles: {why}")
-            return
-        self._tracks.update(obstacle, stamp if stamp > 0.0 else now, now)  # unstamped: seen now
-        self._scheduler.changed("obstacles", obstacles=True)
-        self._kick()
+        got = self._admitted("obstacles: track", lambda: obstacle_from_odometry(msg, s.default_variance,
+                                                                                self.frame_id), s)
+        if got is not None:
+            self._tracks.update(*got)
+            self._scheduler.changed("obstacles", obstacles=True)
+            self._kick()
 
     def _on_cloud(self, msg: PointCloud2) -> None:
         s = self._settings()
         points = int(msg.height) * int(msg.width)
         if points > s.max_cloud_points:
             self.report.reject(f"obstacles_cloud: {points} points exceed max_cloud_points = {s.max_cloud_points}; "
-                         "the cloud is rejected whole")
+                               "the cloud is rejected whole")
             return
-        try:
-            arrays, stamp = obstacle_columns_from_pointcloud(msg, s.default_variance, self.frame_id)
-        except ValueError as exc:
-            self.report.reject(f"obstacles_cloud: {exc}")
-            return
-        now = self._now()
-        if self.report.stale(f"obstacles_cloud ({points} points)", stamp, now, s.timeout, s.max_future):
-            return
-        why = implausible(arrays, s.max_obstacle_speed, s.max_velocity_variance)
-        if why is not None:
-            self.report.reject(f"obstacles_cloud: {why}; the cloud is rejected whole")
-            return
-        self._cloud = CloudSnapshot.of(arrays, stamp if stamp > 0.0 else now, now)
-        self._scheduler.changed("obstacles", complete=True, obstacles=True)
-        self._kick()
+        got = self._admitted(f"obstacles_cloud ({points} points)", lambda: obstacle_columns_from_pointcloud(
+            msg, s.default_variance, self.frame_id), s, whole="; the cloud is rejected whole")
+        if got is not None:
+            self._cloud = CloudSnapshot.of(*got)
+            self._scheduler.changed("obstacles", complete=True, obstacles=True)
+            self._kick()
 
     def _goal_problem(self, topic: str, msg: PoseStamped, start: tuple[float, float]) -> str | None:
         """Why the goal pose ``msg`` cannot be planned for from ``start`` (naming the field or the

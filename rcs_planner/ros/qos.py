@@ -1,4 +1,5 @@
-"""The quality of service of each topic of rcs_planner_node, chosen per topic."""
+"""The quality of service of each topic, chosen per topic: the planner node's, then what the fake
+obstacle publisher offers as a tracker, a base driver and a goal tool would."""
 
 from __future__ import annotations
 
@@ -25,3 +26,14 @@ PLAN_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=Reli
 #: diagnostics as diagnostic_updater publishes them
 DIAGNOSTICS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE,
                              durability=DurabilityPolicy.VOLATILE)
+
+# ----------------------------------------------------------------------------- fake_obstacle_publisher
+#: tracker output: sensor data, best effort
+TRACKER_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.BEST_EFFORT,
+                         durability=DurabilityPolicy.VOLATILE)
+#: robot odometry, as a base driver publishes it (reliable; best-effort subscribers match too)
+DRIVER_ODOM_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE,
+                             durability=DurabilityPolicy.VOLATILE)
+#: the goal, latched for late subscribers that ask for transient local
+LATCHED_GOAL_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                              durability=DurabilityPolicy.TRANSIENT_LOCAL)
