@@ -190,7 +190,7 @@ def _prepare(t_knots, xy_knots, obstacles, safe_distances, samples, seed, veloci
     obstacles = tuple(obstacles)
     p0, v_nom, r = _obstacles(obstacles, safe_distances)
     if velocities is None:
-        vel = sample_velocities(obstacles, samples, seed)
+        vel = sample_velocities(obstacles, _samples(samples), seed)
     else:
         vel = _velocity_array(velocities, r.size, "velocities")
     grid = _check_times(t, xy, np.concatenate([v_nom, vel.reshape(-1, 2)]), r, int(max_points))
@@ -253,8 +253,6 @@ def collision_probability(
     plan on :func:`check_times` built from the nominal and drawn speeds and returns the
     fraction of samples in which some obstacle comes closer than its safe distance.
     """
-    if velocities is None:
-        samples = _samples(samples)
     grid, agent, p0, r, vel = _prepare(t_knots, xy_knots, obstacles, safe_distances, samples, seed, velocities,
                                        max_points)
     return float(np.mean(_hits(grid, agent, p0, r, vel)))
@@ -277,8 +275,6 @@ def collision_probability_loop(
     :func:`collision_probability` and the same float arithmetic, so both give exactly the
     same figure; stops checking a sample at its first collision.
     """
-    if velocities is None:
-        samples = _samples(samples)
     grid, agent, p0, r, vel = _prepare(t_knots, xy_knots, obstacles, safe_distances, samples, seed, velocities,
                                        max_points)
     times = grid.tolist()
