@@ -177,6 +177,47 @@ def test_warm_start_takes_fewer_iterations():
     assert warm.T == pytest.approx(cold2.T, rel=1e-5)
 
 
+def test_warm_start_from_another_problem_starts_from_its_primal_part():
+    """A result of a problem with other rows (one more family slot) has multipliers that do not fit:
+    its final time, states and controls still start the solve, as the same guess would."""
+    from core_problems import family_obstacle_problem, single_obstacle_members
+
+    guesses = swing_guesses(40, sides=(3.0,))
+    small = RcsSolver(family_obstacle_problem(1), RiskSettings(weight=1.0), MultipleShooting(40, 4))
+    large = RcsSolver(family_obstacle_problem(2), RiskSettings(weight=1.0), MultipleShooting(40, 4))
+    members = {"obstacle": single_obstacle_members()}
+    other = small.solve(guess=guesses, members=members, data={"start": [0.1, -0.1]})
+    assert other.status is Status.SOLVED
+    assert other.w.size == large.tp.lbw.size and other.lam_g.size != large.tp.lbg.size
+    warm = large.solve(warm_start=other, members=members)
+    same_guess = large.solve(guess=Guess(T=other.T, x=other.x, u=other.u), members=members)
+    assert warm.status is Status.SOLVED, warm.return_status
+    assert warm.T == pytest.approx(same_guess.T, rel=1e-12)
+    assert warm.iterations == same_guess.iterations
+    assert warm.T == pytest.approx(large.solve(guess=guesses, members=members).T, rel=1e-6)
+
+
+@pytest.mark.parametrize("transcription", [MultipleShooting(20, 2), DirectCollocation(20, 3)])
+def test_time_bounds_bound_the_final_time_variable(transcription):
+    """``time_bounds`` replaces the bounds of the decision variable T, wherever the layout put it."""
+    solver = RcsSolver(single_obstacle_problem(), RiskSettings(weight=1.0), transcription)
+    index = solver.tp.index("T")
+    assert index.size == 1
+    assert solver.tp.lbw[index] == 1.0 and solver.tp.ubw[index] == 100.0
+    res = solver.solve(guess=swing_guesses(20, sides=(3.0,)), time_bounds=(13.0, 13.0))
+    assert res.status is Status.SOLVED
+    assert res.T == 13.0 and res.w[index] == 13.0
+    assert res.t[-1] == pytest.approx(13.0)
+    free = solver.solve(guess=swing_guesses(20, sides=(3.0,)))
+    assert free.status is Status.SOLVED and free.T < 13.0
+    fixed = RcsSolver(_pendulum(1.0, 0.2), RiskSettings(mode="none"), transcription)
+    assert "T" not in fixed.tp.variables
+    with pytest.raises(KeyError, match="not a decision variable"):
+        fixed.tp.index("T")
+    with pytest.raises(ValueError, match="fixed final time"):
+        fixed.solve(time_bounds=(1.0, 2.0))
+
+
 # ----------------------------------------------------------------------------- 6. infeasible
 
 
@@ -301,6 +342,20 @@ def test_ipopt_is_silent(capfd):
     assert "Ipopt" not in out and "EXIT" not in out and out.strip() == ""
 
 
+def _simulate_chain(u: np.ndarray, T: float, p0: float) -> np.ndarray:
+    """Independent re-simulation of a' = p0 a + u, b' = a, c' = u from (1, 1, 1) with scipy."""
+    edges = np.linspace(0.0, T, u.size + 1)
+    state = np.ones(3)
+    out = [state]
+    for k in range(u.size):
+        def rhs(_t, s, uk=u[k]):
+            return [p0 * s[0] + uk, s[0], uk]
+
+        state = solve_ivp(rhs, (edges[k], edges[k + 1]), state, method="DOP853", rtol=1e-12, atol=1e-13).y[:, -1]
+        out.append(state)
+    return np.array(out)
+
+
 def test_sensitivity_pruning_keeps_only_reachable_entries():
     ocp = OptimalControlProblem(final_time=1.0)
     a = ocp.state("a")
@@ -321,8 +376,14 @@ def test_sensitivity_pruning_keeps_only_reachable_entries():
     res = solver.solve()
     assert res.S.shape == (11, 3, 2)
     assert np.allclose(res.S[:, 2, :], 0.0) and np.allclose(res.S[:, :, 1], 0.0)
-    # S_a solves S' = p S + a with S(0) = 0 under the optimal control: check against a re-simulation
-    assert np.max(np.abs(res.S[:, 0, 0])) > 0.1
+    # S_a solves S' = p S + a with S(0) = 0 under the optimal control (and S_b' = S_a): against central
+    # differences of an independent re-simulation with the solved controls and a perturbed p[0]
+    h = 1e-5
+    u_opt = res.control("u")
+    fd = (_simulate_chain(u_opt, res.T, 1.0 + h) - _simulate_chain(u_opt, res.T, 1.0 - h)) / (2 * h)
+    assert np.allclose(_simulate_chain(u_opt, res.T, 1.0), res.x, atol=1e-6)
+    assert np.max(np.abs(fd[:, 0])) > 1.0 and np.max(np.abs(fd[:, 1])) > 0.5
+    assert np.max(np.abs(res.S[:, :, 0] - fd)) < 1e-5 * np.max(np.abs(fd))
 
 
 # ----------------------------------------------------------------------------- bad descriptions
@@ -375,21 +436,40 @@ def test_bad_solve_data_names_the_key():
         RiskSettings(relevance="sigmoid")
 
 
-def test_set_dynamics_from_function_matches_set_der():
+def _oscillator(from_function: bool) -> OptimalControlProblem:
+    """x'' = -p x + u with uncertain p, its dynamics given by a CasADi Function or by set_der."""
     ocp = OptimalControlProblem(final_time=1.0)
     x = ocp.state("x", size=2)
     u = ocp.control("u")
     p = ocp.parameter("p", nominal=0.5)
-    xs, us, ps, ts = ca.SX.sym("x", 2), ca.SX.sym("u"), ca.SX.sym("p"), ca.SX.sym("t")
-    f = ca.Function("f", [xs, us, ps, ts], [ca.vertcat(xs[1], -ps * xs[0] + us)])
-    ocp.set_dynamics(f)
+    if from_function:
+        xs, us, ps, ts = ca.SX.sym("x", 2), ca.SX.sym("u"), ca.SX.sym("p"), ca.SX.sym("t")
+        ocp.set_dynamics(ca.Function("f", [xs, us, ps, ts], [ca.vertcat(xs[1], -ps * xs[0] + us)]))
+    else:
+        ocp.set_der(x, ca.vertcat(x[1], -p * x[0] + u))
     ocp.set_initial(x, [1.0, 0.0])
     ocp.add_running_cost(u**2 + ca.sumsqr(x))
-    res = RcsSolver(ocp, RiskSettings(mode="doc", weight=1.0), MultipleShooting(10, 2)).solve()
-    assert res.status is Status.SOLVED
+    return ocp
+
+
+def test_set_dynamics_from_function_matches_set_der():
+    by_function, by_der = _oscillator(True), _oscillator(False)
+    # the same right-hand side f(x, u, p, t, d) at random points ...
+    f_function, f_der = by_function.finalize().f, by_der.finalize().f
+    rng = np.random.default_rng(1)
+    for _ in range(5):
+        args = [rng.normal(size=2), rng.normal(), rng.normal(), rng.normal(), np.zeros(0)]
+        assert np.allclose(np.asarray(f_function(*args)), np.asarray(f_der(*args)), rtol=1e-14, atol=1e-14)
+    # ... and the same solution, sensitivities included
+    a = RcsSolver(by_function, RiskSettings(mode="doc", weight=1.0), MultipleShooting(10, 2)).solve()
+    b = RcsSolver(by_der, RiskSettings(mode="doc", weight=1.0), MultipleShooting(10, 2)).solve()
+    assert a.status is Status.SOLVED and b.status is Status.SOLVED
+    assert a.cost == pytest.approx(b.cost, rel=1e-12)
+    assert np.allclose(a.x, b.x, atol=1e-10) and np.allclose(a.u, b.u, atol=1e-10)
+    assert np.max(np.abs(b.S)) > 0.1 and np.allclose(a.S, b.S, atol=1e-10)
+    xs = ca.SX.sym("x", 2)
     with pytest.raises(ValueError, match="set_dynamics"):
-        ocp.set_dynamics(ca.Function("g", [xs], [xs]))
-    del p
+        by_function.set_dynamics(ca.Function("g", [xs], [xs]))
 
 
 # ----------------------------------------------------------------------------- families

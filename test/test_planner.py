@@ -2,10 +2,14 @@
 
 from __future__ import annotations
 
+import math
+import multiprocessing
+
 import numpy as np
 import pytest
 
-from rcs_planner.core.solver import Status
+from rcs_planner.core.solver import Guess, Status
+from rcs_planner.core.sqp import SqpOptions
 from rcs_planner.planning.guesses import initial_guesses
 from rcs_planner.planning.planner import PlannerSettings, ScenePlanner, plan_risk, time_bounds
 from rcs_planner.planning.risk import clearance_profile
@@ -120,10 +124,63 @@ def test_warm_replan_uses_fewer_iterations(planner):
     assert warm.travel_time == pytest.approx(cold.travel_time, rel=1e-2)
 
 
-def test_plan_risk_is_reproducible(planner):
+def _colliding_mass(along: np.ndarray, across: np.ndarray, t: np.ndarray, r: float, sigma: float,
+                    cells: int = 2001, refine: int = 400, spread: float = 8.0) -> float:
+    """Gaussian N(0, sigma^2) mass of the deviations u for which an agent at (``along``, ``across``)
+    relative to the nominal disc at times ``t`` comes within ``r`` of the disc moved by u t along the
+    first axis: u on a grid over +-``spread`` sigma, refined ``refine`` times in the cells where a
+    collision starts or ends."""
+
+    def hits(u: np.ndarray) -> np.ndarray:
+        d2 = (along[None, :] - u[:, None] * t[None, :]) ** 2 + across[None, :] ** 2
+        return np.any(d2 < r * r, axis=1)
+
+    def cdf(u: np.ndarray) -> np.ndarray:
+        return np.array([0.5 * (1.0 + math.erf(v / (sigma * math.sqrt(2.0)))) for v in u])
+
+    edges = np.linspace(-spread, spread, cells + 1) * sigma
+    hit = hits(0.5 * (edges[1:] + edges[:-1]))
+    mass = np.diff(cdf(edges))
+    change = np.flatnonzero(hit[1:] != hit[:-1])
+    border = np.union1d(change, change + 1)
+    p = float(np.sum(mass[hit])) - float(np.sum(mass[border][hit[border]]))
+    for i in border:
+        sub = np.linspace(edges[i], edges[i + 1], refine + 1)
+        p += float(np.sum(np.diff(cdf(sub))[hits(0.5 * (sub[1:] + sub[:-1]))]))
+    return p
+
+
+def _grid_collision_probability(scene: Scene, plan, times: int = 40001, spread: float = 8.0) -> float:
+    """P_c of ``plan`` by brute force, independent of the planner's risk code: for each obstacle the
+    mass of the deviations of its uncertain velocity component that bring the disc within the safe
+    distance of the linearly interpolated agent at some time of a fine grid; obstacles are
+    independent."""
+    t = np.linspace(0.0, plan.travel_time, times)
+    agent = np.column_stack([np.interp(t, plan.t, plan.x), np.interp(t, plan.t, plan.y)])
+    free = 1.0
+    for ob in scene.obstacles:
+        r = scene.safe_distance_of(ob)
+        variance = np.asarray(ob.velocity_variance, float)
+        assert np.count_nonzero(variance) == 1, "one uncertain velocity component per obstacle"
+        sigma = math.sqrt(float(np.max(variance)))
+        e = np.eye(2)[int(np.argmax(variance))]
+        offset = agent - (np.asarray(ob.position, float) + t[:, None] * np.asarray(ob.velocity, float))
+        along, across = offset @ e, offset @ np.array([-e[1], e[0]])
+        # only the times at which a deviation within the spread can bring the disc close enough
+        near = (np.abs(across) < r) & (np.abs(along) < r + spread * sigma * t)
+        free *= 1.0 - _colliding_mass(along[near], across[near], t[near], r, sigma, spread=spread)
+    return 1.0 - free
+
+
+def test_plan_risk_is_reproducible_and_matches_a_brute_force_count(planner):
     scene = load_scene(scenario_dir() / "multi_n3.yaml")
     plan = planner.plan(scene)
-    assert plan_risk(scene, plan) == plan_risk(scene, plan) == plan.collision_probability
+    assert plan.collision_probability_method == "exact"
+    assert plan_risk(scene, plan) == plan.collision_probability
+    # an independent computation of the same probability (the two differ by about 4e-6)
+    brute = _grid_collision_probability(scene, plan)
+    assert 0.05 < brute < 0.95
+    assert plan.collision_probability == pytest.approx(brute, abs=1e-4)
 
 
 # ----------------------------------------------------------------------------- one structure, the fast path
@@ -171,3 +228,96 @@ def test_count_ids_and_uncertainty_churn_builds_nothing():
                                       (0.0, float(rng.uniform(-0.3, 0.3))), var, id=f"t{step}_{i}"))
         planner.plan(base.with_(obstacles=tuple(obstacles)))
     assert planner.builds == 1
+
+
+# ----------------------------------------------------------------------------- warm starts and workers
+def _with_goal(scene: Scene, goal: tuple[float, float]) -> Scene:
+    """``scene`` with another goal (same problem structure)."""
+    return scene.with_(agent=Agent(**{**scene.agent.__dict__, "goal": goal}))
+
+
+def test_failed_warm_start_falls_back_to_a_cold_plan():
+    """A warm start that fails is followed by the cold multi-start, unless cold_fallback is False."""
+    limit = 8  # SQP iterations of a warm start: far too few from a plan to another goal
+    planner = ScenePlanner(PlannerSettings(monte_carlo=False, sqp=SqpOptions(max_iter=limit)))
+    scene = load_scene(scenario_dir() / "multi_n2.yaml")
+    cold = planner.plan(scene)
+    assert cold.solved and cold.starts > 1
+    elsewhere = planner.plan(_with_goal(scene, (30.0, 12.0)))
+    assert elsewhere.solved
+    # without the fallback, the failed warm result is the plan
+    alone = planner.plan(scene, warm_start=elsewhere, cold_fallback=False)
+    assert alone.status is Status.ITERATION_LIMIT
+    assert alone.starts == 1 and alone.iterations == limit
+    # with it, the cold plan follows the failed warm start
+    fallback = planner.plan(scene, warm_start=elsewhere)
+    assert fallback.solved
+    assert fallback.starts == 1 + cold.starts
+    assert fallback.iterations == limit + cold.iterations
+    assert fallback.travel_time == pytest.approx(cold.travel_time, rel=1e-9)
+    assert np.allclose(fallback.positions, cold.positions, atol=1e-9)
+
+
+@pytest.mark.parametrize("method", ["sqp", "ipopt"])
+def test_warm_start_of_another_interval_count_is_a_cold_plan(method):
+    """A plan on 20 intervals cannot start a 40-interval problem: the planner plans cold, with or
+    without the cold fallback."""
+    scene = load_scene(scenario_dir() / "multi_n2.yaml")
+    coarse = ScenePlanner(PlannerSettings(monte_carlo=False, method=method, intervals=20)).plan(scene)
+    assert coarse.solved and coarse.t.size == 21
+    planner = ScenePlanner(PlannerSettings(monte_carlo=False, method=method, intervals=40))
+    cold = planner.plan(scene)
+    for shift, cold_fallback in ((0.0, True), (0.0, False), (0.5, False)):
+        plan = planner.plan(scene, warm_start=coarse, shift=shift, cold_fallback=cold_fallback)
+        assert plan.solved and plan.t.size == 41
+        assert plan.starts == cold.starts  # no warm solve was tried
+        assert plan.travel_time == pytest.approx(cold.travel_time, rel=1e-9)
+
+
+@pytest.mark.parametrize("method", ["sqp", "ipopt"])
+@pytest.mark.parametrize("counts", [(2, 3), (3, 2)])
+def test_warm_start_of_another_obstacle_count_is_handled(method, counts):
+    """A plan with another number of obstacles (another problem for Ipopt, other multipliers for
+    both solvers) starts the warm solve with its path alone; it reaches the cold plan's optimum."""
+    full = load_scene(scenario_dir() / "multi_n3.yaml")
+    before, now = (full.with_(obstacles=full.obstacles[:n]) for n in counts)
+    planner = ScenePlanner(PlannerSettings(monte_carlo=False, method=method))
+    previous = planner.plan(before)
+    cold = planner.plan(now)
+    assert previous.solved and cold.solved
+    warm = planner.plan(now, warm_start=previous, cold_fallback=False)
+    assert warm.solved, warm.result.return_status
+    assert warm.starts == 1
+    assert warm.travel_time == pytest.approx(cold.travel_time, rel=1e-6)
+    assert warm.min_clearance > -0.01 * now.safe_distance
+    assert warm.result.max_violation <= 1e-3 * now.safe_distance
+    # the same as a solve from the previous path (the multipliers of the other problem are not used)
+    prob = planner.problem(now)
+    same_guess = prob.solver.solve(guess=Guess(T=previous.result.T, x=previous.result.x, u=previous.result.u),
+                                   time_bounds=time_bounds(now), **prob.solve_kwargs(now))
+    assert warm.travel_time == pytest.approx(same_guess.T, rel=1e-12)
+
+
+@pytest.mark.slow
+@pytest.mark.skipif("fork" not in multiprocessing.get_all_start_methods(), reason="needs the fork start method")
+@pytest.mark.parametrize("method", ["sqp", "ipopt"])
+def test_forked_workers_give_the_one_worker_plan(method, monkeypatch):
+    """The starts of a cold plan solved in two forked processes give the plan of one process."""
+    scene = load_scene(scenario_dir() / "multi_n3.yaml")
+    one = ScenePlanner(PlannerSettings(monte_carlo=False, method=method, workers=1)).plan(scene)
+    contexts = []
+    get_context = multiprocessing.get_context
+
+    def recording(method_name=None):
+        contexts.append(method_name)
+        return get_context(method_name)
+
+    monkeypatch.setattr(multiprocessing, "get_context", recording)
+    two = ScenePlanner(PlannerSettings(monte_carlo=False, method=method, workers=2)).plan(scene)
+    assert contexts == ["fork"]  # the starts ran in forked workers
+    assert one.solved and two.solved
+    assert one.starts == two.starts > 1
+    assert two.iterations == one.iterations
+    assert two.travel_time == pytest.approx(one.travel_time, rel=1e-12)
+    assert np.allclose(two.positions, one.positions, atol=1e-12)
+    assert two.result.cost == pytest.approx(one.result.cost, rel=1e-12)

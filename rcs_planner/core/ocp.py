@@ -41,6 +41,21 @@ from typing import Callable, Sequence
 import casadi as ca
 import numpy as np
 
+from rcs_planner.core.families import Family, FamilyFunctions, MemberValues, member_block
+from rcs_planner.core.symbols import Variable, as_column, as_scalar, as_vector
+
+#: the public names, some defined in :mod:`rcs_planner.core.families` and :mod:`rcs_planner.core.symbols`
+__all__ = [
+    "Family",
+    "FamilyFunctions",
+    "FreeTime",
+    "MemberValues",
+    "OptimalControlProblem",
+    "ProblemFunctions",
+    "Variable",
+    "member_block",
+]
+
 
 @dataclass(frozen=True)
 class FreeTime:
@@ -60,122 +75,6 @@ class FreeTime:
                 "final_time: need 0 < lower <= guess <= upper, got "
                 f"lower={self.lower}, guess={self.guess}, upper={self.upper}"
             )
-
-
-@dataclass
-class Variable:
-    """One declared symbol of the problem: its kind, name, symbol and numeric attributes."""
-
-    kind: str
-    name: str
-    sym: ca.SX
-    lb: np.ndarray | None = None
-    ub: np.ndarray | None = None
-    nominal: np.ndarray | None = None
-    variance: np.ndarray | None = None
-    default: np.ndarray | None = None
-
-    @property
-    def size(self) -> int:
-        """Number of scalar entries."""
-        return int(self.sym.numel())
-
-
-def _vector(value, size: int, field_name: str, broadcast: bool = True) -> np.ndarray:
-    """``value`` as a float vector of length ``size`` (a scalar is broadcast if allowed).
-
-    Raises ValueError naming the field.
-    """
-    try:
-        arr = np.asarray(value, dtype=float).reshape(-1)
-    except (TypeError, ValueError) as exc:
-        raise ValueError(f"{field_name}: not a number or numeric vector: {value!r}") from exc
-    if broadcast and arr.size == 1 and size != 1:
-        arr = np.full(size, float(arr[0]))
-    if arr.size != size:
-        raise ValueError(f"{field_name}: expected {size} value(s), got {arr.size}")
-    if np.any(np.isnan(arr)):
-        raise ValueError(f"{field_name}: NaN is not allowed")
-    return arr
-
-
-def _column(expr, field_name: str) -> ca.SX:
-    """Return ``expr`` as an SX column vector, raising ValueError naming the field."""
-    if isinstance(expr, (int, float, np.ndarray, list, tuple)):
-        expr = ca.SX(ca.DM(np.asarray(expr, dtype=float)))
-    if isinstance(expr, ca.MX):
-        raise ValueError(f"{field_name}: MX expressions are not supported; use the SX symbols of the problem")
-    if not isinstance(expr, (ca.SX, ca.DM)):
-        raise ValueError(f"{field_name}: expected a CasADi SX expression, got {type(expr).__name__}")
-    expr = ca.SX(expr)
-    if expr.is_empty():
-        return ca.SX(0, 1)
-    if expr.size2() != 1:
-        if expr.size1() == 1:
-            expr = expr.T
-        else:
-            raise ValueError(f"{field_name}: expected a column vector, got shape {expr.shape}")
-    return expr
-
-
-@dataclass
-class Family:
-    """A family of identical path constraints, one member per slot; see the module docstring.
-
-    Its symbols are templates: ``data`` and ``parameter`` return the symbol of one member,
-    and ``add_path_constraint`` takes expressions of them, of the problem's states, data,
-    parameters and time.
-    """
-
-    name: str
-    count: int
-    variables: dict[str, Variable] = field(default_factory=dict)
-    path: list[ca.SX] = field(default_factory=list)
-    path_names: list[str] = field(default_factory=list)
-
-    def _declare(self, kind: str, name: str, size: int) -> ca.SX:
-        if not isinstance(name, str) or not name.isidentifier():
-            raise ValueError(f"family {self.name}: {kind} name must be an identifier, got {name!r}")
-        if name in self.variables:
-            raise ValueError(f"family {self.name}: {kind} {name!r}: the name is already used")
-        if not isinstance(size, int) or size < 1:
-            raise ValueError(f"family {self.name}: {kind} {name!r}: size must be a positive integer, got {size!r}")
-        sym = ca.SX.sym(f"{self.name}.{name}", size)
-        self.variables[name] = Variable(kind, name, sym)
-        return sym
-
-    def data(self, name: str, size: int = 1) -> ca.SX:
-        """Declare per-member data (a position, a radius, ...); returns the template symbol."""
-        return self._declare("data", name, size)
-
-    def parameter(self, name: str, size: int = 1) -> ca.SX:
-        """Declare a per-member uncertain parameter; nominal values and variances come per solve."""
-        return self._declare("parameter", name, size)
-
-    def add_path_constraint(self, expr, name: str = "") -> None:
-        """Add member path inequalities g(x, p, t, member) <= 0."""
-        g = _column(expr, f"family {self.name}: add_path_constraint")
-        self.path.append(g)
-        base = name or f"g{len(self.path_names)}"
-        self.path_names.extend([base] if g.numel() == 1 else [f"{base}[{i}]" for i in range(g.numel())])
-
-    def names(self, kind: str) -> list[str]:
-        """Names of the member symbols of one kind (``data`` or ``parameter``), in order."""
-        return [v.name for v in self.variables.values() if v.kind == kind]
-
-    def layout(self, kind: str) -> dict[str, slice]:
-        """Slices of each named member symbol inside the stacked member vector of its kind."""
-        out, offset = {}, 0
-        for v in self.variables.values():
-            if v.kind == kind:
-                out[v.name] = slice(offset, offset + v.size)
-                offset += v.size
-        return out
-
-    def stack(self, kind: str) -> ca.SX:
-        """Stacked template symbols of one kind."""
-        syms = [v.sym for v in self.variables.values() if v.kind == kind]
-        return ca.vertcat(*syms) if syms else ca.SX(0, 1)
 
 
 class OptimalControlProblem:
@@ -240,11 +139,11 @@ class OptimalControlProblem:
         size = int(nominal_arr.size) if size is None else size
         sym = self._declare("parameter", name, size)
         var = self.variables[name]
-        var.nominal = _vector(nominal, size, f"parameter {name}.nominal")
+        var.nominal = as_vector(nominal, size, f"parameter {name}.nominal")
         if not np.all(np.isfinite(var.nominal)):
             raise ValueError(f"parameter {name}.nominal must be finite")
         if variance is not None:
-            var.variance = _vector(variance, size, f"parameter {name}.variance")
+            var.variance = as_vector(variance, size, f"parameter {name}.variance")
             if np.any(var.variance < 0) or not np.all(np.isfinite(var.variance)):
                 raise ValueError(f"parameter {name}.variance must be finite and non-negative")
         return sym
@@ -253,7 +152,7 @@ class OptimalControlProblem:
         """Declare data: a known value given at solve time (initial state, goal, ...)."""
         sym = self._declare("data", name, size)
         if default is not None:
-            self.variables[name].default = _vector(default, size, f"data {name}.default")
+            self.variables[name].default = as_vector(default, size, f"data {name}.default")
         return sym
 
     def family(self, name: str, count: int) -> Family:
@@ -271,8 +170,8 @@ class OptimalControlProblem:
     def set_bounds(self, name: str, lb=-np.inf, ub=np.inf) -> None:
         """Set the bounds of a declared state or control by name."""
         var = self._lookup(name, ("state", "control"), "set_bounds")
-        lb_arr = _vector(lb, var.size, f"{var.kind} {name}.lb")
-        ub_arr = _vector(ub, var.size, f"{var.kind} {name}.ub")
+        lb_arr = as_vector(lb, var.size, f"{var.kind} {name}.lb")
+        ub_arr = as_vector(ub, var.size, f"{var.kind} {name}.ub")
         if np.any(lb_arr > ub_arr):
             raise ValueError(f"{var.kind} {name}: lower bound exceeds upper bound")
         var.lb, var.ub = lb_arr, ub_arr
@@ -296,7 +195,7 @@ class OptimalControlProblem:
     def set_der(self, state, expr) -> None:
         """Set the time derivative of a state (symbol or name)."""
         name = self._name_of(state, ("state",), "set_der")
-        der = _column(expr, f"set_der({name})")
+        der = as_column(expr, f"set_der({name})")
         if der.numel() != self.variables[name].size:
             raise ValueError(
                 f"set_der({name}): derivative has {der.numel()} entries, the state has "
@@ -326,7 +225,7 @@ class OptimalControlProblem:
             xdot = f(*args)
         else:
             xdot = f(*args)
-        xdot = _column(xdot, "set_dynamics")
+        xdot = as_column(xdot, "set_dynamics")
         if xdot.numel() != self.x.numel():
             raise ValueError(
                 f"set_dynamics: xdot has {xdot.numel()} entries, the problem has {self.x.numel()} states"
@@ -339,7 +238,7 @@ class OptimalControlProblem:
     def set_initial(self, state, expr) -> None:
         """Fix the initial value of a state: a number or an expression of data."""
         name = self._name_of(state, ("state",), "set_initial")
-        value = _column(expr, f"set_initial({name})")
+        value = as_column(expr, f"set_initial({name})")
         if value.numel() != self.variables[name].size:
             raise ValueError(
                 f"set_initial({name}): {value.numel()} value(s) for a state of size "
@@ -349,19 +248,19 @@ class OptimalControlProblem:
 
     def add_running_cost(self, expr) -> None:
         """Add a running cost L(x, u, p, t) to the integral term."""
-        self._running.append(_scalar(expr, "add_running_cost"))
+        self._running.append(as_scalar(expr, "add_running_cost"))
 
     def add_terminal_cost(self, expr) -> None:
         """Add a terminal cost phi(x(T), T); state symbols stand for their final values."""
-        self._terminal.append(_scalar(expr, "add_terminal_cost"))
+        self._terminal.append(as_scalar(expr, "add_terminal_cost"))
 
     def add_terminal_constraint(self, expr) -> None:
         """Add terminal equalities psi(x(T), T) = 0."""
-        self._terminal_eq.append(_column(expr, "add_terminal_constraint"))
+        self._terminal_eq.append(as_column(expr, "add_terminal_constraint"))
 
     def add_path_constraint(self, expr, name: str = "") -> None:
         """Add path inequalities g(x, p, t) <= 0 that hold for all t in [0, T]."""
-        g = _column(expr, f"add_path_constraint({name})" if name else "add_path_constraint")
+        g = as_column(expr, f"add_path_constraint({name})" if name else "add_path_constraint")
         self._path.append(g)
         self._path_names.extend(
             [name or f"g{len(self._path_names) + i}" for i in range(g.numel())]
@@ -525,7 +424,7 @@ class OptimalControlProblem:
                 out.append(default(v))
                 continue
             label = f"{kind} {v.name}{suffix}"
-            arr = _vector(values.pop(v.name), v.size, label, broadcast=False)
+            arr = as_vector(values.pop(v.name), v.size, label, broadcast=False)
             if not np.all(np.isfinite(arr)):
                 raise ValueError(f"{label}: values must be finite")
             if non_negative and np.any(arr < 0):
@@ -534,13 +433,6 @@ class OptimalControlProblem:
         if values:
             raise ValueError(f"{unknown} {sorted(values)}; known: {self.names(kind)}")
         return np.concatenate(out) if out else np.zeros(0)
-
-
-def _scalar(expr, field_name: str) -> ca.SX:
-    col = _column(expr, field_name)
-    if col.numel() != 1:
-        raise ValueError(f"{field_name}: expected a scalar, got {col.numel()} entries")
-    return col
 
 
 def _check_depends(expr: ca.SX, allowed: list[ca.SX], label: str, ocp: OptimalControlProblem) -> None:
@@ -574,105 +466,3 @@ class ProblemFunctions:
     families: list["FamilyFunctions"] = field(default_factory=list)
     extra: dict = field(default_factory=dict)
 
-
-@dataclass
-class FamilyFunctions:
-    """One checked family: its member constraint g(x, p, t, d, md, mp) and sizes.
-
-    ``md`` and ``mp`` are one member's stacked data and parameters.
-    """
-
-    name: str
-    count: int
-    g: ca.Function
-    nmd: int
-    nmp: int
-    ng: int
-    family: Family
-
-    @property
-    def block(self) -> int:
-        """Entries of one member in the NLP parameter vector: [active; md; mp0; mq]."""
-        return 1 + self.nmd + 2 * self.nmp
-
-
-@dataclass
-class MemberValues:
-    """Values of the members of a family that exist in one solve: one row per member.
-
-    ``data`` maps each member data name to an (n, size) array, ``nominal`` and ``variance``
-    each member parameter name; members n to count - 1 are inactive. A missing variance
-    means 1 (weight 1 in the penalty); a zero variance makes the component certain
-    (weight 0 in the penalty).
-    """
-
-    data: dict = field(default_factory=dict)
-    nominal: dict = field(default_factory=dict)
-    variance: dict | None = None
-
-    def count(self, family: str = "members") -> int:
-        """Number of members given (the length of every array); raises ValueError when they differ."""
-        sizes = {}
-        for kind, values in (("data", self.data), ("nominal", self.nominal), ("variance", self.variance or {})):
-            for name, value in values.items():
-                arr = np.asarray(value, dtype=float)
-                sizes[f"{kind} {name}"] = arr.shape[0] if arr.ndim else 1
-        if not sizes:
-            return 0
-        counts = set(sizes.values())
-        if len(counts) != 1:
-            raise ValueError(f"{family}: every member array needs one row per member, got {sizes}")
-        return counts.pop()
-
-
-def member_block(ff: FamilyFunctions, values: MemberValues | None, q_scaling: str = "identity") -> np.ndarray:
-    """The (count, block) array of a family's members, [active; md; mp0; mq] per row.
-
-    Raises ValueError naming the family and key for missing, unknown or non-finite values,
-    or more members than slots. ``q_scaling`` ``identity`` gives q = 1 for an uncertain
-    component (variance > 0 or not given) and 0 for a certain one; ``variance`` q = variance.
-    """
-    fam = ff.family
-    label = f"members.{fam.name}"
-    out = np.zeros((ff.count, ff.block))
-    if values is None:
-        return out
-    n = values.count(label)
-    if n > ff.count:
-        raise ValueError(f"{label}: {n} members given, the problem has {ff.count} slots")
-    if n == 0:
-        return out
-    out[:n, 0] = 1.0
-    for kind, given, offset in (("data", values.data, 1), ("nominal", values.nominal, 1 + ff.nmd)):
-        layout = fam.layout("data" if kind == "data" else "parameter")
-        unknown = set(given) - set(layout)
-        if unknown:
-            raise ValueError(f"{label}.{kind}: unknown name(s) {sorted(unknown)}; known: {sorted(layout)}")
-        for name, sl in layout.items():
-            if name not in given:
-                raise ValueError(f"{label}.{kind}.{name}: missing")
-            arr = np.asarray(given[name], dtype=float).reshape(n, -1)
-            if arr.shape[1] != sl.stop - sl.start:
-                raise ValueError(f"{label}.{kind}.{name}: expected {sl.stop - sl.start} value(s) per member, "
-                                 f"got {arr.shape[1]}")
-            if not np.all(np.isfinite(arr)):
-                raise ValueError(f"{label}.{kind}.{name}: values must be finite")
-            out[:n, offset + sl.start: offset + sl.stop] = arr
-    layout = fam.layout("parameter")
-    variance = values.variance or {}
-    unknown = set(variance) - set(layout)
-    if unknown:
-        raise ValueError(f"{label}.variance: unknown name(s) {sorted(unknown)}; known: {sorted(layout)}")
-    q = np.ones((n, ff.nmp))
-    for name, sl in layout.items():
-        if name not in variance:
-            continue
-        arr = np.asarray(variance[name], dtype=float).reshape(n, -1)
-        if arr.shape[1] != sl.stop - sl.start:
-            raise ValueError(f"{label}.variance.{name}: expected {sl.stop - sl.start} value(s) per member, "
-                             f"got {arr.shape[1]}")
-        if not np.all(np.isfinite(arr)) or np.any(arr < 0.0):
-            raise ValueError(f"{label}.variance.{name}: values must be finite and non-negative")
-        q[:, sl] = arr if q_scaling == "variance" else (arr > 0.0).astype(float)
-    out[:n, 1 + ff.nmd + ff.nmp:] = q
-    return out

@@ -332,9 +332,11 @@ class RcsSolver:
 
         ``warm_start`` is a previous :class:`Result` of this solver whose primal and dual
         solution start Ipopt (``warm_start_init_point``); a ``guess`` given with it
-        replaces its primal part. ``time_bounds`` overrides the free final time's bounds
-        for this solve. ``members`` gives the members of each family that exist (the rest
-        are inactive). Invalid data raises ValueError; solver failures do not.
+        replaces its primal part. A result whose solution does not fit this NLP (another
+        problem's rows, another solver's result) starts a cold solve from its final time,
+        states and controls when their shapes fit. ``time_bounds`` overrides the free final
+        time's bounds for this solve. ``members`` gives the members of each family that exist
+        (the rest are inactive). Invalid data raises ValueError; solver failures do not.
         """
         P = self.parameters(data, nominal, variance, weight, members)
         lbw, ubw = self.tp.lbw, self.tp.ubw
@@ -345,16 +347,37 @@ class RcsSolver:
             if not (math.isfinite(lo) and math.isfinite(hi) and 0.0 < lo <= hi):
                 raise ValueError(f"time_bounds: need 0 < lower <= upper, got {time_bounds!r}")
             lbw, ubw = lbw.copy(), ubw.copy()
-            lbw[0], ubw[0] = lo, hi
+            index_T = self.tp.index("T")
+            lbw[index_T], ubw[index_T] = lo, hi
         guesses = list(guess) if isinstance(guess, (list, tuple)) else [guess]
         results = [self._solve_one(P, g, warm_start, lbw, ubw) for g in guesses]
         best = pick_best(results)
         best.starts = len(results)
         return best
 
+    def _warm_fits(self, warm: Result | None) -> bool:
+        """True when ``warm`` holds a primal and dual solution of this NLP's sizes."""
+        if warm is None or warm.w is None or warm.lam_w is None or warm.lam_g is None:
+            return False
+        n_w, n_g = self.tp.lbw.size, self.tp.lbg.size
+        return warm.w.size == n_w and warm.lam_w.size == n_w and warm.lam_g.size == n_g
+
+    def _primal_guess(self, warm: Result) -> Guess | None:
+        """The final time, states and controls of ``warm`` as a guess, when their shapes fit this problem."""
+        N, nx, nu = self.tp.intervals, self.problem.nx, self.problem.nu
+        T, x, u = warm.T, warm.x, warm.u
+        if x is None or u is None or np.shape(x) != (N + 1, nx) or np.shape(u) != (N, nu):
+            return None
+        if not (math.isfinite(T) and np.all(np.isfinite(x)) and np.all(np.isfinite(u))):
+            return None
+        return Guess(T=T, x=x, u=u)
+
     def _solve_one(self, P, guess: Guess | None, warm: Result | None, lbw, ubw) -> Result:
-        warm_ok = warm is not None and warm.w is not None and warm.lam_w is not None
-        warm_ok = warm_ok and warm.w.size == self.tp.lbw.size
+        warm_ok = self._warm_fits(warm)
+        if guess is None and warm is not None and not warm_ok:
+            # a result of another NLP (other rows or sizes, or another solver's): its multipliers
+            # cannot start Ipopt, but its primal part still can
+            guess = self._primal_guess(warm)
         w0 = self.pack_guess(guess, P) if guess is not None or not warm_ok else warm.w
         w0 = np.clip(w0, lbw, ubw)
         args = {"x0": w0, "p": P, "lbx": lbw, "ubx": ubw, "lbg": self.tp.lbg, "ubg": self.tp.ubg}

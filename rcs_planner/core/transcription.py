@@ -43,6 +43,16 @@ class TranscribedProblem:
     #: (z0, u, T, P) -> Z (nz x N+1) integrating the guess controls interval by interval
     propagate: ca.Function
     path_index: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))
+    #: indices in the decision vector w of each named variable: ``T`` (free final time only),
+    #: ``Z_k`` (augmented state at knot k), ``U_k`` (controls of interval k), ``Zc_k_j``
+    #: (collocation states)
+    variables: dict[str, np.ndarray] = field(default_factory=dict)
+
+    def index(self, name: str) -> np.ndarray:
+        """Indices in the decision vector of the variable ``name`` (KeyError if there is none)."""
+        if name not in self.variables:
+            raise KeyError(f"{name!r}: not a decision variable of this transcription")
+        return self.variables[name]
 
 
 @dataclass(frozen=True)
@@ -158,6 +168,8 @@ class _Stack:
         self.lb: list[np.ndarray] = []
         self.ub: list[np.ndarray] = []
         self.count = 0
+        #: indices of each named variable (see :meth:`variable`)
+        self.names: dict[str, np.ndarray] = {}
 
     def add(self, expr: ca.SX, lb, ub) -> np.ndarray:
         """Append ``expr`` with bounds (broadcast); returns its indices in the stack."""
@@ -171,8 +183,12 @@ class _Stack:
 
     def variable(self, name: str, n: int, lb, ub) -> tuple[ca.SX, np.ndarray]:
         """Append a new decision variable of ``n`` entries; returns its symbol and indices."""
+        if name in self.names:
+            raise ValueError(f"decision variable {name!r} declared twice")
         sym = ca.SX.sym(name, n)
-        return sym, self.add(sym, lb, ub)
+        idx = self.add(sym, lb, ub)
+        self.names[name] = idx
+        return sym, idx
 
     def vector(self) -> tuple[ca.SX, np.ndarray, np.ndarray]:
         """The stacked expressions and bounds."""
@@ -307,6 +323,7 @@ class _Base:
             pack=pack,
             propagate=propagate,
             path_index=np.concatenate(path_idx) if path_idx else np.zeros(0, dtype=int),
+            variables=dict(layout.names),
         )
 
     # hooks for subclasses
