@@ -2,16 +2,28 @@
 
 from __future__ import annotations
 
+import ast
+import importlib
+import os
+import re
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
 import numpy as np
 import pytest
 import yaml
 
 from rcs_planner.core.relevance import RELEVANCE, relevance_numpy
 from rcs_planner.planning.guesses import initial_guesses
-from rcs_planner.planning.planner import PlannerSettings, ScenePlanner
+from rcs_planner.planning.planner import PlannerSettings, ScenePlanner, time_bounds
 from rcs_planner.planning.scene import load_scene, scenario_dir, validate_scene
-from rcs_planner.tools import bench
-from rcs_planner.tools.peers import (
+from rcs_planner.tools.bench import main as bench_main
+from rcs_planner.tools.bench.config import TITLES, VARIANT_TITLES
+from rcs_planner.tools.bench.levers import fatrop_solver, stage_ordered_nlp
+from rcs_planner.tools.bench.peers import (
     _NUMPY_RELEVANCE,
     CasadiSingleShooting,
     PeerProblem,
@@ -19,11 +31,13 @@ from rcs_planner.tools.peers import (
     simpson_weights,
     solve_peer,
 )
+from rcs_planner.tools.bench.scenes import multi_scene, scene_to_dict
+from rcs_planner.tools.bench.stats import Timing, ms, power_law, ratio, repeat
 
 
 @pytest.mark.parametrize("n", [2, 3, 5, 10])
 def test_multi_scene_reproduces_the_reference_files(n):
-    generated = bench.multi_scene(n)
+    generated = multi_scene(n)
     reference = load_scene(scenario_dir() / f"multi_n{n}.yaml")
     validate_scene(generated)
     assert generated.name == reference.name
@@ -42,7 +56,7 @@ def test_multi_scene_reproduces_the_reference_files(n):
 
 @pytest.mark.parametrize("n", [0, 1, 20])
 def test_multi_scene_extends_the_pattern(n):
-    scene = bench.multi_scene(n)
+    scene = multi_scene(n)
     validate_scene(scene)
     assert len(scene.obstacles) == n
     for i, ob in enumerate(scene.obstacles, start=1):
@@ -51,27 +65,27 @@ def test_multi_scene_extends_the_pattern(n):
         assert ob.velocity == (0.0, -0.25 * side)
         assert ob.velocity_variance == (0.0, 0.1)
     with pytest.raises(ValueError, match="n:"):
-        bench.multi_scene(-1)
+        multi_scene(-1)
 
 
 def test_scene_to_dict_round_trips(tmp_path):
-    scene = bench.multi_scene(3)
+    scene = multi_scene(3)
     path = tmp_path / "s.yaml"
-    path.write_text(yaml.safe_dump(bench.scene_to_dict(scene)))
+    path.write_text(yaml.safe_dump(scene_to_dict(scene)))
     assert load_scene(path) == scene
 
 
 def test_statistics_helpers():
-    t = bench.Timing([0.001, 0.003, 0.002])
+    t = Timing([0.001, 0.003, 0.002])
     assert t.n == 3 and t.median == pytest.approx(0.002)
-    assert bench.Timing([]).median != bench.Timing([]).median  # nan
-    assert bench.power_law([1, 2, 4, 8], [3.0, 6.0, 12.0, 24.0]) == pytest.approx(1.0)
-    assert bench.power_law([1, 2, 4], [1.0, 4.0, 16.0]) == pytest.approx(2.0)
-    assert np.isnan(bench.power_law([2], [1.0]))
-    assert bench.ms(0.0123) == "12.3" and bench.ms(float("nan")) == "-"
-    assert bench.ratio(3.0, 1.5) == "2.0x"
+    assert Timing([]).median != Timing([]).median  # nan
+    assert power_law([1, 2, 4, 8], [3.0, 6.0, 12.0, 24.0]) == pytest.approx(1.0)
+    assert power_law([1, 2, 4], [1.0, 4.0, 16.0]) == pytest.approx(2.0)
+    assert np.isnan(power_law([2], [1.0]))
+    assert ms(0.0123) == "12.3" and ms(float("nan")) == "-"
+    assert ratio(3.0, 1.5) == "2.0x"
     calls = []
-    assert len(bench.repeat(lambda: calls.append(1), 2, 5, 0.0)) == 2
+    assert len(repeat(lambda: calls.append(1), 2, 5, 0.0)) == 2
     assert np.allclose(simpson_weights(4) * 3, [1, 4, 2, 4, 1])
 
 
@@ -82,7 +96,7 @@ def ours_n2():
     planner = ScenePlanner(PlannerSettings(intervals=40, substeps=4, monte_carlo=False))
     prob = planner.problem(scene)
     kwargs = prob.solve_kwargs(scene)
-    bounds = bench.time_bounds(scene)
+    bounds = time_bounds(scene)
     guesses = initial_guesses(scene, 40, planner.settings.max_starts)
     results = [prob.solver.solve(guess=g, time_bounds=bounds, **kwargs) for g in guesses]
     best = min((i for i, r in enumerate(results) if r.success), key=lambda i: results[i].cost)
@@ -118,7 +132,7 @@ def test_peer_models_evaluate_our_objective_and_constraints(ours_n2):
 @pytest.mark.parametrize("peer", ["opti", "slsqp_casadi", "slsqp_fd"])
 def test_peers_reach_our_optimum(ours_n2, peer):
     scene, guess, result = ours_n2
-    problem = PeerProblem.from_scene(scene, 40, 4, bench.time_bounds(scene))
+    problem = PeerProblem.from_scene(scene, 40, 4, time_bounds(scene))
     res = solve_peer(peer, problem, guess, time_cap=120.0)
     assert res.success, res.message
     assert abs(res.T - result.T) / result.T < 1e-3
@@ -142,25 +156,25 @@ def test_numpy_relevance_of_the_peers_is_the_planners(name):
 
 
 def test_peer_problem_refuses_what_it_does_not_model():
-    scene = bench.multi_scene(2)
+    scene = multi_scene(2)
     with pytest.raises(ValueError, match="substeps"):
         PeerProblem.from_scene(scene, 40, 3)
     with pytest.raises(ValueError, match="risk.mode"):
         PeerProblem.from_scene(scene.with_risk(mode="doc"), 40, 4)
 
 
-EXPECTED_HEADERS = ["# Benchmarks", "## Summary"] + [f"## {title}" for title in bench.TITLES.values()]
+EXPECTED_HEADERS = ["# Benchmarks", "## Summary"] + [f"## {title}" for title in TITLES.values()]
 
 
 def test_quick_run_writes_the_report(tmp_path, capsys):
     out = tmp_path / "docs"
-    code = bench.main(["--quick", "--only", "ours", "montecarlo", "--obstacles", "1", "--out", str(out)])
+    code = bench_main(["--quick", "--only", "ours", "montecarlo", "--obstacles", "1", "--out", str(out)])
     assert code == 0
     text = (out / "BENCHMARKS.md").read_text()
     lines = text.splitlines()
     for header in EXPECTED_HEADERS:
         assert header in lines, header
-    assert f"### {bench.VARIANT_TITLES['sqp']}" in lines
+    assert f"### {VARIANT_TITLES['sqp']}" in lines
     assert "| N | check times | P_c |" in text
     assert "Not run yet." in text  # the sections left out
     printed = capsys.readouterr().out
@@ -168,7 +182,7 @@ def test_quick_run_writes_the_report(tmp_path, capsys):
     assert "warm re-solve" not in printed  # no N = 2 or 10 in this run: no target rows
 
     # a later run of another section keeps the earlier ones
-    code = bench.main(["--quick", "--only", "scaling", "--obstacles", "1", "--intervals", "20", "--out", str(out)])
+    code = bench_main(["--quick", "--only", "scaling", "--obstacles", "1", "--intervals", "20", "--out", str(out)])
     assert code == 0
     merged = (out / "BENCHMARKS.md").read_text()
     assert "| N | check times | P_c |" in merged
@@ -179,17 +193,17 @@ def test_quick_run_writes_the_report(tmp_path, capsys):
 def test_stage_ordered_nlp_is_the_same_problem_for_fatrop():
     """The stage-ordered NLP of the Fatrop lever has the optimum of the planner's Ipopt NLP, and Fatrop's
     structure detection accepts it."""
-    scene = bench.multi_scene(1)
+    scene = multi_scene(1)
     planner = ScenePlanner(PlannerSettings(intervals=12, substeps=2, max_starts=1, monte_carlo=False, method="ipopt"))
     plan = planner.plan(scene)
     assert plan.solved
     prob = planner.problem(scene)
     kwargs = prob.solve_kwargs(scene)
     P = np.asarray(prob.solver.parameters(kwargs["data"], None, None, kwargs["weight"], kwargs["members"])).ravel()
-    stage = bench.stage_ordered_nlp(prob.solver, bench.time_bounds(scene))
+    stage = stage_ordered_nlp(prob.solver, time_bounds(scene))
     res = plan.result
     x0 = stage.pack(res.T, np.asarray(prob.solver.tp.outputs(res.w, P)[1]).T, res.u)
-    fatrop = bench.fatrop_solver(stage)
+    fatrop = fatrop_solver(stage)
     sol = fatrop(x0=x0, p=P, lbx=stage.lbx, ubx=stage.ubx, lbg=stage.lbg, ubg=stage.ubg)
     assert fatrop.stats()["success"]
     assert stage.final_time(np.asarray(sol["x"])) == pytest.approx(plan.travel_time, rel=1e-6)
@@ -197,6 +211,91 @@ def test_stage_ordered_nlp_is_the_same_problem_for_fatrop():
 
 
 def test_bad_arguments_exit_2(tmp_path):
-    assert bench.main(["--obstacles", "0", "--out", str(tmp_path)]) == 2
+    assert bench_main(["--obstacles", "0", "--out", str(tmp_path)]) == 2
     with pytest.raises(SystemExit):
-        bench.main(["--only", "nothing"])
+        bench_main(["--only", "nothing"])
+
+
+def test_report_text_names_real_modules():
+    """Every module path or dotted name the benchmark writes into its report (in backticks) exists."""
+    root = Path(bench_main.__code__.co_filename).resolve().parents[3]
+    named = set()
+    for path in sorted((root / "rcs_planner" / "tools" / "bench").glob("*.py")):
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.Constant) and isinstance(node.value, str):
+                named.update(re.findall(r"`((?:rcs_planner|msg_adapters)[\w./]*\w)`", node.value))
+    assert {"rcs_planner.tools.bench.levers.stage_ordered_nlp", "rcs_planner/tools/bench/peers.py",
+            "rcs_planner.tools.bench.scenes.multi_scene"} <= named
+    missing = []
+    for name in sorted(named):
+        if "/" in name:
+            if not (root / name).exists():
+                missing.append(name)
+            continue
+        parts = name.split(".")
+        for cut in range(len(parts), 0, -1):
+            try:
+                obj = importlib.import_module(".".join(parts[:cut]))
+                break
+            except ModuleNotFoundError:
+                continue
+        else:
+            missing.append(name)
+            continue
+        for attr in parts[cut:]:
+            obj = getattr(obj, attr, None)
+        if obj is None:
+            missing.append(name)
+    assert not missing, missing
+
+
+@pytest.mark.slow
+def test_module_runs_as_the_command(tmp_path):
+    """``python -m rcs_planner.tools.bench`` is ``rcs-bench``: here its exit status 2 for bad arguments."""
+    proc = subprocess.run([sys.executable, "-m", "rcs_planner.tools.bench", "--obstacles", "0", "--out", str(tmp_path)],
+                          capture_output=True, text=True, timeout=120, stdin=subprocess.DEVNULL)
+    assert proc.returncode == 2, proc.stderr
+    assert "--obstacles: counts must be >= 1" in proc.stderr
+
+
+STUBBORN = """
+import signal, subprocess, sys
+signal.signal(signal.SIGINT, signal.SIG_IGN)
+signal.signal(signal.SIGTERM, signal.SIG_IGN)
+child = subprocess.Popen(["sleep", "300"])
+print(child.pid, flush=True)
+signal.pause()
+"""
+
+
+@pytest.mark.slow
+def test_stopping_a_node_process_escalates_to_its_process_group():
+    """The bench stops its node processes with :func:`stop_processes`: a process that exits on SIGINT gives
+    its exit code; one that ignores SIGINT and SIGTERM is killed with its process group (its children too),
+    within the bounded waits, and reported as forced (None)."""
+    from rcs_planner.ros.processes import start_process, stop_processes
+
+    polite = start_process([sys.executable, "-c", "import time\ntry:\n    print('ready', flush=True)\n"
+                            "    time.sleep(300)\nexcept KeyboardInterrupt:\n    raise SystemExit(3)\n"],
+                           os.environ, stdout=subprocess.PIPE)
+    stubborn = start_process([sys.executable, "-c", STUBBORN], os.environ, stdout=subprocess.PIPE)
+    assert polite.stdout.readline().strip() == b"ready"
+    grandchild = int(stubborn.stdout.readline())
+    clock = time.monotonic()
+    codes = stop_processes([polite, stubborn], timeout=5.0, grace=1.0)
+    assert time.monotonic() - clock < 5.0 + 1.0 + 1.0 + 1.0
+    polite.stdout.close()
+    stubborn.stdout.close()
+    assert codes == [3, None]
+    assert stubborn.returncode == -signal.SIGKILL
+    deadline = time.monotonic() + 5.0
+    while time.monotonic() < deadline:
+        try:
+            os.kill(grandchild, 0)
+        except ProcessLookupError:
+            break
+        if Path(f"/proc/{grandchild}/stat").read_text().rsplit(")", 1)[1].split()[0] == "Z":
+            break  # killed, waiting for its reaper
+        time.sleep(0.05)
+    else:
+        pytest.fail("the stubborn process's child outlived stop_processes")

@@ -15,6 +15,7 @@ performs one build (this is what the background process does).
 from __future__ import annotations
 
 import argparse
+import contextlib
 import hashlib
 import json
 import os
@@ -95,18 +96,31 @@ class _Build:
                 return False
         return self.ready()
 
-    def close(self) -> None:
-        """Stop a build still running, the compiler included (the whole process group)."""
-        if self._process is None or self._process.poll() is not None:
+    def close(self, timeout: float = 5.0) -> None:
+        """Stop a build still running, the compiler included: SIGTERM to the build's process group, then
+        SIGKILL to whatever is left in it, each followed by a wait of at most ``timeout`` seconds."""
+        process = self._process
+        if process is None or process.poll() == 0:  # no build, or one that ended with its compiler
             return
-        try:
-            os.killpg(self._process.pid, signal.SIGTERM)
-            self._process.wait(timeout=5)
-        except subprocess.TimeoutExpired:
-            os.killpg(self._process.pid, signal.SIGKILL)
-            self._process.wait()
-        except ProcessLookupError:  # it ended meanwhile
-            pass
+        group = process.pid  # the build leads a process group of its own (start_new_session)
+        for sig in (signal.SIGTERM, signal.SIGKILL):
+            if not _group_alive(group):
+                return
+            with contextlib.suppress(ProcessLookupError):  # it ended meanwhile
+                os.killpg(group, sig)
+            with contextlib.suppress(subprocess.TimeoutExpired):
+                process.wait(timeout=timeout)
+
+
+def _group_alive(group: int) -> bool:
+    """Whether the process group ``group`` still has a member."""
+    try:
+        os.killpg(group, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # a member this process may not signal: not one of the build's
+        return False
+    return True
 
 
 class CompiledNlp(_Build):

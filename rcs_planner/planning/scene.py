@@ -15,8 +15,8 @@ from typing import Any
 import numpy as np
 import yaml
 
-from rcs_planner.core.relevance import RELEVANCE
-from rcs_planner.core.sensitivity import PENALTY_MODES
+from rcs_planner.core.relevance import check_relevance
+from rcs_planner.core.sensitivity import check_mode
 
 AGENT_MODELS = ("unicycle", "constant_speed", "line")
 
@@ -257,8 +257,12 @@ def validate_scene(scene: Scene, source: str | None = None) -> None:
         if ag.model == "line":
             raise _err("agent.goal_heading", "the line model has no heading", source)
     _number(scene.safe_distance, "safe_distance", source, positive=True)
-    _choice(scene.risk.mode, "risk.mode", PENALTY_MODES, source)
-    _choice(scene.risk.relevance, "risk.relevance", list(RELEVANCE), source)
+    for check, value, key in ((check_mode, scene.risk.mode, "risk.mode"),
+                              (check_relevance, scene.risk.relevance, "risk.relevance")):
+        try:  # the core's own rule, so that each set of names is checked in one place
+            check(value, key)
+        except (TypeError, ValueError) as exc:
+            raise SceneError(f"{source}: {exc}" if source else str(exc)) from None
     _number(scene.risk.weight, "risk.weight", source, minimum=0.0)
     _number(scene.risk.constraint_power, "risk.constraint_power", source, positive=True)
     _number(scene.risk.super_gaussian_order, "risk.super_gaussian_order", source, positive=True)

@@ -5,7 +5,8 @@ plays a scenario (default ``multi_n3.yaml``), publishes the goal and a robot tha
 the latest plan open loop; the planner replans from the topics. This process listens,
 prints one line per published plan (solve time, t_f, P_c, obstacles), and after about
 ``--duration`` seconds of replanning writes the latest plan to ``demo.png``, stops both
-nodes with SIGINT and exits 0 if plans arrived.
+nodes with SIGINT (:func:`rcs_planner.ros.processes.stop_processes`) and exits 0 if plans
+arrived and both nodes exited cleanly.
 """
 
 from __future__ import annotations
@@ -13,8 +14,6 @@ from __future__ import annotations
 import argparse
 import math
 import os
-import signal
-import subprocess
 import sys
 import tempfile
 import time
@@ -22,41 +21,29 @@ from pathlib import Path
 
 import numpy as np
 
-from rcs_planner.planning.scene import Obstacle, load_scene, resolve_scenario, scenario_dir
+from rcs_planner.planning.scene import Obstacle, Scene, load_scene, resolve_scenario, scenario_dir
+from rcs_planner.ros.processes import (
+    ClientNode,
+    environment_variables,
+    init_context,
+    node_command,
+    ros_environment,
+    start_process,
+    status_values,
+    stop_processes,
+)
 
 
 def _config_file() -> Path:
     return scenario_dir().parent / "rcs_planner.yaml"
 
 
-def _environment(home: str) -> dict:
-    env = dict(os.environ)
+def _environment(home: str) -> dict[str, str]:
+    """The environment of the demo's nodes: a private domain (``ROS_DOMAIN_ID`` if set), on this machine."""
+    env = ros_environment(home)
     env.setdefault("ROS_DOMAIN_ID", str(1 + os.getpid() % 100))
-    env["ROS_HOME"] = home
-    env["ROS_LOG_DIR"] = str(Path(home) / "log")
-    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     env.setdefault("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp")
     return env
-
-
-def stop_processes(procs: list[subprocess.Popen], timeout: float = 20.0) -> list[int]:
-    """Stop ROS processes as Ctrl-C would: SIGINT to all, then SIGTERM and at last SIGKILL to any
-    that outlive ``timeout`` (SIGKILL leaves Fast DDS shared memory behind); their exit codes."""
-    for p in procs:
-        if p.poll() is None:
-            p.send_signal(signal.SIGINT)
-    codes = []
-    for p in procs:
-        try:
-            codes.append(p.wait(timeout=timeout))
-        except subprocess.TimeoutExpired:
-            p.terminate()
-            try:
-                codes.append(p.wait(timeout=5))
-            except subprocess.TimeoutExpired:
-                p.kill()
-                codes.append(p.wait())
-    return codes
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -71,10 +58,14 @@ def main(argv: list[str] | None = None) -> int:
     scene = load_scene(scenario)
     home = tempfile.mkdtemp(prefix="rcs_demo_")
     env = _environment(home)
-    os.environ.update({k: env[k] for k in ("ROS_DOMAIN_ID", "ROS_HOME", "ROS_LOG_DIR",
-                                           "ROS_AUTOMATIC_DISCOVERY_RANGE", "RMW_IMPLEMENTATION")})
-    # imported here so that the environment above applies to this process too
-    import rclpy
+    # this process joins the nodes' domain with the same settings (its own folders stay the nodes')
+    with environment_variables({k: env.get(k) for k in ("ROS_DOMAIN_ID", "ROS_HOME", "ROS_LOG_DIR",
+                                                        "ROS_AUTOMATIC_DISCOVERY_RANGE", "RMW_IMPLEMENTATION")}):
+        return _watch(args, scenario, scene, env)
+
+
+def _watch(args: argparse.Namespace, scenario: Path, scene: Scene, env: dict[str, str]) -> int:
+    """Start the planner and the fake publisher, print their plans, stop them and draw the latest plan."""
     from diagnostic_msgs.msg import DiagnosticArray
     from nav_msgs.msg import Odometry
     from nav_msgs.msg import Path as PathMsg
@@ -84,25 +75,22 @@ def main(argv: list[str] | None = None) -> int:
     from msg_adapters import obstacle_from_odometry, plan_arrays_from_path, stamp_to_seconds
 
     safe = scene.safe_distance
-    planner_cmd = [sys.executable, "-m", "rcs_planner.ros.node", "--ros-args", "--params-file", str(_config_file()),
-                   "-p", f"safe_distance:={float(safe)}", "-p", f"max_speed:={float(scene.agent.max_speed)}",
-                   "-p", f"start:=[{scene.agent.start[0]:.6f}, {scene.agent.start[1]:.6f}]",
-                   "-p", f"risk.weight:={float(scene.risk.weight)}"]
-    fake_cmd = [sys.executable, "-m", "rcs_planner.ros.fake_obstacles", "--ros-args", "-p", f"scenario:={scenario}"]
+    planner_cmd = node_command("rcs_planner.ros.node", [
+        "--params-file", str(_config_file()), "-p", f"safe_distance:={float(safe)}",
+        "-p", f"max_speed:={float(scene.agent.max_speed)}",
+        "-p", f"start:=[{scene.agent.start[0]:.6f}, {scene.agent.start[1]:.6f}]",
+        "-p", f"risk.weight:={float(scene.risk.weight)}"])
+    fake_cmd = node_command("rcs_planner.ros.fake_obstacles", ["-p", f"scenario:={scenario}"])
     print(f"demo: {scene.name} on ROS_DOMAIN_ID {env['ROS_DOMAIN_ID']}, watching {args.duration:g} s of replanning")
-    procs = [subprocess.Popen(cmd, env=env, stdin=subprocess.DEVNULL) for cmd in (planner_cmd, fake_cmd)]
-    context = rclpy.Context()
-    rclpy.init(context=context)
-    node = rclpy.create_node("rcs_demo_probe", context=context)
-    executor = SingleThreadedExecutor(context=context)
-    executor.add_node(node)
+    procs = [start_process(cmd, env) for cmd in (planner_cmd, fake_cmd)]
+    context = init_context()
     state = {"plans": 0, "first": None, "path": None, "obstacles": {}, "last_count": None}
 
     def on_diagnostics(msg: DiagnosticArray) -> None:
         for status in msg.status:
             if status.name != "rcs_planner":
                 continue
-            values = {kv.key: kv.value for kv in status.values}
+            values = status_values(status)
             count = values.get("published_plans")
             if count is None or count == state["last_count"] or values.get("status") is None:
                 continue
@@ -127,9 +115,12 @@ def main(argv: list[str] | None = None) -> int:
             return
         state["obstacles"][ob.id] = (ob, stamp)
 
-    node.create_subscription(DiagnosticArray, "/diagnostics", on_diagnostics, 20)
-    node.create_subscription(PathMsg, "plan", on_path, QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                                                                 durability=DurabilityPolicy.TRANSIENT_LOCAL))
+    node = ClientNode(context, "rcs_demo_probe", on_plan=on_path, on_diagnostics=on_diagnostics,
+                      plan_qos=QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                                          durability=DurabilityPolicy.TRANSIENT_LOCAL),
+                      diagnostics_qos=20, publishers=False)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(node)
     node.create_subscription(Odometry, "obstacles", on_obstacle,
                              QoSProfile(depth=20, reliability=ReliabilityPolicy.BEST_EFFORT))
     start = time.monotonic()
@@ -150,12 +141,13 @@ def main(argv: list[str] | None = None) -> int:
         path, obstacles = state["path"], dict(state["obstacles"])
         executor.shutdown()
         node.destroy_node()
-        rclpy.try_shutdown(context=context)
+        context.try_shutdown()
     if state["plans"] == 0 or path is None:
         print(f"demo: no plan arrived (node exit codes {codes})", file=sys.stderr)
         return 1
     _draw(scene, path, obstacles, args.out, plan_arrays_from_path, stamp_to_seconds)
-    print(f"demo: {state['plans']} plans; latest plan drawn in {args.out}; nodes exited with {codes}")
+    print(f"demo: {state['plans']} plans; latest plan drawn in {args.out}; nodes exited with {codes} "
+          "(None: stopped by force)")
     return 0 if all(c == 0 for c in codes) else 1
 
 

@@ -1,4 +1,4 @@
-"""Peer formulations of the planner's NLP, for the benchmark (:mod:`rcs_planner.tools.bench`).
+"""Peer formulations of the planner's NLP, for the benchmark (:mod:`rcs_planner.tools.bench`, section ``peers``).
 
 Each peer solves the same optimal control problem on the same discretisation as
 :class:`~rcs_planner.planning.planner.ScenePlanner` with the ``multiple_shooting`` transcription,
