@@ -12,6 +12,7 @@ from rcs_planner.tools.experiments.common import (
     PLAN_HEADERS,
     Context,
     Progress,
+    pc_basis,
     pct,
     plan_row,
     scenario,
@@ -100,7 +101,7 @@ def plot(ctx: Context, data: dict) -> str:
         ax.set_ylabel(label)
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8)
-    ax_pc.set_title(f"collision probability ({samples} samples)")
+    ax_pc.set_title(f"collision probability ({pc_basis(base, samples)})")
     ax_m.set_title("margin at the crossing")
     fig.suptitle(f"Car vs train (gamma = {gamma:g}, v_max = {base.agent.max_speed:g} m/s)")
     fig.tight_layout()
@@ -118,6 +119,7 @@ def run(ctx: Context) -> dict:
     headers = {**PLAN_HEADERS, "crossing_distance": "distance on track [m]", "crossing_margin": "margin [m]"}
     table = write_table(ctx, "car_vs_train", rows, columns, headers)
     return {"figures": [figure], "tables": {"car_vs_train": table}, "rows": rows, "samples": data["samples"],
+            "P_c_basis": pc_basis(data["scene"], data["samples"]),
             "gamma": base.risk.super_gaussian_order, "v_max": base.agent.max_speed}
 
 

@@ -14,6 +14,7 @@ from typing import Any, Sequence, TextIO
 
 import numpy as np
 
+from rcs_planner.planning.exact_risk import exactly_computable
 from rcs_planner.planning.plan import Plan
 from rcs_planner.planning.planner import PlannerSettings, ScenePlanner, plan_risk
 from rcs_planner.planning.risk import plan_min_clearance
@@ -160,6 +161,11 @@ def write_table(ctx: Context, name: str, rows: Sequence[dict], columns: Sequence
     text = "\n".join(lines) + "\n"
     (ctx.results / f"{name}.md").write_text(text)
     return text
+
+
+def pc_basis(scene: Scene, samples: int) -> str:
+    """How P_c is found in ``scene``: ``exact`` (intervals of colliding speeds) or ``N samples``."""
+    return "exact" if exactly_computable(list(scene.obstacles)) else f"{samples} samples"
 
 
 def plan_row(scene: Scene, plan: Plan, samples: int, **labels: Any) -> dict:

@@ -39,9 +39,10 @@ def write_results(out: Path) -> Path:
         "scenarios in "
         "`config/scenarios/`; every number below is filled in from the run. Planner: multiple shooting, "
         "40 intervals, 4 RK4 sub-steps, Ipopt; Q = alpha I over the uncertain obstacle speeds; default relevance "
-        "the logistic derivative. P_c is the Monte Carlo collision probability of the scenario schema "
-        "(1000 samples, seed 0, unless a section says otherwise), always evaluated with the safe distance of the "
-        "file. Tables are also in `results/` as CSV.",
+        "the logistic derivative. P_c is exact (the Gaussian mass of the intervals of colliding speeds, "
+        "`rcs_planner.planning.exact_risk`) where every obstacle has at most one uncertain velocity component, "
+        "else the Monte Carlo estimate (1000 samples, seed 0, unless a section says otherwise); it is always "
+        "evaluated with the safe distance of the file. Tables are also in `results/` as CSV.",
         "",
     ]
     timings = []

@@ -9,6 +9,7 @@ from rcs_planner.tools.experiments.common import (
     Progress,
     closest_time,
     metres,
+    pc_basis,
     pct,
     plan_row,
     scenario,
@@ -103,6 +104,7 @@ def run(ctx: Context) -> dict:
     columns = ["mode", "alpha", "status", "T", "min_clearance", "P_c", "int_Sr2", "int_Sg2", "solve_s"]
     table = write_table(ctx, "single_obstacle", rows, columns, PLAN_HEADERS)
     return {"figures": [figure], "tables": {"single_obstacle": table}, "rows": rows, "samples": data["samples"],
+            "P_c_basis": pc_basis(data["scene"], data["samples"]),
             "nominal": rows[0]}
 
 
@@ -119,11 +121,12 @@ def prose(h: dict) -> str:
     rcs_low = [r for r in rcs if r["min_clearance"] < 0.05]
     cs_best = min(cs, key=lambda r: r["P_c"])
     cs_max = max(cs, key=lambda r: r["alpha"])
-    doc_same = all(abs(r["T"] - nom["T"]) < 1e-6 and r["P_c"] == nom["P_c"] for r in doc)
+    doc_same = all(abs(r["T"] - nom["T"]) < 1e-6 and abs(r["P_c"] - nom["P_c"]) < 1e-9 for r in doc)
     text = (
         f"The nominal time-optimal path (alpha = 0) is the straight line, T = {nom['T']:.2f} s, passing "
         f"{nom['min_clearance']:.3f} m outside the safe distance, with P_c = {nom['P_c']:.3f} "
-        f"({h['samples']} samples). With the RCS penalty the plan moves away from the obstacle as Q grows, as in "
+        f"({h.get('P_c_basis', str(h['samples']) + ' samples')}). With the RCS penalty the plan moves away "
+        "from the obstacle as Q grows, as in "
         f"the paper's Fig. 3: the lowest P_c is {best['P_c']:.3f} at alpha = {best['alpha']:g} "
         f"(T = {best['T']:.2f} s, clearance {best['min_clearance']:.2f} m, "
         f"{pct(1 - best['P_c'] / nom['P_c'])} below nominal), and int S_r^2 drops from {nom['int_Sr2']:.3f} to "
