@@ -145,6 +145,34 @@ class CompiledFunctions(_Build):
         return {name: ca.external(name, str(self.library)) for name in self.names}
 
 
+class UsesCompiled:
+    """The compiled-functions status of a solver that holds ``_compiled`` (a build or None) and
+    ``_compiled_active`` (True once the solver uses the compiled functions)."""
+
+    _compiled: _Build | None
+    _compiled_active: bool
+
+    @property
+    def codegen_status(self) -> str:
+        """``off``, ``building``, ``ready``, ``active`` or ``failed: reason`` for the compiled functions."""
+        if self._compiled is None:
+            return "off"
+        if self._compiled_active:
+            return "active"
+        if self._compiled.ready():
+            return "ready"
+        return f"failed: {self._compiled.error}" if self._compiled.error else "building"
+
+    def wait_for_codegen(self, timeout: float | None = None) -> bool:
+        """Block until the compiled functions are built (or ``timeout``); True when they will be used."""
+        return self._compiled is not None and self._compiled.wait(timeout)
+
+    def close(self) -> None:
+        """Stop a compiled-code build still running in the background."""
+        if self._compiled is not None:
+            self._compiled.close()
+
+
 def build(source: Path, library: Path, cc: str, flags: list[str], kind: str = "nlp") -> None:
     """Generate and compile the C code of ``source``: Ipopt's functions of a serialized NLP
     (``kind`` nlp) or a JSON map of serialized functions (``kind`` functions)."""

@@ -17,7 +17,7 @@ from typing import Sequence
 import casadi as ca
 import numpy as np
 
-from rcs_planner.core.codegen import CompiledNlp
+from rcs_planner.core.codegen import CompiledNlp, UsesCompiled
 from rcs_planner.core.ocp import FreeTime, MemberValues, OptimalControlProblem, member_block
 from rcs_planner.core.relevance import DEFAULT_RELEVANCE, check_relevance
 from rcs_planner.core.sensitivity import SensitivityModel, check_mode
@@ -203,7 +203,7 @@ _WARM = {
 _SHARED_DERIVATIVES = {"grad_f": "nlp_grad_f", "jac_g": "nlp_jac_g", "hess_lag": "nlp_hess_l"}
 
 
-class RcsSolver:
+class RcsSolver(UsesCompiled):
     """Builds the desensitized NLP of a problem once and solves it for changing data.
 
     ``transcription`` is a :class:`~rcs_planner.core.transcription.MultipleShooting` (default)
@@ -232,26 +232,6 @@ class RcsSolver:
         self._compiled = CompiledNlp(self.tp.nlp, tuple(self.options.codegen_flags)) if self.options.codegen else None
         self._compiled_active = False
         self._solver(warm=False)
-
-    @property
-    def codegen_status(self) -> str:
-        """``off``, ``building``, ``active`` or ``failed: reason`` for the compiled functions."""
-        if self._compiled is None:
-            return "off"
-        if self._compiled_active:
-            return "active"
-        if self._compiled.ready():
-            return "ready"
-        return f"failed: {self._compiled.error}" if self._compiled.error else "building"
-
-    def wait_for_codegen(self, timeout: float | None = None) -> bool:
-        """Block until the compiled functions are built (or ``timeout``); True when they will be used."""
-        return self._compiled is not None and self._compiled.wait(timeout)
-
-    def close(self) -> None:
-        """Stop a compiled-code build still running in the background."""
-        if self._compiled is not None:
-            self._compiled.close()
 
     # ---------------------------------------------------------------- internals
     def _solver(self, warm: bool) -> ca.Function:

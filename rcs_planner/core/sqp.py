@@ -42,7 +42,7 @@ from typing import Sequence
 import casadi as ca
 import numpy as np
 
-from rcs_planner.core.codegen import CompiledFunctions
+from rcs_planner.core.codegen import CompiledFunctions, UsesCompiled
 from rcs_planner.core.ocp import FreeTime, MemberValues, OptimalControlProblem
 from rcs_planner.core.sensitivity import SensitivityModel
 from rcs_planner.core.solver import Guess, Result, RiskSettings, pick_best, solve_parameters
@@ -102,7 +102,7 @@ class SqpOptions:
                 raise ValueError(f"sqp.{name}: must be a positive number, got {value!r}")
 
 
-class SqpSolver:
+class SqpSolver(UsesCompiled):
     """Builds the interval functions of a problem once and solves it by SQP for changing data.
 
     The interface is that of :class:`~rcs_planner.core.solver.RcsSolver`: :meth:`solve` takes
@@ -251,26 +251,6 @@ class SqpSolver:
         self._initial = _Call(funcs["sqp_initial"])
 
     # ---------------------------------------------------------------- compiled functions
-    @property
-    def codegen_status(self) -> str:
-        """``off``, ``building``, ``ready``, ``active`` or ``failed: reason`` for the compiled functions."""
-        if self._compiled is None:
-            return "off"
-        if self._compiled_active:
-            return "active"
-        if self._compiled.ready():
-            return "ready"
-        return f"failed: {self._compiled.error}" if self._compiled.error else "building"
-
-    def wait_for_codegen(self, timeout: float | None = None) -> bool:
-        """Block until the compiled functions are built (or ``timeout``); True when they will be used."""
-        return self._compiled is not None and self._compiled.wait(timeout)
-
-    def close(self) -> None:
-        """Stop a compiled-code build still running in the background."""
-        if self._compiled is not None:
-            self._compiled.close()
-
     def _use_compiled(self) -> None:
         """Swap in the compiled functions once they are built (between solves, never inside one)."""
         if self._compiled is not None and not self._compiled_active and self._compiled.ready():
