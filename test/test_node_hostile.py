@@ -336,7 +336,7 @@ def test_stale_and_future_stamps_are_rejected(hostile: Hostile):
     h.probe.repeat_cloud(None)
     h.probe.cloud_pub.publish(pointcloud_from_obstacles(list(SCENE), now - 3600.0, "map"))
     assert h.wait_counter("stale_messages", stale + 3), h.values()
-    assert "track 'old': stamped 3600" in h.log()  # throttled per kind: the first names its track
+    assert "track 'old': stamped 3600" in h.log()  # throttled per topic: the first names its track
     h.probe.repeat_cloud(lambda t: h.valid_cloud())
     h.recovers("stale and future stamps")
 
@@ -410,6 +410,7 @@ def test_memory_is_flat_over_1000_updates_that_churn_count_ids_and_uncertainty(h
         h.probe.cloud_pub.publish(pointcloud_from_obstacles(obstacles, h.probe.now_s(), "map"))
         if not spin_until(h.executor, lambda before=before: len(h.probe.plans) > before, 10.0, step_s=0.005):
             lost += 1
+            assert lost <= 10, f"{lost} of {k + 1} updates gave no plan; status {h.values()}"
         if k >= 99 and k % 50 == 49:
             # between updates: once the plan's final report is in and no cold plan runs, so that a solve's
             # working memory (released when it ends) is not taken for growth; the peak is in the benchmark

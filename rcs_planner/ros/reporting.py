@@ -135,7 +135,8 @@ class Reporter:
         else:
             return False
         self.stale_messages += 1
-        self.warn("stale_stamp", f"{who}: {why}; rejected")
+        topic = who.split(":", 1)[0].split(" ", 1)[0]  # throttled per topic: a stale cloud hides no stale track
+        self.warn(f"stale_stamp_{topic}", f"{who}: {why}; rejected")
         return True
 
     def guarded(self, name: str, callback: Callable) -> Callable:
