@@ -76,13 +76,10 @@ def _headings(plan: Plan, size: int) -> np.ndarray:
 
 
 # ----------------------------------------------------------------------------- path / trajectory
-def path_from_plan(plan: Plan, frame_id: str, start_time_s: float, goal: tuple[float, float] | None = None,
-                   goal_yaw: float | None = None) -> Path:
-    """A Path with one pose per knot, stamped ``start_time_s + t_k``, oriented by the plan's heading.
-
-    With ``goal`` the last pose is the goal pose: its position is ``goal`` (the plan ends there
-    within the solver's tolerance), and its orientation ``goal_yaw`` when given.
-    """
+def _poses(plan: Plan, goal: tuple[float, float] | None,
+           goal_yaw: float | None) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Checked knots and headings of ``plan``; ``goal`` and ``goal_yaw`` replace the last pose's position
+    and orientation (the plan ends at the goal within the solver's tolerance)."""
     t, x, y = _knots(plan)
     yaw = _headings(plan, t.size)
     if goal is not None:
@@ -91,6 +88,17 @@ def path_from_plan(plan: Plan, frame_id: str, start_time_s: float, goal: tuple[f
     if goal_yaw is not None:
         yaw = np.array(yaw, dtype=float)
         yaw[-1] = float(goal_yaw)
+    return t, x, y, yaw
+
+
+def path_from_plan(plan: Plan, frame_id: str, start_time_s: float, goal: tuple[float, float] | None = None,
+                   goal_yaw: float | None = None) -> Path:
+    """A Path with one pose per knot, stamped ``start_time_s + t_k``, oriented by the plan's heading.
+
+    With ``goal`` the last pose is the goal pose: its position is ``goal`` (the plan ends there
+    within the solver's tolerance), and its orientation ``goal_yaw`` when given.
+    """
+    t, x, y, yaw = _poses(plan, goal, goal_yaw)
     msg = Path()
     msg.header.frame_id = frame_id
     msg.header.stamp = seconds_to_stamp(start_time_s)
@@ -127,14 +135,7 @@ def trajectory_from_plan(plan: Plan, frame_id: str, start_time_s: float, joint_n
     that starts at the knot (zero at the last knot). ``goal`` and ``goal_yaw`` make the last point
     the goal pose, as in :func:`path_from_plan`.
     """
-    t, x, y = _knots(plan)
-    yaw = _headings(plan, t.size)
-    if goal is not None:
-        x, y = x.copy(), y.copy()
-        x[-1], y[-1] = float(goal[0]), float(goal[1])
-    if goal_yaw is not None:
-        yaw = np.array(yaw, dtype=float)
-        yaw[-1] = float(goal_yaw)
+    t, x, y, yaw = _poses(plan, goal, goal_yaw)
     vel = np.asarray(plan.velocities(), dtype=float).reshape(t.size, 2)
     rate = np.zeros(t.size)
     if t.size > 1:
