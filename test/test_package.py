@@ -103,15 +103,21 @@ def parse(path: Path) -> ast.Module:
     return ast.parse(path.read_text(encoding="utf-8"), filename=str(path))
 
 
-def imported_top_level(tree: ast.AST) -> set[str]:
-    """Top-level names of all absolute imports anywhere in the tree (also inside functions)."""
+def imported_modules(tree: ast.AST) -> set[str]:
+    """Dotted names of all absolute imports anywhere in the tree (``from a.b import c`` gives a.b and a.b.c)."""
     names: set[str] = set()
     for node in ast.walk(tree):
         if isinstance(node, ast.Import):
-            names.update(alias.name.split(".")[0] for alias in node.names)
+            names.update(alias.name for alias in node.names)
         elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
-            names.add(node.module.split(".")[0])
+            names.add(node.module)
+            names.update(f"{node.module}.{alias.name}" for alias in node.names)
     return names
+
+
+def imported_top_level(tree: ast.AST) -> set[str]:
+    """Top-level names of all absolute imports anywhere in the tree (also inside functions)."""
+    return {name.split(".")[0] for name in imported_modules(tree)}
 
 
 def is_ros_package(name: str) -> bool:
@@ -212,18 +218,6 @@ def test_pure_core_imports_without_rclpy():
     assert result.returncode == 0, (
         f"importing the core pulled in rclpy or failed:\nstdout: {result.stdout}\nstderr: {result.stderr}"
     )
-
-
-def imported_modules(tree: ast.AST) -> set[str]:
-    """Dotted names of all absolute imports anywhere in the tree (``from a.b import c`` gives a.b and a.b.c)."""
-    names: set[str] = set()
-    for node in ast.walk(tree):
-        if isinstance(node, ast.Import):
-            names.update(alias.name for alias in node.names)
-        elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
-            names.add(node.module)
-            names.update(f"{node.module}.{alias.name}" for alias in node.names)
-    return names
 
 
 def test_only_the_ros_layer_and_the_dds_tools_import_rclpy():

@@ -8,6 +8,7 @@ or robot pose, and tells the scheduler what changed.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 
 from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped
 from nav_msgs.msg import Odometry
@@ -32,21 +33,21 @@ class InputCallbacks:
     the node's ``report``, ``frame_id``, ``_frame_offsets``, ``_settings()``, ``_now()``, the stored
     inputs ``_tracks``, ``_cloud``, ``_goal``, ``_goal_yaw``, ``_robot``, and ``_scheduler``, ``_kick()``)."""
 
-    def _admitted(self, who: str, convert, s: NodeSettings, whole: str = "") -> tuple | None:
-        """``(converted, stamp, now)`` of a message that ``convert()`` adapts, or None when it is rejected
-        (a bad field, a stale or future stamp, an implausible speed or variance), with the reason; an
-        unstamped message (stamp 0) is seen now."""
-        topic = who.split(" ", 1)[0].rstrip(":")
+    def _admitted(self, topic: str, convert: Callable[[], tuple], label: Callable[[object], str],
+                  s: NodeSettings, whole: str = "") -> tuple | None:
+        """``(converted, stamp, now)`` of a message on ``topic`` that ``convert()`` adapts, or None when it
+        is rejected (a bad field, a stale or future stamp, an implausible speed or variance), with the
+        reason; ``label(converted)`` names it in the stale warning, ``whole`` ends the implausible one.
+        An unstamped message (stamp 0) is seen now."""
         try:
             converted, stamp = convert()
         except ValueError as exc:
             self.report.reject(f"{topic}: {exc}")
             return None
-        arrays = converted if isinstance(converted, ObstacleArrays) else ObstacleArrays.of([converted])
         now = self._now()
-        label = f"{who} {str(arrays.ids[0])!r}" if whole == "" and len(arrays) else who
-        if self.report.stale(label, stamp, now, s.timeout, s.max_future):
+        if self.report.stale(topic, label(converted), stamp, now, s.timeout, s.max_future):
             return None
+        arrays = converted if isinstance(converted, ObstacleArrays) else ObstacleArrays.of([converted])
         why = implausible(arrays, s.max_obstacle_speed, s.max_velocity_variance)
         if why is not None:
             self.report.reject(f"{topic}: {why}{whole}")
@@ -55,8 +56,8 @@ class InputCallbacks:
 
     def _on_obstacle(self, msg: Odometry) -> None:
         s = self._settings()
-        got = self._admitted("obstacles: track", lambda: obstacle_from_odometry(msg, s.default_variance,
-                                                                                self.frame_id), s)
+        got = self._admitted("obstacles", lambda: obstacle_from_odometry(msg, s.default_variance, self.frame_id),
+                             lambda obstacle: f"obstacles: track {obstacle.id!r}", s)
         if got is not None:
             self._tracks.update(*got)
             self._scheduler.changed("obstacles", obstacles=True)
@@ -69,8 +70,10 @@ class InputCallbacks:
             self.report.reject(f"obstacles_cloud: {points} points exceed max_cloud_points = {s.max_cloud_points}; "
                                "the cloud is rejected whole")
             return
-        got = self._admitted(f"obstacles_cloud ({points} points)", lambda: obstacle_columns_from_pointcloud(
-            msg, s.default_variance, self.frame_id), s, whole="; the cloud is rejected whole")
+        got = self._admitted("obstacles_cloud",
+                             lambda: obstacle_columns_from_pointcloud(msg, s.default_variance, self.frame_id),
+                             lambda _arrays: f"obstacles_cloud ({points} points)", s,
+                             whole="; the cloud is rejected whole")
         if got is not None:
             self._cloud = CloudSnapshot.of(*got)
             self._scheduler.changed("obstacles", complete=True, obstacles=True)

@@ -181,9 +181,6 @@ FAKE_PUBLISHER_PARAMETERS: tuple[ParameterSpec, ...] = (
     _P("robot_frame_id", "base_link", "child_frame_id of the robot odometry", read_only=True),
 )
 
-#: (name, default, descriptor) of every planner parameter, in declaration order
-PARAMETERS: tuple[tuple[str, object, ParameterDescriptor], ...]
-
 #: parameters whose change makes the node plan again
 REPLAN_PARAMETERS = frozenset(p.name for p in PLANNER_PARAMETERS if p.on_change == "replan")
 
@@ -207,7 +204,9 @@ def descriptor(spec: ParameterSpec) -> ParameterDescriptor:
     return d
 
 
-PARAMETERS = tuple((p.name, p.default, descriptor(p)) for p in PLANNER_PARAMETERS)
+#: (name, default, descriptor) of every planner parameter, in declaration order
+PARAMETERS: tuple[tuple[str, object, ParameterDescriptor], ...] = tuple(
+    (p.name, p.default, descriptor(p)) for p in PLANNER_PARAMETERS)
 
 
 def check_choice(spec: ParameterSpec, value: object) -> str | None:
@@ -392,16 +391,12 @@ def render_yaml() -> str:
                      + _yaml_section("/**/fake_obstacle_publisher", FAKE_PUBLISHER_PARAMETERS)) + "\n"
 
 
-def _markdown_value(value: object) -> str:
-    return f"`{_yaml_value(value)}`"
-
-
 def render_markdown(specs: tuple[ParameterSpec, ...] = PLANNER_PARAMETERS) -> str:
     """The README's table of ``specs``: parameter, type, default, range and meaning."""
     rows = ["| parameter | type | default | range | meaning |", "| --- | --- | --- | --- | --- |"]
     for p in specs:
         name = f"`{p.name}`" + (" (ro)" if p.read_only else "")
-        rows.append(f"| {name} | {p.type_name} | {_markdown_value(p.default)} | {p.range_text()} | {p.summary} |")
+        rows.append(f"| {name} | {p.type_name} | `{_yaml_value(p.default)}` | {p.range_text()} | {p.summary} |")
     return "\n".join(rows) + "\n"
 
 

@@ -122,9 +122,10 @@ class Reporter:
         kind = next((k for k in _REJECTION_KINDS if k in text), "value")
         self.warn(f"rejected_{topic}_{kind}", text)
 
-    def stale(self, who: str, stamp: float, now: float, timeout: float, max_future: float) -> bool:
-        """True (counted, warned) when an estimate's stamp is older than ``timeout`` or more than
-        ``max_future`` ahead of ``now``; an unstamped message (0) is seen now."""
+    def stale(self, topic: str, who: str, stamp: float, now: float, timeout: float, max_future: float) -> bool:
+        """True (counted, warned) when an estimate on ``topic`` (``who``: the message or track) is stamped
+        more than ``timeout`` before or ``max_future`` after ``now``; an unstamped message (0) is seen now.
+        The warnings are throttled per topic, so that a stale cloud hides no stale track."""
         if stamp <= 0.0:
             return False
         age = now - stamp
@@ -135,7 +136,6 @@ class Reporter:
         else:
             return False
         self.stale_messages += 1
-        topic = who.split(":", 1)[0].split(" ", 1)[0]  # throttled per topic: a stale cloud hides no stale track
         self.warn(f"stale_stamp_{topic}", f"{who}: {why}; rejected")
         return True
 
