@@ -107,7 +107,7 @@ def test_time_budget_gives_the_lowest_risk_plan_within_it(tmp_path):
     data = json.loads(out.read_text())
     assert set(data) == KEYS | {"weight_used", "nominal_travel_time", "budget"}
     assert data["budget"]["kind"] == "time" and data["budget"]["value"] == 1.1
-    assert 1 <= data["budget"]["solves"] <= 100
+    assert 1 <= data["budget"]["solves"] <= 200
     assert data["travel_time"] <= 1.1 * data["nominal_travel_time"] * (1 + 1e-9)
     assert data["weight_used"] > 0.0 and data["settings"]["risk"]["weight"] == data["weight_used"]
     # lower than the nominal plan's exact P_c
@@ -121,7 +121,9 @@ def test_risk_budget_is_met_or_reported_unattainable(tmp_path):
     out = tmp_path / "risk.json"
     assert main(["--scenario", "multi_n2", "--risk-budget", "0.2", "--json", str(out)]) == 0
     data = json.loads(out.read_text())
-    assert data["budget"] == {"kind": "risk", "value": 0.2, "solves": data["budget"]["solves"]}
+    assert data["budget"] == {"kind": "risk", "value": 0.2, "solves": data["budget"]["solves"],
+                              "obstacle_weights": data["settings"]["risk"]["obstacle_weights"]}
+    assert data["budget"]["obstacle_weights"] in ("uniform", "crossing_time")
     assert data["collision_probability"] <= 0.2 and data["status"] == "solved"
     assert main(["--scenario", "multi_n2", "--risk-budget", "1e-6", "--json", str(out)]) == 1
     data = json.loads(out.read_text())

@@ -493,6 +493,27 @@ def test_family_member_matches_the_plain_constraint(count):
     assert np.all(res.g[:, 1:] == -1.0)
 
 
+def test_a_member_weight_scales_that_members_penalty():
+    """A member's weight multiplies its penalty weights: weight 3 at alpha 1 is the problem at alpha 3,
+    and one weighted member among two identical ones moves the optimum and its penalty."""
+    from core_problems import family_obstacle_problem, single_obstacle_members
+
+    guesses = swing_guesses(40, sides=(3.0,))
+    solver = RcsSolver(family_obstacle_problem(2), RiskSettings(weight=1.0), MultipleShooting(40, 4))
+    weighted = single_obstacle_members()
+    weighted.weight = np.array([3.0])
+    a = solver.solve(guess=guesses, members={"obstacle": weighted})
+    b = solver.solve(guess=guesses, members={"obstacle": single_obstacle_members()}, weight=3.0)
+    assert a.status is Status.SOLVED and b.status is Status.SOLVED
+    assert a.T == pytest.approx(b.T, rel=1e-6)
+    assert a.penalty_cost == pytest.approx(b.penalty_cost, rel=1e-6)
+    # parameters: the member rows carry q * weight
+    p_weighted = solver.parameters(members={"obstacle": weighted})
+    p_plain = solver.parameters(members={"obstacle": single_obstacle_members()})
+    changed = np.nonzero(p_weighted != p_plain)[0]
+    assert changed.size == 1 and p_weighted[changed[0]] == 3.0 * p_plain[changed[0]]
+
+
 def test_bad_member_values_name_the_key():
     from core_problems import family_obstacle_problem, single_obstacle_members
 
@@ -509,6 +530,11 @@ def test_bad_member_values_name_the_key():
         solver.parameters(members={"obstacle": bad})
     with pytest.raises(ValueError, match="members: unknown famil"):
         solver.parameters(members={"agents": single_obstacle_members()})
+    for weight, match in (([-1.0], "values must be finite and non-negative"), ([1.0, 2.0], "one row per member")):
+        bad = single_obstacle_members()
+        bad.weight = np.array(weight)
+        with pytest.raises(ValueError, match=match):
+            solver.parameters(members={"obstacle": bad})
     with pytest.raises(ValueError, match="count must be an integer"):
         OptimalControlProblem(final_time=1.0).family("f", -1)
 

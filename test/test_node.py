@@ -871,6 +871,7 @@ def test_a_time_budget_plans_the_lowest_risk_path_within_it(static: Static):
         values = status_values(status)
         assert values["budget"] == "time 1.1" and float(values["weight"]) > 0.0
         assert float(values["travel_time_s"]) <= 1.1 * float(values["nominal_travel_time_s"]) * (1 + 1e-9)
-        assert 1 <= int(values["budget_solves"]) <= 100
+        assert 1 <= int(values["budget_solves"]) <= 200
+        assert values["obstacle_weights"] in ("uniform", "crossing_time")
         assert values["collision_probability_method"] in ("exact", "monte_carlo")
         assert planner.set_parameters([Parameter("risk.time_budget", value=0.0)])[0].successful

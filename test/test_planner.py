@@ -11,6 +11,7 @@ import pytest
 from rcs_planner.core.solver import Guess, Status
 from rcs_planner.core.sqp import SqpOptions
 from rcs_planner.planning.guesses import initial_guesses
+from rcs_planner.planning.obstacles import crossing_weights
 from rcs_planner.planning.planner import PlannerSettings, ScenePlanner, plan_risk, time_bounds
 from rcs_planner.planning.risk import clearance_profile
 from rcs_planner.planning.scene import Agent, Obstacle, RiskConfig, Scene, load_scene, scenario_dir
@@ -108,6 +109,39 @@ def test_weight_is_a_parameter_not_a_rebuild(planner):
     assert len(planner._problems) == n_problems
     assert b.travel_time > a.travel_time
     assert b.collision_probability < a.collision_probability
+
+
+def test_crossing_weights_follow_the_straight_runs_closest_approach():
+    """(T/2 / t_i)^3 with t_i the closest approach of the straight run, clamped to [0.1 T, T]."""
+    obstacles = [Obstacle((10.0, 5.0), (0.0, -0.5)),   # closest at t = 12.5 / 1.25 = 10 s
+                 Obstacle((2.0, 0.0), (0.0, 0.0)),     # at 2 s, below the floor of 3 s
+                 Obstacle((-5.0, 0.0), (0.0, 0.0)),    # behind the start: the floor
+                 Obstacle((40.0, 0.0), (0.0, 0.0))]    # beyond the goal: T = 30 s
+    weights = crossing_weights(obstacles, (0.0, 0.0), (30.0, 0.0), 1.0)
+    np.testing.assert_allclose(weights, [1.5**3, 5.0**3, 5.0**3, 0.5**3], rtol=1e-12)
+    # at 2 m/s: T = 15 s, and the relative velocity (-2, -0.5) gives t = 22.5 / 4.25 s
+    np.testing.assert_allclose(crossing_weights(obstacles[:1], (0.0, 0.0), (30.0, 0.0), 2.0),
+                               [(7.5 / (22.5 / 4.25)) ** 3], rtol=1e-12)
+    assert crossing_weights([], (0.0, 0.0), (1.0, 0.0), 1.0).shape == (0,)
+
+
+def test_crossing_time_weights_are_data_and_change_the_plan(planner):
+    """risk.obstacle_weights needs no rebuild; at one alpha it trades the obstacles differently, and the
+    plan's settings name the weighting."""
+    scene = load_scene(scenario_dir() / "multi_n3.yaml").with_risk(weight=0.3)
+    a = planner.plan(scene)
+    n_problems = len(planner._problems)
+    b = planner.plan(scene.with_risk(obstacle_weights="crossing_time"))
+    assert len(planner._problems) == n_problems
+    assert a.solved and b.solved
+    assert a.settings["obstacle_weights"] == "uniform" and b.settings["obstacle_weights"] == "crossing_time"
+    assert np.max(np.abs(b.y - a.y)) > 0.1
+    # the same plan as uniform weights with the first obstacle's weight folded into alpha
+    one = scene.with_(obstacles=scene.obstacles[:1])
+    w = crossing_weights(one.obstacles, one.agent.start, one.agent.goal, one.agent.max_speed)[0]
+    c = planner.plan(one.with_risk(obstacle_weights="crossing_time"))
+    d = planner.plan(one.with_risk(weight=0.3 * w))
+    assert c.travel_time == pytest.approx(d.travel_time, rel=1e-6)
 
 
 def test_warm_replan_uses_fewer_iterations(planner):

@@ -38,6 +38,7 @@ BAD = [
     ("unknown obstacle key", lambda d: d["obstacles"][0].update(mass=3), "obstacles[0].mass"),
     ("unknown mode", lambda d: d["risk"].update(mode="fancy"), "risk.mode"),
     ("unknown relevance", lambda d: d["risk"].update(relevance="sigmoid"), "risk.relevance"),
+    ("unknown obstacle weights", lambda d: d["risk"].update(obstacle_weights="heaviest"), "risk.obstacle_weights"),
     ("wrong type", lambda d: d["agent"].update(max_speed="fast"), "agent.max_speed"),
     ("wrong type list", lambda d: d["obstacles"][0].update(position=[1.0]), "obstacles[0].position"),
     ("wrong type samples", lambda d: d["monte_carlo"].update(samples=10.5), "monte_carlo.samples"),

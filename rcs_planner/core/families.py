@@ -105,12 +105,14 @@ class MemberValues:
     ``data`` maps each member data name to an (n, size) array, ``nominal`` and ``variance``
     each member parameter name; members n to count - 1 are inactive. A missing variance
     means 1 (weight 1 in the penalty); a zero variance makes the component certain
-    (weight 0 in the penalty).
+    (weight 0 in the penalty). ``weight`` (n values, default 1) multiplies each member's
+    penalty weights: per-member weights of Q.
     """
 
     data: dict = field(default_factory=dict)
     nominal: dict = field(default_factory=dict)
     variance: dict | None = None
+    weight: np.ndarray | None = None
 
     def count(self, family: str = "members") -> int:
         """Number of members given (the length of every array); raises ValueError when they differ."""
@@ -119,6 +121,9 @@ class MemberValues:
             for name, value in values.items():
                 arr = np.asarray(value, dtype=float)
                 sizes[f"{kind} {name}"] = arr.shape[0] if arr.ndim else 1
+        if self.weight is not None:
+            arr = np.asarray(self.weight, dtype=float)
+            sizes["weight"] = arr.shape[0] if arr.ndim else 1
         if not sizes:
             return 0
         counts = set(sizes.values())
@@ -133,6 +138,7 @@ def member_block(ff: FamilyFunctions, values: MemberValues | None, q_scaling: st
     Raises ValueError naming the family and key for missing, unknown or non-finite values,
     or more members than slots. ``q_scaling`` ``identity`` gives q = 1 for an uncertain
     component (variance > 0 or not given) and 0 for a certain one; ``variance`` q = variance.
+    A member's ``weight`` multiplies its q.
     """
     fam = ff.family
     label = f"members.{fam.name}"
@@ -176,5 +182,12 @@ def member_block(ff: FamilyFunctions, values: MemberValues | None, q_scaling: st
         if not np.all(np.isfinite(arr)) or np.any(arr < 0.0):
             raise ValueError(f"{label}.variance.{name}: values must be finite and non-negative")
         q[:, sl] = arr if q_scaling == "variance" else (arr > 0.0).astype(float)
+    if values.weight is not None:
+        weight = np.asarray(values.weight, dtype=float).reshape(-1)
+        if weight.shape != (n,):
+            raise ValueError(f"{label}.weight: expected one value per member ({n}), got shape {weight.shape}")
+        if not np.all(np.isfinite(weight)) or np.any(weight < 0.0):
+            raise ValueError(f"{label}.weight: values must be finite and non-negative")
+        q *= weight[:, None]
     out[:n, 1 + ff.nmd + ff.nmp:] = q
     return out

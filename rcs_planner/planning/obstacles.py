@@ -19,6 +19,7 @@ from rcs_planner.planning.scene import Obstacle
 
 __all__ = [
     "ObstacleArrays",
+    "crossing_weights",
     "drift",
     "implausible",
     "inside_safe_distance",
@@ -183,6 +184,39 @@ def inside_safe_distance(point: Sequence[float], obstacles: Sequence[Obstacle],
         if float(np.hypot(*(p - np.asarray(ob.position)))) < radius:
             return ob
     return None
+
+
+#: the weight of obstacle i is (T / 2 / t_i)^CROSSING_WEIGHT_POWER; t_i is at least
+#: CROSSING_TIME_FLOOR * T
+CROSSING_WEIGHT_POWER = 3.0
+CROSSING_TIME_FLOOR = 0.1
+
+
+def crossing_weights(obstacles: Sequence[Obstacle], start: Sequence[float], goal: Sequence[float],
+                     max_speed: float) -> np.ndarray:
+    """Per-obstacle penalty weights (T / 2 / t_i)^3 of the ``crossing_time`` variant, shape (N,).
+
+    t_i is when the straight run from ``start`` to ``goal`` at ``max_speed`` (duration T) comes
+    closest to obstacle i's nominal track, within [0.1 T, T]. Why the cube: the penalty of a
+    passage at time t grows like t^2 (|S_g| = t |sin(bearing)|), while its collision probability,
+    the Gaussian mass of an interval of speeds of width 2 r / t, falls like 1 / t; weighting by
+    t^-3 prices early and late passages alike, where the uniform weight neglects the early ones.
+    """
+    s, g = np.asarray(start, float), np.asarray(goal, float)
+    length = float(np.hypot(*(g - s)))
+    n = len(obstacles)
+    if n == 0 or length <= 0.0:
+        return np.ones(n)
+    horizon = length / max_speed
+    velocity = (g - s) / length * max_speed
+    times = np.empty(n)
+    for i, ob in enumerate(obstacles):
+        dp = np.asarray(ob.position, float) - s
+        dv = np.asarray(ob.velocity, float) - velocity
+        speed2 = float(dv @ dv)
+        times[i] = -float(dp @ dv) / speed2 if speed2 > 0.0 else 0.0
+    times = np.clip(times, CROSSING_TIME_FLOOR * horizon, horizon)
+    return (0.5 * horizon / times) ** CROSSING_WEIGHT_POWER
 
 
 def drift(plan: Plan, plan_start: float, now: float, robot_xy: Sequence[float]) -> float:

@@ -48,6 +48,7 @@ from rcs_planner.core.sqp import SqpOptions, SqpSolver
 from rcs_planner.core.transcription import DirectCollocation, MultipleShooting
 from rcs_planner.planning.exact_risk import RiskEstimate, plan_collision_risk
 from rcs_planner.planning.guesses import initial_guesses
+from rcs_planner.planning.obstacles import crossing_weights
 from rcs_planner.planning.plan import Plan
 from rcs_planner.planning.risk import min_clearance
 from rcs_planner.planning.scene import Scene, validate_scene
@@ -158,7 +159,7 @@ def _freeze(value):
 
 #: settings that do not change the problem (only how plans are made or checked)
 #: risk settings that are data of a solve, not structure
-_RISK_DATA = frozenset({"weight"})
+_RISK_DATA = frozenset({"weight", "obstacle_weights"})
 
 _RUN_SETTINGS = frozenset({"monte_carlo", "max_starts", "workers", "slots", "warm_tol", "warm_feasibility_tol",
                            "start_tol", "start_max_iter"})
@@ -181,7 +182,7 @@ def problem_key(scene: Scene, settings: PlannerSettings) -> tuple:
     structure, the number of obstacle slots and every setting that shapes the NLP.
 
     Obstacle positions, velocities, variances (so which components are uncertain), safe
-    distances, start, goal, speed limit and weight are data. The SQP problem has
+    distances, start, goal, speed limit, weight and per-obstacle weights are data. The SQP problem has
     ``settings.slots`` obstacle slots (more when a scene has more obstacles); an Ipopt problem
     has exactly the scene's obstacles.
     """
@@ -287,6 +288,7 @@ class _SceneProblem:
             data=member_data,
             nominal={"velocity": np.array([o.velocity for o in obs], float).reshape(-1, 2)},
             variance={"velocity": np.array([o.velocity_variance for o in obs], float).reshape(-1, 2)},
+            weight=obstacle_weights(scene),
         )
         return data, {"obstacle": members}
 
@@ -450,6 +452,7 @@ class ScenePlanner:
             "transcription": s.transcription,
             "max_starts": s.max_starts,
             "q_scaling": s.q_scaling,
+            "obstacle_weights": scene.risk.obstacle_weights,
             "method": method_of(s, constraint_form_of(scene, s.constraint_form)),
             "solver": asdict(s.sqp) if method_of(s, constraint_form_of(scene, s.constraint_form)) == "sqp"
             else asdict(s.solver),
@@ -493,6 +496,14 @@ def _solve_starts(solver, guesses: list[Guess], workers: int, kwargs: dict,
     best = pick_best(results)
     best.starts = len(results)
     return best
+
+
+def obstacle_weights(scene: Scene) -> np.ndarray | None:
+    """The per-obstacle penalty weights of the scene's ``risk.obstacle_weights``; None for uniform."""
+    if scene.risk.obstacle_weights == "uniform":
+        return None
+    ag = scene.agent
+    return crossing_weights(scene.obstacles, ag.start, ag.goal, ag.max_speed)
 
 
 def time_bounds(scene: Scene) -> tuple[float, float]:

@@ -19,6 +19,9 @@ from rcs_planner.core.relevance import check_relevance
 from rcs_planner.core.sensitivity import check_mode
 
 AGENT_MODELS = ("unicycle", "constant_speed", "line")
+#: per-obstacle weights of the penalty: ``uniform`` (Q = alpha I, the paper's), or
+#: ``crossing_time`` (obstacle i weighted by (T/2 / t_i)^3, see :func:`crossing_weights`)
+OBSTACLE_WEIGHTS = ("uniform", "crossing_time")
 
 
 class SceneError(ValueError):
@@ -76,6 +79,8 @@ class RiskConfig:
     relevance: str = "logistic_derivative"
     constraint_power: float = 1.0
     super_gaussian_order: float = 20.0
+    #: per-obstacle weights of the penalty, one of :data:`OBSTACLE_WEIGHTS`
+    obstacle_weights: str = "uniform"
 
 
 @dataclass(frozen=True)
@@ -119,7 +124,7 @@ class Scene:
 _TOP_KEYS = {"name", "agent", "safe_distance", "obstacles", "risk", "monte_carlo"}
 _AGENT_KEYS = {"model", "start", "goal", "max_speed"}
 _OBSTACLE_KEYS = {"id", "position", "velocity", "velocity_variance", "track_half_width", "radius"}
-_RISK_KEYS = {"weight", "mode", "relevance", "constraint_power", "super_gaussian_order"}
+_RISK_KEYS = {"weight", "mode", "relevance", "constraint_power", "super_gaussian_order", "obstacle_weights"}
 _MC_KEYS = {"samples", "seed"}
 
 
@@ -231,6 +236,7 @@ def scene_from_dict(data: Any, source: str | None = None) -> Scene:
         constraint_power=_number(r.get("constraint_power", dr.constraint_power), "risk.constraint_power", source),
         super_gaussian_order=_number(r.get("super_gaussian_order", dr.super_gaussian_order),
                                      "risk.super_gaussian_order", source),
+        obstacle_weights=r.get("obstacle_weights", dr.obstacle_weights),
     )
     m = _mapping(top.get("monte_carlo"), "monte_carlo", _MC_KEYS, source)
     dm = MonteCarloConfig()
@@ -263,6 +269,7 @@ def validate_scene(scene: Scene, source: str | None = None) -> None:
             check(value, key)
         except (TypeError, ValueError) as exc:
             raise SceneError(f"{source}: {exc}" if source else str(exc)) from None
+    _choice(scene.risk.obstacle_weights, "risk.obstacle_weights", OBSTACLE_WEIGHTS, source)
     _number(scene.risk.weight, "risk.weight", source, minimum=0.0)
     _number(scene.risk.constraint_power, "risk.constraint_power", source, positive=True)
     _number(scene.risk.super_gaussian_order, "risk.super_gaussian_order", source, positive=True)

@@ -26,6 +26,7 @@ from rcs_planner.core.relevance import RELEVANCE
 from rcs_planner.core.sensitivity import PENALTY_MODES
 from rcs_planner.core.sqp import SqpOptions
 from rcs_planner.planning.planner import REAL_TIME_FEASIBILITY_TOL, REAL_TIME_TOL, PlannerSettings
+from rcs_planner.planning.scene import OBSTACLE_WEIGHTS
 
 #: agent models the node plans for (the ``line`` model needs obstacle tracks with a width,
 #: which neither message carries)
@@ -119,6 +120,9 @@ PLANNER_PARAMETERS: tuple[ParameterSpec, ...] = (
     _P("risk.mode", "rcs", "sensitivity penalty", choices=PENALTY_MODES, on_change="replan"),
     _P("risk.relevance", "logistic_derivative", "relevance function of the rcs penalty",
        choices=tuple(RELEVANCE), on_change="replan"),
+    _P("risk.obstacle_weights", "uniform", "per-obstacle weights of the penalty: uniform (Q = alpha I) or "
+       "crossing_time (obstacle i weighted by (T/2 / t_i)^3, t_i its crossing time on the straight run); a budget "
+       "search tries both", choices=OBSTACLE_WEIGHTS, on_change="replan"),
     _P("risk.constraint_power", 1.0, "distance power lambda of the collision constraint r^lambda - d^lambda <= 0",
        floats=(0.1, 10.0), read_only=True),
     _P("risk.time_budget", 0.0, "0: plan with risk.weight; a factor F >= 1: the lowest-risk plan with t_f <= F x "
@@ -301,6 +305,7 @@ class NodeSettings:
     mode: str
     relevance: str
     constraint_power: float
+    obstacle_weights: str
     drift_tolerance: float
     timeout: float
     max_obstacles: int
@@ -325,7 +330,8 @@ class NodeSettings:
             max_speed=get("max_speed"), safe_distance=get("safe_distance"), start=tuple(get("start")),
             goal_tolerance=get("goal_tolerance"), weight=get("risk.weight"), mode=get("risk.mode"),
             relevance=get("risk.relevance"), constraint_power=get("risk.constraint_power"),
-            drift_tolerance=get("replan.drift_tolerance"), timeout=get("obstacle_timeout_s"),
+            obstacle_weights=get("risk.obstacle_weights"), drift_tolerance=get("replan.drift_tolerance"),
+            timeout=get("obstacle_timeout_s"),
             max_obstacles=get("max_obstacles"), samples=get("monte_carlo.samples"), seed=get("monte_carlo.seed"),
             workspace_radius=get("workspace_radius_m"), max_travel_time=get("max_travel_time_s"),
             max_future=get("max_future_s"), max_obstacle_speed=get("max_obstacle_speed"),

@@ -55,7 +55,7 @@ class PlanningLoop:
                                                         max_speed=s.max_speed),
                      safe_distance=s.safe_distance, obstacles=(),
                      risk=RiskConfig(weight=s.weight, mode=s.mode, relevance=s.relevance,
-                                     constraint_power=s.constraint_power))
+                                     constraint_power=s.constraint_power, obstacle_weights=s.obstacle_weights))
 
     # ------------------------------------------------------------------ scheduling
     def _kick(self) -> None:
@@ -175,7 +175,8 @@ class PlanningLoop:
                         goal_heading=yaw if respect else None, goal_heading_tolerance=s.goal_heading_tolerance),
             safe_distance=s.safe_distance,
             obstacles=tuple(kept),
-            risk=RiskConfig(weight=s.weight, mode=s.mode, relevance=s.relevance, constraint_power=s.constraint_power),
+            risk=RiskConfig(weight=s.weight, mode=s.mode, relevance=s.relevance, constraint_power=s.constraint_power,
+                            obstacle_weights=s.obstacle_weights),
             monte_carlo=MonteCarloConfig(samples=max(s.samples, 1), seed=s.seed),
         )
         try:

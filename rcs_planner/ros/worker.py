@@ -116,6 +116,8 @@ class PlanningWorker:
         self._publish = publish
         #: the weight the last budget search chose (warm re-solves of a budget keep it)
         self.budget_weight: float | None = None
+        #: the per-obstacle weighting the budget search chose with it
+        self.budget_obstacle_weights = "uniform"
         self._generation = generation
         self._lock = threading.Condition()
         self._job: PlanJob | None = None
@@ -210,13 +212,16 @@ class PlanningWorker:
                                            risk_budget=job.risk_budget)
                 plan = found.plan
                 self.budget_weight = found.weight_used
+                self.budget_obstacle_weights = found.obstacle_weights
                 plan.budget = {"status": found.status, "weight_used": found.weight_used,
+                               "obstacle_weights": found.obstacle_weights,
                                "nominal_travel_time": found.nominal_travel_time, "solves": found.solves,
                                **found.budget}
             elif ticket.kind == "cold" or job.warm is None:
                 plan = self.planner.plan(job.scene, interrupt=lambda: self._generation() > ticket.generation)
             else:
-                scene = job.scene.with_risk(weight=self.budget_weight) if budgeted else job.scene
+                scene = (job.scene.with_risk(weight=self.budget_weight, obstacle_weights=self.budget_obstacle_weights)
+                         if budgeted else job.scene)
                 plan = self.planner.plan(scene, warm_start=job.warm, shift=job.shift, cold_fallback=False)
                 if budgeted and job.warm.budget:
                     plan.budget = dict(job.warm.budget)

@@ -30,7 +30,7 @@ from rcs_planner.core.sqp import SqpOptions
 from rcs_planner.planning.budget import RISK_UNATTAINABLE, check_risk_budget, check_time_budget, plan_within_budget
 from rcs_planner.planning.plan import Plan
 from rcs_planner.planning.planner import PlannerSettings, ScenePlanner, constraint_form_of, method_of
-from rcs_planner.planning.scene import Scene, SceneError, load_scene, resolve_scenario
+from rcs_planner.planning.scene import OBSTACLE_WEIGHTS, Scene, SceneError, load_scene, resolve_scenario
 
 EXIT_SOLVED, EXIT_NOT_SOLVED, EXIT_BAD_INPUT = 0, 1, 2
 
@@ -71,6 +71,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--mode", choices=PENALTY_MODES, help="penalty mode")
     p.add_argument("--relevance", choices=sorted(RELEVANCE), help="relevance function")
     p.add_argument("--constraint-power", type=_positive_float, help="lambda in g = r^lambda - d^lambda")
+    p.add_argument("--obstacle-weights", choices=OBSTACLE_WEIGHTS,
+                   help="per-obstacle weights of the penalty: uniform (Q = alpha I) or crossing_time")
     p.add_argument("--samples", type=_positive_int, help="Monte Carlo samples")
     p.add_argument("--seed", type=_non_negative_int, help="Monte Carlo seed")
     p.add_argument("--intervals", type=_positive_int, default=40, help="control intervals (default 40)")
@@ -101,7 +103,8 @@ def apply_overrides(scene: Scene, args: argparse.Namespace) -> Scene:
     """The scene with the command-line risk and Monte Carlo settings applied."""
     risk = scene.risk
     changes = {k: v for k, v in (("weight", args.weight), ("mode", args.mode), ("relevance", args.relevance),
-                                 ("constraint_power", args.constraint_power)) if v is not None}
+                                 ("constraint_power", args.constraint_power),
+                                 ("obstacle_weights", args.obstacle_weights)) if v is not None}
     mc = scene.monte_carlo
     mc_changes = {k: v for k, v in (("samples", args.samples), ("seed", args.seed)) if v is not None}
     return scene.with_(risk=replace(risk, **changes), monte_carlo=replace(mc, **mc_changes))
@@ -255,13 +258,15 @@ def main(argv: list[str] | None = None) -> int:
     if budgeted is not None:
         b = budgeted.budget
         print(f"  budget           {b['kind']} {b['value']:g}: {budgeted.status}, alpha {budgeted.weight_used:.4g}, "
-              f"nominal t_f {budgeted.nominal_travel_time:.3f} s, {budgeted.solves} solves")
+              f"{budgeted.obstacle_weights} obstacle weights, nominal t_f {budgeted.nominal_travel_time:.3f} s, "
+              f"{budgeted.solves} solves")
     if args.json is not None:
         data = plan_to_dict(scene, plan, build_time)
         if budgeted is not None:
             data.update(status=budgeted.status if budgeted.status == RISK_UNATTAINABLE else data["status"],
                         weight_used=budgeted.weight_used, nominal_travel_time=budgeted.nominal_travel_time,
-                        budget=dict(budgeted.budget, solves=budgeted.solves))
+                        budget=dict(budgeted.budget, solves=budgeted.solves,
+                                    obstacle_weights=budgeted.obstacle_weights))
         args.json.write_text(json.dumps(data, indent=2) + "\n")
     if args.plot is not None:
         plot_plan(scene, plan, args.plot)
