@@ -93,7 +93,7 @@ def sweep(ctx: Context, planner: ScenePlanner, settings: dict, progress: Progres
         for factor in budget_factors:
             found = plan_within_budget(planner, base, time_budget=factor)
             row = plan_row(base, found.plan, samples, N=n, method="rcs_budget", param=factor)
-            row["alpha"], row["solves"] = found.weight_used, found.solves
+            row["alpha"], row["solves"], row["weights"] = found.weight_used, found.solves, found.obstacle_weights
             rows.append(row)
             lim = risk_limit(base, factor * nominal["T"])
             rows.append({"N": n, "method": "limit", "param": factor, "status": "solved", "T": float(lim.t[-1]),
@@ -106,7 +106,8 @@ def sweep(ctx: Context, planner: ScenePlanner, settings: dict, progress: Progres
             limits[str(factor)] = {"P_c": lim.collision_probability, "reduction": 1.0 - lim.collision_probability / p0,
                                    "lower_bound": lim.lower_bound, "lb_reduction": 1.0 - lim.lower_bound / p0}
             budgeted[str(factor)] = {"P_c": row["P_c"], "T": row["T"], "reduction": 1.0 - row["P_c"] / p0,
-                                     "alpha": found.weight_used, "solves": found.solves}
+                                     "alpha": found.weight_used, "solves": found.solves,
+                                     "weights": found.obstacle_weights}
             progress.step(f"N={n} budget {factor:g}: RCS P_c={row['P_c']:.3f}, limit {lim.collision_probability:.3f}, "
                           f"bound {lim.lower_bound:.3f}")
         rcs_points = [(r["T"], r["P_c"]) for r in rows if r["N"] == n and r["method"] in ("rcs", "rcs_budget")

@@ -82,7 +82,11 @@ def prose_limits(h: dict) -> str:
         "budget: every path crosses the track of each obstacle that moves only along its uncertain direction, and "
         "at the crossing (q, t) the obstacle collides for every u in an interval of width 2 r / t; the smallest "
         "Gaussian mass of that interval over the crossings the agent can reach in time bounds the obstacle's "
-        "P_c from below.",
+        "P_c from below. The time-budget plans search alpha for two weightings of the obstacles in Q (the "
+        "variant `risk.obstacle_weights`): `uniform`, Q = alpha I as in the paper, and `crossing_time`, "
+        "obstacle i weighted by (T/2 / t_i)^3 where t_i is when the straight run passes it (the penalty of a "
+        "passage grows like t^2, its collision probability falls like 1 / t); the cost stays the RCS "
+        "regularizer.",
     ]
     for key in ("1.1", "1.2"):
         items = []
@@ -92,7 +96,8 @@ def prose_limits(h: dict) -> str:
                 continue
             share = bud["reduction"] / lim["reduction"] if lim["reduction"] > 0 else math.nan
             items.append(f"N = {n}: RCS {pct(bud['reduction'])} against the limit's {pct(lim['reduction'])} "
-                         f"({pct(share)} of it; no path beats {pct(lim['lb_reduction'])})")
+                         f"({pct(share)} of it; no path beats {pct(lim['lb_reduction'])}; "
+                         f"{bud.get('weights', 'uniform')} weights)")
         if items:
             out.append(f"Within +{(float(key) - 1) * 100:.0f}% t_f, the time-budget plans (`--time-budget`) "
                        "reach: " + "; ".join(items) + ".")
@@ -117,6 +122,11 @@ def prose_limits(h: dict) -> str:
             + ". " + ("The paper's 95% is reached for " + ", ".join(
                 r["label"] for r in sd if r["rcs_reduction"] >= PAPER_REDUCTION) if any(
                 r["rcs_reduction"] >= PAPER_REDUCTION for r in sd) else "The paper's 95% is not reached") + ".")
+    chosen = [b.get("weights", "uniform") for v in head.values() for b in v["rcs_budget"].values()] + [
+        r.get("weights", "uniform") for key in ("sd01", "unseen") for rows in h.get(key, []) for r in rows]
+    if chosen:
+        out.append(f"The crossing-time weights give the chosen plan in {chosen.count('crossing_time')} of the "
+                   f"{len(chosen)} budget searches of this section, the uniform weights in the others.")
     un = [r for rows in h.get("unseen", []) for r in rows]
     if un:
         ok = [r for r in un if r["share"] == r["share"]]
