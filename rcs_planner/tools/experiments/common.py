@@ -33,6 +33,8 @@ TIME_BUDGET = 0.10
 PAPER_REDUCTION = 0.95
 #: time budgets (factors of the nominal travel time) of the budget plans and the risk limit
 BUDGET_FACTORS = (1.05, 1.1, 1.2, 1.3)
+#: the budgets of the front-against-inflation comparison: a time-budget plan at each
+FRONT_FACTORS = tuple(round(1.0 + 0.02 * k, 2) for k in range(1, 16))
 #: the weights of the paper's Fig. 8 (0: the nominal plan)
 PAPER_ALPHAS = (0.0, 0.1, 0.33, 1.0)
 
@@ -213,16 +215,23 @@ def best_reduction(rows: Sequence[dict], nominal: dict, budget: float = TIME_BUD
 
 
 def front_dominates(front: Sequence[tuple[float, float]], other: Sequence[tuple[float, float]], t_nominal: float,
-                    p_nominal: float, budgets: Sequence[float] = tuple(np.linspace(1.0, 1.3, 31))) -> bool:
+                    p_nominal: float, budgets: Sequence[float] = (1.0,) + FRONT_FACTORS) -> bool:
     """Whether the (t_f, P_c) points of ``front`` reach a P_c at most that of ``other`` within every time
     budget F x t_nominal of ``budgets`` (the nominal plan counts for both)."""
+    return not front_gaps(front, other, t_nominal, p_nominal, budgets)
+
+
+def front_gaps(front: Sequence[tuple[float, float]], other: Sequence[tuple[float, float]], t_nominal: float,
+               p_nominal: float, budgets: Sequence[float] = (1.0,) + FRONT_FACTORS) -> list[float]:
+    """The budgets F of ``budgets`` within which ``front`` reaches a higher P_c than ``other``."""
+    out = []
     for factor in budgets:
         limit = factor * t_nominal * (1.0 + 1e-9)
         mine = min([p for t, p in front if t <= limit] + [p_nominal])
         theirs = min([p for t, p in other if t <= limit] + [p_nominal])
         if mine > theirs + 1e-12:
-            return False
-    return True
+            out.append(float(factor))
+    return out
 
 
 # ----------------------------------------------------------------------------- prose helpers

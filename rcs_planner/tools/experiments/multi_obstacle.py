@@ -18,6 +18,7 @@ from rcs_planner.planning.scene import SceneError
 from rcs_planner.tools.experiments import budget_study, multi_obstacle_plots
 from rcs_planner.tools.experiments.common import (
     BUDGET_FACTORS,
+    FRONT_FACTORS,
     METHOD_LABEL,
     METHODS,
     MULTI_MAX_STARTS,
@@ -27,6 +28,7 @@ from rcs_planner.tools.experiments.common import (
     best_reduction,
     fmt,
     front_dominates,
+    front_gaps,
     plan_row,
     scenario,
     write_table,
@@ -44,6 +46,7 @@ def sweep_settings(quick: bool) -> dict:
         "doc_weights": [1.0] if quick else [0.1, 1.0, 10.0],
         "deltas": [1.0] if quick else [0.25, 0.5, 1.0, 1.5, 2.0, 2.5, 3.0, 4.0, 5.0, 6.0],
         "budget_factors": [1.1] if quick else list(BUDGET_FACTORS),
+        "front_factors": [] if quick else [f for f in FRONT_FACTORS if f not in BUDGET_FACTORS],
     }
 
 
@@ -110,12 +113,19 @@ def sweep(ctx: Context, planner: ScenePlanner, settings: dict, progress: Progres
                                      "weights": found.obstacle_weights}
             progress.step(f"N={n} budget {factor:g}: RCS P_c={row['P_c']:.3f}, limit {lim.collision_probability:.3f}, "
                           f"bound {lim.lower_bound:.3f}")
+        for factor in settings.get("front_factors", []):  # the rest of the front's budgets
+            found = plan_within_budget(planner, base, time_budget=factor)
+            row = plan_row(base, found.plan, samples, N=n, method="rcs_budget", param=factor)
+            row["alpha"], row["solves"], row["weights"] = found.weight_used, found.solves, found.obstacle_weights
+            rows.append(row)
+            progress.step(f"N={n} front budget {factor:g}: RCS P_c={row['P_c']:.3f}")
         rcs_points = [(r["T"], r["P_c"]) for r in rows if r["N"] == n and r["method"] in ("rcs", "rcs_budget")
                       and r["status"] == "solved"]
         inflation_points = [(r["T"], r["P_c"]) for r in rows if r["N"] == n and r["method"] == "inflation"
                             and r["status"] == "solved"]
         headline[str(n)] = {"nominal": {k: nominal[k] for k in ("T", "P_c", "min_clearance")},
                             "methods": per_method, "samples": samples, "limit": limits, "rcs_budget": budgeted,
+                            "front_gaps": front_gaps(rcs_points, inflation_points, nominal["T"], nominal["P_c"]),
                             "dominates_inflation": front_dominates(rcs_points, inflation_points, nominal["T"],
                                                                    nominal["P_c"])}
     return {"rows": rows, "plans": plans, "headline": headline, "doc_S_max": doc_S_max}
@@ -152,7 +162,8 @@ def run(ctx: Context) -> dict:
     counts, budget_factors = settings["counts"], settings["budget_factors"]
     planner = ctx.planner(max_starts=MULTI_MAX_STARTS)
     n_sweep = sum(len(settings[k]) for k in ("weights", "naive_weights", "doc_weights", "deltas"))
-    progress = Progress("multi_obstacle", len(counts) * (1 + n_sweep + len(budget_factors)))
+    progress = Progress("multi_obstacle",
+                        len(counts) * (1 + n_sweep + len(budget_factors) + len(settings["front_factors"])))
     data = sweep(ctx, planner, settings, progress)
     study = budget_study.sweep(ctx, planner, counts, budget_factors, progress)
     rows, headline = data["rows"], data["headline"]

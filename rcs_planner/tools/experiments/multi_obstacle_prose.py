@@ -108,13 +108,17 @@ def prose_limits(h: dict) -> str:
         out.append(f"The target of 90% of the limit's reduction is met in {met} of these {len(shares)} cases.")
     dom = [n for n, v in head.items() if v.get("dominates_inflation")]
     rest = [n for n in head if n not in dom]
+    gaps = "; ".join(f"N = {n} at +" + ", +".join(f"{(f - 1) * 100:.0f}" for f in head[n].get("front_gaps", []))
+                     + "%" for n in rest if head[n].get("front_gaps"))
+    budgets = "within every budget from +0% to +30% in steps of 2% (a time-budget plan at each)"
     if dom:
         out.append("The RCS front (the weight sweep and the budget plans) reaches a P_c at most that of the radius "
-                   f"inflation within every budget from +0% to +30% for N = {', '.join(dom)}"
-                   + (f", and not for N = {', '.join(rest)}." if rest else "."))
+                   f"inflation {budgets} for N = {', '.join(dom)}"
+                   + (f", and not for N = {', '.join(rest)}" + (f" (inflation is lower {gaps})" if gaps else "")
+                      + "." if rest else "."))
     else:
         out.append("The RCS front (the weight sweep and the budget plans) does not reach the radius inflation's P_c "
-                   "within every budget from +0% to +30% for any N.")
+                   f"{budgets} for any N" + (f" (inflation is lower {gaps})." if gaps else "."))
     sd = [r for rows in h.get("sd01", []) for r in rows if r["budget"] == 1.1]
     if sd:
         out.append("With the sigma = 0.1 reading (`multi_n*_sd01.yaml`), within +10%: " + "; ".join(
