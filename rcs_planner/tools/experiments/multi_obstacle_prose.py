@@ -114,11 +114,11 @@ def prose_limits(h: dict) -> str:
     if dom:
         out.append("The RCS front (the weight sweep and the budget plans) reaches a P_c at most that of the radius "
                    f"inflation {budgets} for N = {', '.join(dom)}"
-                   + (f", and not for N = {', '.join(rest)}" + (f" (inflation is lower {gaps})" if gaps else "")
+                   + (f", and not for N = {', '.join(rest)}" + (f" (inflation is lower: {gaps})" if gaps else "")
                       + "." if rest else "."))
     else:
         out.append("The RCS front (the weight sweep and the budget plans) does not reach the radius inflation's P_c "
-                   f"{budgets} for any N" + (f" (inflation is lower {gaps})." if gaps else "."))
+                   f"{budgets} for any N" + (f" (inflation is lower: {gaps})." if gaps else "."))
     sd = [r for rows in h.get("sd01", []) for r in rows if r["budget"] == 1.1]
     if sd:
         out.append("With the sigma = 0.1 reading (`multi_n*_sd01.yaml`), within +10%: " + "; ".join(
@@ -130,7 +130,7 @@ def prose_limits(h: dict) -> str:
         r.get("weights", "uniform") for key in ("sd01", "unseen") for rows in h.get(key, []) for r in rows]
     if chosen:
         out.append(f"The crossing-time weights give the chosen plan in {chosen.count('crossing_time')} of the "
-                   f"{len(chosen)} budget searches of this section, the uniform weights in the others.")
+                   f"{len(chosen)} budget searches of the tables of this section, the uniform weights in the others.")
     un = [r for rows in h.get("unseen", []) for r in rows]
     if un:
         ok = [r for r in un if r["share"] == r["share"]]
