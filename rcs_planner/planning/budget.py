@@ -212,5 +212,4 @@ class _Chain:
 def _same_path(a: Plan, b: Plan, tol: float = 1e-3) -> bool:
     """Whether two plans follow the same path: the same knots to ``tol`` (m, s)."""
     return (a.t.shape == b.t.shape and abs(float(a.travel_time) - float(b.travel_time)) <= tol
-            and float(np.max(np.abs(a.x - b.x))) <= tol
-            and float(np.max(np.abs((a.y if a.y is not None else 0.0) - (b.y if b.y is not None else 0.0)))) <= tol)
+            and float(np.max(np.abs(a.positions - b.positions))) <= tol)

@@ -23,6 +23,7 @@ import math
 import numpy as np
 
 from rcs_planner.core.solver import Guess
+from rcs_planner.planning.obstacles import crossing_times
 from rcs_planner.planning.scene import Obstacle, Scene
 
 
@@ -113,14 +114,12 @@ def _frame(scene: Scene):
 
 def _critical_obstacles(scene: Scene) -> list[tuple]:
     """Obstacles near the straight path: (clearance, along fraction, lateral, radius, obstacle, time)."""
-    start, _goal, length, e, n = _frame(scene)
+    start, goal, length, e, n = _frame(scene)
     vmax = scene.agent.max_speed
     out = []
-    for ob in scene.obstacles:
-        p0 = np.asarray(ob.position) - start
-        rel_v = np.asarray(ob.velocity) - e * vmax
-        vv = float(rel_v @ rel_v)
-        t_c = 0.0 if vv < 1e-12 else float(np.clip(-(p0 @ rel_v) / vv, 0.0, length / vmax))
+    times = crossing_times(scene.obstacles, start, goal, vmax)
+    for ob, t_c in zip(scene.obstacles, times):
+        t_c = float(t_c)
         pos = np.asarray(ob.position) + t_c * np.asarray(ob.velocity)
         agent = start + e * vmax * t_c
         radius = scene.safe_distance_of(ob)

@@ -19,6 +19,7 @@ from rcs_planner.planning.scene import Obstacle
 
 __all__ = [
     "ObstacleArrays",
+    "crossing_times",
     "crossing_weights",
     "drift",
     "implausible",
@@ -192,30 +193,37 @@ CROSSING_WEIGHT_POWER = 3.0
 CROSSING_TIME_FLOOR = 0.1
 
 
+def crossing_times(obstacles: Sequence[Obstacle], start: Sequence[float], goal: Sequence[float],
+                   max_speed: float) -> np.ndarray:
+    """When the straight run from ``start`` to ``goal`` at ``max_speed`` comes closest to each
+    obstacle's nominal track, within [0, T] (T the run's duration), shape (N,)."""
+    s, g = np.asarray(start, float), np.asarray(goal, float)
+    length = float(np.hypot(*(g - s)))
+    e = (g - s) / length if length > 1e-9 else np.array([1.0, 0.0])
+    times = np.zeros(len(obstacles))
+    for i, ob in enumerate(obstacles):
+        p0 = np.asarray(ob.position, float) - s
+        rel_v = np.asarray(ob.velocity, float) - e * max_speed
+        vv = float(rel_v @ rel_v)
+        times[i] = 0.0 if vv < 1e-12 else float(np.clip(-(p0 @ rel_v) / vv, 0.0, length / max_speed))
+    return times
+
+
 def crossing_weights(obstacles: Sequence[Obstacle], start: Sequence[float], goal: Sequence[float],
                      max_speed: float) -> np.ndarray:
     """Per-obstacle penalty weights (T / 2 / t_i)^3 of the ``crossing_time`` variant, shape (N,).
 
-    t_i is when the straight run from ``start`` to ``goal`` at ``max_speed`` (duration T) comes
-    closest to obstacle i's nominal track, within [0.1 T, T]. Why the cube: the penalty of a
-    passage at time t grows like t^2 (|S_g| = t |sin(bearing)|), while its collision probability,
-    the Gaussian mass of an interval of speeds of width 2 r / t, falls like 1 / t; weighting by
-    t^-3 prices early and late passages alike, where the uniform weight neglects the early ones.
+    t_i is the :func:`crossing_times` of obstacle i, at least 0.1 T (T the straight run's
+    duration). Why the cube: the penalty of a passage at time t grows like t^2 (|S_g| =
+    t |sin(bearing)|), while its collision probability, the Gaussian mass of an interval of
+    speeds of width 2 r / t, falls like 1 / t; weighting by t^-3 prices early and late passages
+    alike, where the uniform weight neglects the early ones.
     """
-    s, g = np.asarray(start, float), np.asarray(goal, float)
-    length = float(np.hypot(*(g - s)))
-    n = len(obstacles)
-    if n == 0 or length <= 0.0:
-        return np.ones(n)
+    length = float(np.hypot(*(np.asarray(goal, float) - np.asarray(start, float))))
+    if len(obstacles) == 0 or length <= 0.0:
+        return np.ones(len(obstacles))
     horizon = length / max_speed
-    velocity = (g - s) / length * max_speed
-    times = np.empty(n)
-    for i, ob in enumerate(obstacles):
-        dp = np.asarray(ob.position, float) - s
-        dv = np.asarray(ob.velocity, float) - velocity
-        speed2 = float(dv @ dv)
-        times[i] = -float(dp @ dv) / speed2 if speed2 > 0.0 else 0.0
-    times = np.clip(times, CROSSING_TIME_FLOOR * horizon, horizon)
+    times = np.maximum(crossing_times(obstacles, start, goal, max_speed), CROSSING_TIME_FLOOR * horizon)
     return (0.5 * horizon / times) ** CROSSING_WEIGHT_POWER
 
 

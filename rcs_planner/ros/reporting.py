@@ -200,7 +200,7 @@ class Reporter:
             b = plan.budget
             values.update(weight=f"{b['weight_used']:.6g}", budget=f"{b['kind']} {b['value']:g}",
                           budget_status=b["status"], nominal_travel_time_s=f"{b['nominal_travel_time']:.6g}",
-                          budget_solves=str(b["solves"]), obstacle_weights=b.get("obstacle_weights", "uniform"))
+                          budget_solves=str(b["solves"]), obstacle_weights=b["obstacle_weights"])
             if b["status"] == RISK_UNATTAINABLE and level == OK:
                 values["status"] = NodeStatus.RISK_UNATTAINABLE.value
                 level_out = WARN

@@ -114,10 +114,9 @@ class PlanningWorker:
         self._post = post
         #: called on the worker thread with each solved plan; returns whether it published it
         self._publish = publish
-        #: the weight the last budget search chose (warm re-solves of a budget keep it)
-        self.budget_weight: float | None = None
-        #: the per-obstacle weighting the budget search chose with it
-        self.budget_obstacle_weights = "uniform"
+        #: the risk settings the last budget search chose, weight and per-obstacle weighting (warm
+        #: re-solves of a budget keep them); None: the next budgeted plan searches them
+        self.budget_risk: dict | None = None
         self._generation = generation
         self._lock = threading.Condition()
         self._job: PlanJob | None = None
@@ -207,12 +206,11 @@ class PlanningWorker:
         ticket = job.ticket
         budgeted = job.time_budget is not None or job.risk_budget is not None
         try:
-            if budgeted and (ticket.kind == "cold" or job.warm is None or self.budget_weight is None):
+            if budgeted and (ticket.kind == "cold" or job.warm is None or self.budget_risk is None):
                 found = plan_within_budget(self.planner, job.scene, time_budget=job.time_budget,
                                            risk_budget=job.risk_budget)
                 plan = found.plan
-                self.budget_weight = found.weight_used
-                self.budget_obstacle_weights = found.obstacle_weights
+                self.budget_risk = {"weight": found.weight_used, "obstacle_weights": found.obstacle_weights}
                 plan.budget = {"status": found.status, "weight_used": found.weight_used,
                                "obstacle_weights": found.obstacle_weights,
                                "nominal_travel_time": found.nominal_travel_time, "solves": found.solves,
@@ -220,8 +218,7 @@ class PlanningWorker:
             elif ticket.kind == "cold" or job.warm is None:
                 plan = self.planner.plan(job.scene, interrupt=lambda: self._generation() > ticket.generation)
             else:
-                scene = (job.scene.with_risk(weight=self.budget_weight, obstacle_weights=self.budget_obstacle_weights)
-                         if budgeted else job.scene)
+                scene = job.scene.with_risk(**self.budget_risk) if budgeted else job.scene
                 plan = self.planner.plan(scene, warm_start=job.warm, shift=job.shift, cold_fallback=False)
                 if budgeted and job.warm.budget:
                     plan.budget = dict(job.warm.budget)

@@ -14,7 +14,7 @@ import numpy as np
 from rcs_planner.planning.budget import plan_within_budget
 from rcs_planner.planning.exact_risk import risk_limit
 from rcs_planner.planning.planner import ScenePlanner
-from rcs_planner.planning.scene import SceneError
+from rcs_planner.planning.scene import Scene, SceneError
 from rcs_planner.tools.experiments import budget_study, multi_obstacle_plots
 from rcs_planner.tools.experiments.common import (
     BUDGET_FACTORS,
@@ -27,7 +27,6 @@ from rcs_planner.tools.experiments.common import (
     Progress,
     best_reduction,
     fmt,
-    front_dominates,
     front_gaps,
     plan_row,
     scenario,
@@ -51,6 +50,15 @@ def sweep_settings(quick: bool) -> dict:
 
 
 # ----------------------------------------------------------------------------- sweep
+def budget_plan(planner: ScenePlanner, base: Scene, samples: int, n: int, factor: float) -> dict:
+    """The row of the time-budget plan of ``base`` with the factor ``factor``, with the search's alpha,
+    solves and obstacle weighting."""
+    found = plan_within_budget(planner, base, time_budget=factor)
+    row = plan_row(base, found.plan, samples, N=n, method="rcs_budget", param=factor)
+    row["alpha"], row["solves"], row["weights"] = found.weight_used, found.solves, found.obstacle_weights
+    return row
+
+
 def sweep(ctx: Context, planner: ScenePlanner, settings: dict, progress: Progress) -> dict:
     """For each N: the nominal plan, each method's sweep, and the time-budget plans with the risk limit
     and its lower bound; the rows of all plans, the plans, and the headline numbers per N."""
@@ -94,9 +102,7 @@ def sweep(ctx: Context, planner: ScenePlanner, settings: dict, progress: Progres
             per_method[method]["unbounded"] = best_reduction(mrows, nominal, budget=math.inf)
         limits, budgeted = {}, {}
         for factor in budget_factors:
-            found = plan_within_budget(planner, base, time_budget=factor)
-            row = plan_row(base, found.plan, samples, N=n, method="rcs_budget", param=factor)
-            row["alpha"], row["solves"], row["weights"] = found.weight_used, found.solves, found.obstacle_weights
+            row = budget_plan(planner, base, samples, n, factor)
             rows.append(row)
             lim = risk_limit(base, factor * nominal["T"])
             rows.append({"N": n, "method": "limit", "param": factor, "status": "solved", "T": float(lim.t[-1]),
@@ -109,25 +115,21 @@ def sweep(ctx: Context, planner: ScenePlanner, settings: dict, progress: Progres
             limits[str(factor)] = {"P_c": lim.collision_probability, "reduction": 1.0 - lim.collision_probability / p0,
                                    "lower_bound": lim.lower_bound, "lb_reduction": 1.0 - lim.lower_bound / p0}
             budgeted[str(factor)] = {"P_c": row["P_c"], "T": row["T"], "reduction": 1.0 - row["P_c"] / p0,
-                                     "alpha": found.weight_used, "solves": found.solves,
-                                     "weights": found.obstacle_weights}
+                                     "alpha": row["alpha"], "solves": row["solves"], "weights": row["weights"]}
             progress.step(f"N={n} budget {factor:g}: RCS P_c={row['P_c']:.3f}, limit {lim.collision_probability:.3f}, "
                           f"bound {lim.lower_bound:.3f}")
-        for factor in settings.get("front_factors", []):  # the rest of the front's budgets
-            found = plan_within_budget(planner, base, time_budget=factor)
-            row = plan_row(base, found.plan, samples, N=n, method="rcs_budget", param=factor)
-            row["alpha"], row["solves"], row["weights"] = found.weight_used, found.solves, found.obstacle_weights
+        for factor in settings["front_factors"]:  # the rest of the front's budgets
+            row = budget_plan(planner, base, samples, n, factor)
             rows.append(row)
             progress.step(f"N={n} front budget {factor:g}: RCS P_c={row['P_c']:.3f}")
         rcs_points = [(r["T"], r["P_c"]) for r in rows if r["N"] == n and r["method"] in ("rcs", "rcs_budget")
                       and r["status"] == "solved"]
         inflation_points = [(r["T"], r["P_c"]) for r in rows if r["N"] == n and r["method"] == "inflation"
                             and r["status"] == "solved"]
+        gaps = front_gaps(rcs_points, inflation_points, nominal["T"], nominal["P_c"])
         headline[str(n)] = {"nominal": {k: nominal[k] for k in ("T", "P_c", "min_clearance")},
                             "methods": per_method, "samples": samples, "limit": limits, "rcs_budget": budgeted,
-                            "front_gaps": front_gaps(rcs_points, inflation_points, nominal["T"], nominal["P_c"]),
-                            "dominates_inflation": front_dominates(rcs_points, inflation_points, nominal["T"],
-                                                                   nominal["P_c"])}
+                            "front_gaps": gaps, "dominates_inflation": not gaps}
     return {"rows": rows, "plans": plans, "headline": headline, "doc_S_max": doc_S_max}
 
 

@@ -97,7 +97,7 @@ def prose_limits(h: dict) -> str:
             share = bud["reduction"] / lim["reduction"] if lim["reduction"] > 0 else math.nan
             items.append(f"N = {n}: RCS {pct(bud['reduction'])} against the limit's {pct(lim['reduction'])} "
                          f"({pct(share)} of it; no path beats {pct(lim['lb_reduction'])}; "
-                         f"{bud.get('weights', 'uniform')} weights)")
+                         f"{bud['weights']} weights)")
         if items:
             out.append(f"Within +{(float(key) - 1) * 100:.0f}% t_f, the time-budget plans (`--time-budget`) "
                        "reach: " + "; ".join(items) + ".")
@@ -126,8 +126,8 @@ def prose_limits(h: dict) -> str:
             + ". " + ("The paper's 95% is reached for " + ", ".join(
                 r["label"] for r in sd if r["rcs_reduction"] >= PAPER_REDUCTION) if any(
                 r["rcs_reduction"] >= PAPER_REDUCTION for r in sd) else "The paper's 95% is not reached") + ".")
-    chosen = [b.get("weights", "uniform") for v in head.values() for b in v["rcs_budget"].values()] + [
-        r.get("weights", "uniform") for key in ("sd01", "unseen") for rows in h.get(key, []) for r in rows]
+    chosen = [b["weights"] for v in head.values() for b in v["rcs_budget"].values()] + [
+        r["weights"] for key in ("sd01", "unseen") for rows in h.get(key, []) for r in rows]
     if chosen:
         out.append(f"The crossing-time weights give the chosen plan in {chosen.count('crossing_time')} of the "
                    f"{len(chosen)} budget searches of the tables of this section, the uniform weights in the others.")
