@@ -249,6 +249,13 @@ class NodeProcess:
             return math.nan, "no first plan: " + tail(self.logfile)
         return h.plans[0][0] - t0, ""
 
+    def start_planning(self, obstacles: list[Obstacle], goal: tuple[float, float], source: str) -> tuple[float, str]:
+        """:meth:`wait_up`, then :meth:`first_plan`: (seconds to the first plan, error text or '')."""
+        error = self.wait_up(source)
+        if error:
+            return math.nan, error
+        return self.first_plan(obstacles, goal, source)
+
     def await_quiet(self, t_pub: float, rate: float) -> None:
         """Spin until no plan came for a while (a set planned in parts plans again after the rest)."""
         h = self.harness

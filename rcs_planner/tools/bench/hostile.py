@@ -124,9 +124,7 @@ def measure_hostile(cfg: BenchConfig, folder: Path) -> tuple[list[list[Any]], st
                            ("-p", "max_travel_time_s:=600.0"))
         h = node.harness
         try:
-            error = node.wait_up("cloud")
-            if not error:
-                _t, error = node.first_plan(list(scene.obstacles), scene.agent.goal, "cloud")
+            _t, error = node.start_planning(list(scene.obstacles), scene.agent.goal, "cloud")
             if error:
                 return [], error
             for name, case in _hostile_cases(cfg):

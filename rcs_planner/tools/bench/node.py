@@ -141,11 +141,8 @@ def _node_rounds(cfg: BenchConfig, n: int, rate: float, context: Any, env: dict,
     empty = NodeRun(n, source, Timing([]), Timing([]), math.nan, Timing([]), Timing([]), Timing([]), [], 0, None,
                     None)
     try:
-        error = node.wait_up(source)
-        if error:
-            return replace(empty, error=error)
-        first, error = node.first_plan(_jittered(list(scene.obstacles), rng, cfg.velocity_noise), scene.agent.goal,
-                                       source)
+        first, error = node.start_planning(_jittered(list(scene.obstacles), rng, cfg.velocity_noise),
+                                           scene.agent.goal, source)
         if error:
             return replace(empty, error=error)
         harness.spin_for(0.2)
@@ -184,10 +181,7 @@ def _cycle_run(cfg: BenchConfig, rate: float, context: Any, env: dict, folder: P
     node = NodeProcess(cfg, "node_cycle", rate, context, env, folder, scene.agent.start)
     harness = node.harness
     try:
-        run.error = node.wait_up("cloud")
-        if run.error:
-            return run
-        _first, run.error = node.first_plan(list(scene.obstacles[:1]), scene.agent.goal, "cloud")
+        _first, run.error = node.start_planning(list(scene.obstacles[:1]), scene.agent.goal, "cloud")
         if run.error:
             return run
         node.await_quiet(harness.plans[0][0], rate)
@@ -273,10 +267,7 @@ def _churn_run(cfg: BenchConfig, rate: float, context: Any, env: dict, folder: P
     node = NodeProcess(cfg, "node_churn", rate, context, env, folder, scene.agent.start)
     harness = node.harness
     try:
-        run.error = node.wait_up("cloud")
-        if run.error:
-            return run
-        _first, run.error = node.first_plan(list(scene.obstacles), scene.agent.goal, "cloud")
+        _first, run.error = node.start_planning(list(scene.obstacles), scene.agent.goal, "cloud")
         if run.error:
             return run
         checkpoint = max(1, cfg.churn_updates // 10)
