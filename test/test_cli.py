@@ -122,7 +122,8 @@ def test_risk_budget_is_met_or_reported_unattainable(tmp_path):
     assert main(["--scenario", "multi_n2", "--risk-budget", "0.2", "--json", str(out)]) == 0
     data = json.loads(out.read_text())
     assert data["budget"] == {"kind": "risk", "value": 0.2, "solves": data["budget"]["solves"],
-                              "obstacle_weights": data["settings"]["risk"]["obstacle_weights"]}
+                              "obstacle_weights": data["settings"]["risk"]["obstacle_weights"],
+                              "obstacle_weight_factors": None, "travel_time_bound": None}
     assert data["budget"]["obstacle_weights"] in ("uniform", "crossing_time")
     assert data["collision_probability"] <= 0.2 and data["status"] == "solved"
     assert main(["--scenario", "multi_n2", "--risk-budget", "1e-6", "--json", str(out)]) == 1

@@ -92,3 +92,20 @@ def test_the_limit_is_between_the_lower_bound_and_the_straight_line(name: str):
     assert limit.lower_bound == risk_lower_bound(scene, budget)
     # more time can only help the bound
     assert risk_lower_bound(scene, 1.3 * 30.0) <= limit.lower_bound
+
+
+def test_a_seed_path_is_a_candidate_of_the_limit():
+    """A seed within the budget bounds the limit from above; one beyond it is never returned."""
+    scene = load_scene(scenario_dir() / "multi_n3.yaml")
+    budget = 1.1 * 30.0
+    fine = risk_limit(scene, budget, offsets=11, fractions=5)
+    # an edited copy of the fine path: worse than it, and not where a coarse scan starts
+    seed_xy = fine.xy + np.column_stack([np.zeros(fine.t.size), 0.3 * np.sin(np.linspace(0, np.pi, fine.t.size))])
+    seed_t = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(seed_xy, axis=0).T))]) / scene.agent.max_speed
+    radii = [scene.safe_distance_of(o) for o in scene.obstacles]
+    seed_p = exact_collision_probability(seed_t, seed_xy, scene.obstacles, radii)
+    seeded = risk_limit(scene, max(budget, seed_t[-1]), offsets=3, fractions=2, seeds=[(seed_t, seed_xy)])
+    assert seeded.collision_probability <= seed_p
+    # too slow for the budget: not a candidate as it is, and the path returned keeps the budget
+    tight = risk_limit(scene, 30.5, offsets=3, fractions=2, seeds=[(seed_t, seed_xy)])
+    assert tight.t[-1] <= 30.5 * (1 + 1e-9) < seed_t[-1]

@@ -1,27 +1,36 @@
 """Plans that meet a budget: the lowest-risk plan within a travel time, or the fastest within a risk.
 
-The cost stays the RCS regularizer; a budget only chooses its weight alpha (and the homotopy
-class). :func:`plan_within_budget` first plans the nominal path (alpha = 0), then climbs a ladder
-of weights in several chains, each solve warm-started from the previous one of its chain
-(continuation in alpha): the planner's multi-start, and one chain from each swing to either side
-of the start-goal line at 2, 4 and 6 safe distances (:func:`rcs_planner.planning.guesses.swing_guesses`,
-the shape of the best open-loop paths on crossing-obstacle layouts: homotopy classes the
-multi-start's continuation does not reach). There is one set of chains for each per-obstacle
-weighting of the penalty (``risk.obstacle_weights``: the scene's own first, then the other), and a
-chain that reaches the path of another of its set is dropped. Every solved plan is priced by its
-exact collision probability (:func:`rcs_planner.planning.planner.plan_risk_estimate`).
-Between the last rung that meets the budget and the first that does not, each chain's weight is
-refined by bisection on a log scale. The number of solves is bounded (``max_solves``) and reported.
+The cost stays the RCS regularizer; a budget only chooses its weights (alpha, and for a time budget
+one factor per obstacle) and the homotopy class. :func:`plan_within_budget` first plans the
+nominal path (alpha = 0). Then it runs chains of solves, each warm-started from the previous one
+of its chain (continuation in alpha): the planner's multi-start, and one chain from each swing to
+either side of the start-goal line at 2, 4 and 6 safe distances
+(:func:`rcs_planner.planning.guesses.swing_guesses`, the shape of the best open-loop paths on
+crossing-obstacle layouts: homotopy classes the multi-start's continuation does not reach). There
+is one set of chains for each per-obstacle weighting of the penalty (``risk.obstacle_weights``: the
+scene's own first, then the other), and a chain that reaches the path of another of its set is
+dropped. Every solved plan is priced by its exact collision probability
+(:func:`rcs_planner.planning.planner.plan_risk_estimate`). The number of solves is bounded
+(``max_solves``) and reported.
 
-- ``time_budget`` F: the plan of lowest P_c with t_f <= F * T_nominal;
+- ``time_budget`` F: the plan of lowest P_c with t_f <= F * T_nominal. The budget is a constraint
+  of the problem (``risk.travel_time_bound``), so each chain climbs :data:`BOUNDED_LADDER` and
+  spends the whole budget on risk. From the best plan, a coordinate search on a log scale sets one
+  weight factor per obstacle (``risk.obstacle_weight_factors``): each factor in turn is multiplied
+  and divided by a step (first :data:`FACTOR_STEP`), a change is kept when the exact P_c falls, and
+  the step shrinks to its square root after a pass that kept nothing. Which obstacle deserves how
+  much of the penalty depends on when and how near the path passes it, which no fixed weighting
+  captures on every layout.
 - ``risk_budget`` P: the fastest plan with P_c <= P, or the status ``risk_unattainable`` with the
-  safest plan found.
+  safest plan found. Each chain climbs :data:`LADDER` with a free final time, and between the last
+  rung below the budget and the first within it the weight is refined by bisection on a log scale.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import Callable
 
 import numpy as np
 
@@ -32,8 +41,14 @@ from rcs_planner.planning.scene import OBSTACLE_WEIGHTS, Scene
 
 __all__ = ["RISK_UNATTAINABLE", "BudgetResult", "check_risk_budget", "check_time_budget", "plan_within_budget"]
 
-#: the weights tried in turn, after the nominal plan
+#: the weights tried in turn by a risk budget's chains, after the nominal plan
 LADDER = (0.03, 0.1, 0.3, 1.0, 3.0, 10.0, 30.0, 100.0, 300.0, 1000.0)
+#: the weights tried in turn by a time budget's chains, whose travel time is bounded by the budget
+BOUNDED_LADDER = (1.0, 10.0, 100.0)
+#: the first step of the per-obstacle factors' coordinate search, and the step at which it stops
+FACTOR_STEP, FACTOR_STEP_MIN = 3.0, 1.2
+#: how far under the budget the travel time is bounded, so that the solver's tolerance keeps it
+BOUND_MARGIN = 1e-6
 #: lateral offsets of the swing guesses, in safe distances
 SWING_OFFSETS = (2.0, 4.0, 6.0)
 #: bisection steps of the weight after the ladder
@@ -83,6 +98,19 @@ class BudgetResult:
     tried: list[tuple[float, float, float]] = field(default_factory=list)
     #: the per-obstacle weighting of the chosen plan (``risk.obstacle_weights``)
     obstacle_weights: str = "uniform"
+    #: the chosen plan's factor of each obstacle's weight, by obstacle id (time budgets); None: all 1
+    obstacle_weight_factors: dict[str, float] | None = None
+    #: the bound of the travel time the chosen plan was solved with (time budgets); None: free
+    travel_time_bound: float | None = None
+
+    def risk_settings(self, scene: Scene) -> dict:
+        """The chosen plan's risk settings for :meth:`Scene.with_risk` of ``scene`` (a later scene of
+        the same obstacles: factors are matched by obstacle id, 1 for a new one)."""
+        factors = self.obstacle_weight_factors
+        return {"weight": self.weight_used, "obstacle_weights": self.obstacle_weights,
+                "obstacle_weight_factors": None if factors is None
+                else tuple(float(factors.get(o.id, 1.0)) for o in scene.obstacles),
+                "travel_time_bound": self.travel_time_bound}
 
 
 def plan_within_budget(planner: ScenePlanner, scene: Scene, *, time_budget: float | None = None,
@@ -98,96 +126,160 @@ def plan_within_budget(planner: ScenePlanner, scene: Scene, *, time_budget: floa
         budget = {"kind": "risk", "value": risk_budget}
     if not isinstance(max_solves, int) or max_solves < 2:
         raise ValueError(f"max_solves: must be an integer >= 2, got {max_solves!r}")
-    solves = 0
-    tried: list[tuple[float, float, float]] = []
-    candidates: list[tuple[float, str, Plan]] = []
+    search = _Search(planner, scene.with_risk(obstacle_weight_factors=None, travel_time_bound=None), max_solves)
+    own = scene.risk.obstacle_weights
+    nominal = search.solve(search.scene.with_risk(weight=0.0), own)
+    if not nominal.solved:
+        return BudgetResult(nominal, nominal.status.value, 0.0, math.nan, budget, search.solves, search.tried, own)
+    t_nominal = float(nominal.travel_time)
+    if time_budget is not None:
+        bound = time_budget * t_nominal * (1.0 - BOUND_MARGIN)
+        found = search.lowest_risk(nominal, bound, lambda plan: plan.travel_time <= time_budget * t_nominal)
+    else:
+        found = search.fastest(nominal, risk_budget)
+    status = "solved"
+    if found is None:  # risk budget missed by every plan: the safest one
+        found = min(search.candidates, key=lambda c: (c.plan.collision_probability, c.plan.travel_time))
+        status = RISK_UNATTAINABLE
+    factors = found.settings.get("obstacle_weight_factors")
+    return BudgetResult(found.plan, status, float(found.settings["weight"]), t_nominal, budget, search.solves,
+                        search.tried, found.settings["obstacle_weights"],
+                        None if factors is None else {o.id: float(f) for o, f in zip(scene.obstacles, factors)},
+                        found.settings.get("travel_time_bound"))
 
-    def priced(plan: Plan, weight: float, weighting: str) -> Plan:
-        nonlocal solves
-        solves += 1
+
+@dataclass
+class _Candidate:
+    """A solved plan of the search and the risk settings it was solved with."""
+
+    plan: Plan
+    settings: dict
+
+
+class _Search:
+    """The solves of one budget search: their count, bound, and every solved plan priced exactly."""
+
+    def __init__(self, planner: ScenePlanner, scene: Scene, max_solves: int) -> None:
+        self.planner, self.scene, self.max_solves = planner, scene, max_solves
+        self.solves = 0
+        self.tried: list[tuple[float, float, float]] = []
+        self.candidates: list[_Candidate] = []
+
+    @property
+    def spent(self) -> bool:
+        """Whether the bound on solves is reached."""
+        return self.solves >= self.max_solves
+
+    def solve(self, scene: Scene, weighting: str, start: Plan | None = None, guess: object = None) -> Plan:
+        """One solve of ``scene`` with ``weighting``, warm from ``start`` or cold from ``guess`` (the
+        planner's multi-start when both are None), priced and recorded when it solves."""
+        self.solves += 1
+        scene = scene.with_risk(obstacle_weights=weighting)
+        if start is not None:
+            plan = self.planner.plan(scene, warm_start=start)
+        else:
+            plan = self.planner.plan(scene, guesses=None if guess is None else [guess])
         if plan.solved:
-            attach_risk(scene, plan)
-            tried.append((weight, float(plan.travel_time), float(plan.collision_probability)))
-            candidates.append((weight, weighting, plan))
+            attach_risk(self.scene, plan)
+            r = scene.risk
+            self.tried.append((float(r.weight), float(plan.travel_time), float(plan.collision_probability)))
+            self.candidates.append(_Candidate(plan, {
+                "weight": float(r.weight), "obstacle_weights": r.obstacle_weights,
+                "obstacle_weight_factors": r.obstacle_weight_factors, "travel_time_bound": r.travel_time_bound}))
         return plan
 
-    own = scene.risk.obstacle_weights
-    nominal = priced(planner.plan(scene.with_risk(weight=0.0)), 0.0, own)
-    if not nominal.solved:
-        return BudgetResult(nominal, nominal.status.value, 0.0, math.nan, budget, solves, tried, own)
-    t_nominal = float(nominal.travel_time)
+    def chains(self, nominal: Plan) -> list["_Chain"]:
+        """For each weighting (the scene's own first), the multi-start continued from ``nominal`` and
+        one chain from each swing guess."""
+        scene = self.scene
+        swings = [g for d in SWING_OFFSETS for g in swing_guesses(scene, self.planner.settings.intervals,
+                                                                  d * scene.safe_distance)]
+        own = scene.risk.obstacle_weights
+        weightings = [own] + [w for w in OBSTACLE_WEIGHTS if w != own]
+        return [_Chain(w, None if k == 0 else swings[k - 1], nominal if k == 0 else None)
+                for w in weightings for k in range(len(swings) + 1)]
 
-    def meets(plan: Plan) -> bool:
-        if time_budget is not None:
-            return plan.travel_time <= time_budget * t_nominal * (1.0 + 1e-9)
-        return plan.collision_probability <= risk_budget
+    def climb(self, chains: list["_Chain"], ladder, scene: Scene, meets: Callable[[Plan], bool],
+              done: Callable[["_Chain"], bool]) -> None:
+        """Each chain up ``ladder`` (weights of ``scene``), warm-started along it; a chain that is
+        ``done`` stops, and one that joins another of its weighting is merged."""
+        for weight in ladder:
+            reached: list[tuple[str, Plan]] = []
+            for chain in chains:
+                if self.spent or chain.merged or done(chain):
+                    continue
+                plan = self.solve(scene.with_risk(weight=weight), chain.weighting, chain.plan,
+                                  chain.guess if chain.plan is None else None)
+                if not plan.solved:
+                    continue
+                chain.plan = plan
+                (chain.met if meets(plan) else chain.missed).append((weight, plan))
+                # a chain that has joined another of its weighting repeats it from here on
+                if any(w == chain.weighting and _same_path(plan, other) for w, other in reached):
+                    chain.merged = True
+                else:
+                    reached.append((chain.weighting, plan))
 
-    def better(a: Plan, b: Plan | None) -> bool:
-        """Whether ``a`` is preferable to ``b`` among plans that meet the budget."""
-        if b is None:
-            return True
-        if time_budget is not None:
-            return (a.collision_probability, a.travel_time) < (b.collision_probability, b.travel_time)
-        return (a.travel_time, a.collision_probability) < (b.travel_time, b.collision_probability)
+    def lowest_risk(self, nominal: Plan, bound: float, meets: Callable[[Plan], bool]) -> _Candidate | None:
+        """The time budget: chains with the travel time bounded by ``bound``, then the per-obstacle
+        factors' coordinate search from the best plan."""
+        def best() -> _Candidate | None:
+            within = [c for c in self.candidates if meets(c.plan)]
+            return min(within, key=lambda c: (c.plan.collision_probability, c.plan.travel_time), default=None)
 
-    # chains continued in the weight, for each per-obstacle weighting: the planner's multi-start, and
-    # one from each swing to either side (homotopy classes the multi-start's continuation does not reach)
-    intervals = planner.settings.intervals
-    swings = [g for d in SWING_OFFSETS for g in swing_guesses(scene, intervals, d * scene.safe_distance)]
-    weightings = [own] + [w for w in OBSTACLE_WEIGHTS if w != own]
-    chains = [_Chain(w, None if k == 0 else swings[k - 1], nominal if k == 0 else None)
-              for w in weightings for k in range(len(swings) + 1)]
+        if nominal.collision_probability <= 0.0:  # nothing to reduce
+            return best()
+        bounded = self.scene.with_risk(travel_time_bound=bound)
+        self.climb(self.chains(nominal), BOUNDED_LADDER, bounded, meets, lambda chain: False)
+        found = best()
+        if found is None or found.settings["weight"] <= 0.0 or not self.scene.obstacles:
+            return found
+        s = found.settings
+        scene = bounded.with_risk(weight=s["weight"])
+        factors = np.ones(len(self.scene.obstacles))
+        step = FACTOR_STEP
+        while step >= FACTOR_STEP_MIN and not self.spent and found.plan.collision_probability > 0.0:
+            kept = False
+            for i in range(factors.size):
+                for change in (step, 1.0 / step):
+                    if self.spent:
+                        break
+                    trial = factors.copy()
+                    trial[i] *= change
+                    plan = self.solve(scene.with_risk(obstacle_weight_factors=tuple(float(f) for f in trial)),
+                                      s["obstacle_weights"], start=found.plan)
+                    if plan.solved and meets(plan) \
+                            and plan.collision_probability < found.plan.collision_probability * (1.0 - 1e-6):
+                        found, factors, kept = self.candidates[-1], trial, True
+                        break
+            if not kept:
+                step = math.sqrt(step)
+        return found
 
-    def step(chain: _Chain, weight: float, start: Plan | None) -> Plan:
-        s = scene.with_risk(weight=weight, obstacle_weights=chain.weighting)
-        if start is not None:
-            return priced(planner.plan(s, warm_start=start), weight, chain.weighting)
-        return priced(planner.plan(s, guesses=[chain.guess]), weight, chain.weighting)
+    def fastest(self, nominal: Plan, risk_budget: float) -> _Candidate | None:
+        """The risk budget: chains with a free final time up the ladder, then bisection of each chain's
+        weight between the rungs where it came within the budget."""
+        def meets(plan: Plan) -> bool:
+            return plan.collision_probability <= risk_budget
 
-    for weight in LADDER:
-        reached: list[tuple[str, Plan]] = []
+        chains = self.chains(nominal)
+        self.climb(chains, LADDER, self.scene, meets, lambda chain: bool(chain.met))
         for chain in chains:
-            if solves >= max_solves or chain.done(time_budget is not None):
+            if chain.merged or not chain.met or not chain.missed:
                 continue
-            plan = step(chain, weight, chain.plan)
-            if not plan.solved:
-                continue
-            chain.plan = plan
-            (chain.met if meets(plan) else chain.missed).append((weight, plan))
-            # a chain that has joined another of its weighting repeats it from here on
-            if any(w == chain.weighting and _same_path(plan, other) for w, other in reached):
-                chain.merged = True
-            else:
-                reached.append((chain.weighting, plan))
-    # bisection on a log scale of the weight, between the rungs where each chain switched
-    for chain in chains:
-        if chain.merged or not chain.met or not chain.missed:
-            continue
-        if time_budget is not None:  # the largest weight that meets the time budget
-            (lo, start), hi = max(chain.met, key=lambda wp: wp[0]), min(w for w, _p in chain.missed)
-        else:  # the smallest weight that meets the risk budget
+            # the smallest weight that meets the risk budget
             (lo, start), hi = max(chain.missed, key=lambda wp: wp[0]), min(w for w, _p in chain.met)
-        for _ in range(BISECTIONS):
-            if solves >= max_solves or not 0.0 < lo < hi:
-                break
-            mid = math.sqrt(lo * hi)
-            plan = step(chain, mid, start)
-            if not plan.solved:
-                break
-            below = meets(plan) if time_budget is not None else not meets(plan)
-            lo, hi = (mid, hi) if below else (lo, mid)
-            start = plan
-    best: Plan | None = None
-    best_weight, best_weighting = 0.0, own
-    for weight, weighting, plan in candidates:
-        if meets(plan) and better(plan, best):
-            best, best_weight, best_weighting = plan, weight, weighting
-    status = "solved"
-    if best is None:  # risk budget missed by every plan: the safest one
-        best_weight, best_weighting, best = min(
-            candidates, key=lambda wp: (wp[2].collision_probability, wp[2].travel_time))
-        status = RISK_UNATTAINABLE
-    return BudgetResult(best, status, float(best_weight), t_nominal, budget, solves, tried, best_weighting)
+            for _ in range(BISECTIONS):
+                if self.spent or not 0.0 < lo < hi:
+                    break
+                mid = math.sqrt(lo * hi)
+                plan = self.solve(self.scene.with_risk(weight=mid), chain.weighting, start)
+                if not plan.solved:
+                    break
+                lo, hi = (lo, mid) if meets(plan) else (mid, hi)
+                start = plan
+        within = [c for c in self.candidates if meets(c.plan)]
+        return min(within, key=lambda c: (c.plan.travel_time, c.plan.collision_probability), default=None)
 
 
 @dataclass
@@ -202,11 +294,6 @@ class _Chain:
     missed: list[tuple[float, Plan]] = field(default_factory=list)
     #: it reached the path of another chain of its weighting, and would repeat it
     merged: bool = False
-
-    def done(self, time_budget: bool) -> bool:
-        """More weight buys risk with time: a chain past the time budget, or within the risk budget,
-        is done; so is a merged one."""
-        return self.merged or bool(self.missed if time_budget else self.met)
 
 
 def _same_path(a: Plan, b: Plan, tol: float = 1e-3) -> bool:

@@ -237,7 +237,8 @@ def _swing_path(start: np.ndarray, goal: np.ndarray, speed: float, offset: float
     return s / speed, xy
 
 
-def risk_limit(scene: Scene, budget_s: float, offsets: int = 41, fractions: int = 9) -> RiskLimit:
+def risk_limit(scene: Scene, budget_s: float, offsets: int = 41, fractions: int = 9,
+               seeds: Sequence[tuple[np.ndarray, np.ndarray]] = ()) -> RiskLimit:
     """The lowest exact P_c of full-speed paths from start to goal within ``budget_s`` seconds.
 
     The search follows what the best paths do on crossing-obstacle layouts (waiting never helps:
@@ -246,8 +247,10 @@ def risk_limit(scene: Scene, budget_s: float, offsets: int = 41, fractions: int 
     the swing starts and ends (each candidate priced exactly), then polishes the best by a
     coordinate search, and then frees the path: lateral offsets at 9 evenly spaced fractions of
     the way, improved one at a time by a shrinking step, the profile always scaled to use the
-    whole budget at full speed. The straight line is one of the candidates, so the result is never worse than it;
-    :func:`risk_lower_bound` is returned with it.
+    whole budget at full speed. ``seeds`` are other paths (knot times and positions, for example
+    plans): each one within the budget is a candidate as it is, and the free path is polished from
+    its lateral profile as well. The straight line and the seeds are candidates, so the result is
+    never worse than any of them; :func:`risk_lower_bound` is returned with it.
     """
     ag = scene.agent
     start, goal = np.asarray(ag.start, float), np.asarray(ag.goal, float)
@@ -328,23 +331,37 @@ def risk_limit(scene: Scene, budget_s: float, offsets: int = 41, fractions: int 
             return math.inf, None
         return exact_collision_probability(path[0], path[1], obstacles, radii), path
 
-    scale = float(np.max(np.abs(y))) or 1.0
-    shape = y / scale
-    p_cur, path = priced(shape)
-    if p_cur < best[0]:
-        best = (p_cur, best[1], path)
-    step_y = 0.25
-    while step_y > 2e-3:
-        improved = False
-        for k in range(shape.size):
-            for sign in (1.0, -1.0):
-                trial = shape.copy()
-                trial[k] += sign * step_y
-                p, path = priced(trial)
-                if p < best[0]:
-                    best, shape, improved = (p, best[1], path), trial, True
-        if not improved:
-            step_y /= 2.0
+    def polished(y: np.ndarray) -> tuple[float, tuple | None]:
+        """The free path from lateral offsets ``y``, improved one waypoint at a time."""
+        shape = y / (float(np.max(np.abs(y))) or 1.0)
+        p_cur, path = priced(shape)
+        step_y = 0.25
+        while step_y > 2e-3:
+            improved = False
+            for k in range(shape.size):
+                for sign in (1.0, -1.0):
+                    trial = shape.copy()
+                    trial[k] += sign * step_y
+                    p, trial_path = priced(trial)
+                    if p < p_cur:
+                        p_cur, path, shape, improved = p, trial_path, trial, True
+            if not improved:
+                step_y /= 2.0
+        return p_cur, path
+
+    starts = [y]
+    for t_seed, xy_seed in seeds:
+        t_seed, xy_seed = np.asarray(t_seed, float), np.asarray(xy_seed, float)
+        if t_seed[-1] <= budget_s * (1 + 1e-9):
+            p = exact_collision_probability(t_seed, xy_seed, obstacles, radii)
+            if p < best[0]:
+                best = (p, best[1], (t_seed, xy_seed))
+        along_seed = xy_seed - start
+        starts.append(np.interp(fractions_w * length, along_seed @ u, along_seed @ normal))
+    for y_start in starts:
+        p, path = polished(y_start)
+        if p < best[0]:
+            best = (p, best[1], path)
     p, _params, path = best
     return RiskLimit(budget_s, float(p), path[0], path[1], risk_lower_bound(scene, budget_s), float(straight_p))
 

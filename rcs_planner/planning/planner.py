@@ -159,7 +159,7 @@ def _freeze(value):
 
 #: settings that do not change the problem (only how plans are made or checked)
 #: risk settings that are data of a solve, not structure
-_RISK_DATA = frozenset({"weight", "obstacle_weights"})
+_RISK_DATA = frozenset({"weight", "obstacle_weights", "obstacle_weight_factors", "travel_time_bound"})
 
 _RUN_SETTINGS = frozenset({"monte_carlo", "max_starts", "workers", "slots", "warm_tol", "warm_feasibility_tol",
                            "start_tol", "start_max_iter"})
@@ -182,9 +182,9 @@ def problem_key(scene: Scene, settings: PlannerSettings) -> tuple:
     structure, the number of obstacle slots and every setting that shapes the NLP.
 
     Obstacle positions, velocities, variances (so which components are uncertain), safe
-    distances, start, goal, speed limit, weight and per-obstacle weights are data. The SQP problem has
-    ``settings.slots`` obstacle slots (more when a scene has more obstacles); an Ipopt problem
-    has exactly the scene's obstacles.
+    distances, start, goal, speed limit, weight, per-obstacle weights and the travel time bound
+    are data. The SQP problem has ``settings.slots`` obstacle slots (more when a scene has more
+    obstacles); an Ipopt problem has exactly the scene's obstacles.
     """
     r = scene.risk
     form = constraint_form_of(scene, settings.constraint_form)
@@ -499,18 +499,28 @@ def _solve_starts(solver, guesses: list[Guess], workers: int, kwargs: dict,
 
 
 def obstacle_weights(scene: Scene) -> np.ndarray | None:
-    """The per-obstacle penalty weights of the scene's ``risk.obstacle_weights``; None for uniform."""
-    if scene.risk.obstacle_weights == "uniform":
+    """The per-obstacle penalty weights of the scene: its ``risk.obstacle_weights`` times its
+    ``risk.obstacle_weight_factors``; None when all are 1 (uniform, no factors)."""
+    r, ag = scene.risk, scene.agent
+    if r.obstacle_weights == "uniform" and r.obstacle_weight_factors is None:
         return None
-    ag = scene.agent
-    return crossing_weights(scene.obstacles, ag.start, ag.goal, ag.max_speed)
+    weights = np.ones(len(scene.obstacles)) if r.obstacle_weights == "uniform" \
+        else crossing_weights(scene.obstacles, ag.start, ag.goal, ag.max_speed)
+    if r.obstacle_weight_factors is not None:
+        weights = weights * np.asarray(r.obstacle_weight_factors, float)
+    return weights
 
 
 def time_bounds(scene: Scene) -> tuple[float, float]:
-    """Bounds of the final time of ``scene``: from just under the straight-line time to 20 times it."""
+    """Bounds of the final time of ``scene``: from just under the straight-line time to 20 times it,
+    or to the scene's ``risk.travel_time_bound`` (never below the lower bound: a bound shorter than
+    the straight line leaves no path, and the solve fails)."""
     ag = scene.agent
     straight = float(np.hypot(*(np.asarray(ag.goal) - np.asarray(ag.start)))) / ag.max_speed
-    return max(1e-2, 0.999 * straight), max(10.0, 20.0 * straight)
+    lo, hi = max(1e-2, 0.999 * straight), max(10.0, 20.0 * straight)
+    if scene.risk.travel_time_bound is not None:
+        hi = max(lo, min(hi, float(scene.risk.travel_time_bound)))
+    return lo, hi
 
 
 def final_heading_bounds(scene: Scene) -> tuple[float, float] | None:

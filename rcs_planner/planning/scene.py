@@ -81,6 +81,16 @@ class RiskConfig:
     super_gaussian_order: float = 20.0
     #: per-obstacle weights of the penalty, one of :data:`OBSTACLE_WEIGHTS`
     obstacle_weights: str = "uniform"
+    #: factors of each obstacle's weight, in the scene's obstacle order (the time-budget search
+    #: chooses them, :mod:`rcs_planner.planning.budget`); None: all 1
+    obstacle_weight_factors: tuple[float, ...] | None = None
+    #: upper bound (s) of the travel time, a constraint of the problem (the time budget's
+    #: F * T_nominal); None: only the planner's own bounds
+    travel_time_bound: float | None = None
+
+    def __post_init__(self) -> None:
+        if self.obstacle_weight_factors is not None:
+            object.__setattr__(self, "obstacle_weight_factors", tuple(self.obstacle_weight_factors))
 
 
 @dataclass(frozen=True)
@@ -273,6 +283,15 @@ def validate_scene(scene: Scene, source: str | None = None) -> None:
     _number(scene.risk.weight, "risk.weight", source, minimum=0.0)
     _number(scene.risk.constraint_power, "risk.constraint_power", source, positive=True)
     _number(scene.risk.super_gaussian_order, "risk.super_gaussian_order", source, positive=True)
+    if scene.risk.travel_time_bound is not None:
+        _number(scene.risk.travel_time_bound, "risk.travel_time_bound", source, positive=True)
+    factors = scene.risk.obstacle_weight_factors
+    if factors is not None:
+        if len(factors) != len(scene.obstacles):
+            raise _err("risk.obstacle_weight_factors",
+                       f"needs one factor per obstacle ({len(scene.obstacles)}), got {len(factors)}", source)
+        for i, f in enumerate(factors):
+            _number(f, f"risk.obstacle_weight_factors[{i}]", source, positive=True)
     _integer(scene.monte_carlo.samples, "monte_carlo.samples", source, 1)
     _integer(scene.monte_carlo.seed, "monte_carlo.seed", source, 0)
     if ag.model == "line" and (ag.start[1] != 0.0 or ag.goal[1] != 0.0):

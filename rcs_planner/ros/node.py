@@ -253,7 +253,7 @@ class RcsPlannerNode(InputCallbacks, MakePlanService, PlanningLoop, LifecycleNod
     def _after_set_parameters(self, parameters: list[Parameter]) -> None:
         for p in parameters:
             if p.name in COLD_PARAMETERS:
-                self._worker.budget_risk = None  # the next plan searches the weight again
+                self._worker.budget_search = None  # the next plan searches the budget's weights again
                 self._scheduler.changed(f"parameter {p.name}", complete=True)
             elif p.name in REPLAN_PARAMETERS:
                 self._scheduler.changed(f"parameter {p.name}", complete=True)

@@ -32,7 +32,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from rcs_planner.planning.budget import plan_within_budget
+from rcs_planner.planning.budget import BudgetResult, plan_within_budget
 from rcs_planner.planning.plan import Plan
 from rcs_planner.planning.planner import ScenePlanner, attach_risk
 from rcs_planner.planning.scene import Scene
@@ -104,6 +104,16 @@ def still_safe(plan: Plan, shift: float, scene: Scene, substeps: int = 1,
     return bool(np.min(dist - radii[None, :]) >= -tolerance * float(np.min(radii)))
 
 
+def budget_risk(found: BudgetResult, job: PlanJob) -> dict:
+    """The risk settings of a warm re-solve of a budgeted plan: the search's weights, matched to the
+    job's obstacles, and the arrival time of the plan it continues (its travel time bound less the
+    time since it started)."""
+    settings = found.risk_settings(job.scene)
+    bound = job.warm.settings.get("risk", {}).get("travel_time_bound") if job.warm.settings else None
+    settings["travel_time_bound"] = None if bound is None else float(bound) - job.shift
+    return settings
+
+
 class PlanningWorker:
     """A thread that owns ``planner``; see the module docstring."""
 
@@ -114,9 +124,9 @@ class PlanningWorker:
         self._post = post
         #: called on the worker thread with each solved plan; returns whether it published it
         self._publish = publish
-        #: the risk settings the last budget search chose, weight and per-obstacle weighting (warm
-        #: re-solves of a budget keep them); None: the next budgeted plan searches them
-        self.budget_risk: dict | None = None
+        #: the last budget search (warm re-solves of a budget keep its weight, weighting and factors,
+        #: and its arrival time); None: the next budgeted plan searches again
+        self.budget_search: BudgetResult | None = None
         self._generation = generation
         self._lock = threading.Condition()
         self._job: PlanJob | None = None
@@ -206,22 +216,26 @@ class PlanningWorker:
         ticket = job.ticket
         budgeted = job.time_budget is not None or job.risk_budget is not None
         try:
-            if budgeted and (ticket.kind == "cold" or job.warm is None or self.budget_risk is None):
+            if budgeted and (ticket.kind == "cold" or job.warm is None or self.budget_search is None):
                 found = plan_within_budget(self.planner, job.scene, time_budget=job.time_budget,
                                            risk_budget=job.risk_budget)
                 plan = found.plan
-                self.budget_risk = {"weight": found.weight_used, "obstacle_weights": found.obstacle_weights}
+                self.budget_search = found
                 plan.budget = {"status": found.status, "weight_used": found.weight_used,
                                "obstacle_weights": found.obstacle_weights,
+                               "obstacle_weight_factors": found.obstacle_weight_factors,
+                               "travel_time_bound": found.travel_time_bound,
                                "nominal_travel_time": found.nominal_travel_time, "solves": found.solves,
                                **found.budget}
             elif ticket.kind == "cold" or job.warm is None:
                 plan = self.planner.plan(job.scene, interrupt=lambda: self._generation() > ticket.generation)
             else:
-                scene = job.scene.with_risk(**self.budget_risk) if budgeted else job.scene
+                scene = job.scene.with_risk(**budget_risk(self.budget_search, job)) if budgeted else job.scene
                 plan = self.planner.plan(scene, warm_start=job.warm, shift=job.shift, cold_fallback=False)
                 if budgeted and job.warm.budget:
                     plan.budget = dict(job.warm.budget)
+                if budgeted and not plan.solved:
+                    self.budget_search = None  # the budget's settings no longer fit: the next plan searches
         except Exception as exc:  # the planner must never take the worker down: report and go on
             detail = traceback.format_exception_only(type(exc), exc)[-1].strip()
             self._post(PlanEvent(job, "error", None, f"planning failed: {detail}", final=True))

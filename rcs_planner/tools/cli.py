@@ -90,8 +90,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="use compiled solver functions (built once per problem structure and cached on disk)")
     budget = p.add_mutually_exclusive_group()
     budget.add_argument("--time-budget", type=float, metavar="F",
-                        help="the lowest-risk plan with t_f <= F x the nominal travel time (F >= 1); searches "
-                             "the weight alpha")
+                        help="the lowest-risk plan with t_f <= F x the nominal travel time (F >= 1), a bound "
+                             "of the problem; searches the weight alpha and a weight factor per obstacle")
     budget.add_argument("--risk-budget", type=float, metavar="P",
                         help="the fastest plan with collision probability <= P (0 < P < 1); searches alpha")
     p.add_argument("--json", type=Path, metavar="OUT", help="write the plan as JSON")
@@ -260,13 +260,18 @@ def main(argv: list[str] | None = None) -> int:
         print(f"  budget           {b['kind']} {b['value']:g}: {budgeted.status}, alpha {budgeted.weight_used:.4g}, "
               f"{budgeted.obstacle_weights} obstacle weights, nominal t_f {budgeted.nominal_travel_time:.3f} s, "
               f"{budgeted.solves} solves")
+        factors = budgeted.obstacle_weight_factors
+        if factors is not None:
+            print("  weight factors   " + ", ".join(f"{oid} {f:.3g}" for oid, f in factors.items()))
     if args.json is not None:
         data = plan_to_dict(scene, plan, build_time)
         if budgeted is not None:
             data.update(status=budgeted.status if budgeted.status == RISK_UNATTAINABLE else data["status"],
                         weight_used=budgeted.weight_used, nominal_travel_time=budgeted.nominal_travel_time,
                         budget=dict(budgeted.budget, solves=budgeted.solves,
-                                    obstacle_weights=budgeted.obstacle_weights))
+                                    obstacle_weights=budgeted.obstacle_weights,
+                                    obstacle_weight_factors=budgeted.obstacle_weight_factors,
+                                    travel_time_bound=budgeted.travel_time_bound))
         args.json.write_text(json.dumps(data, indent=2) + "\n")
     if args.plot is not None:
         plot_plan(scene, plan, args.plot)

@@ -21,7 +21,8 @@ def budget_rows(planner: ScenePlanner, scene: Scene, factors: Sequence[float], l
     for factor in factors:
         found = plan_within_budget(planner, scene, time_budget=factor)
         p = plan_risk(scene, found.plan)
-        lim = risk_limit(scene, factor * nominal.travel_time)
+        # polished from the budget plan too, so that the limit is the best path known
+        lim = risk_limit(scene, factor * nominal.travel_time, seeds=[(found.plan.t, found.plan.positions)])
         red = 1.0 - p / p0 if p0 > 0 else math.nan
         lim_red = 1.0 - lim.collision_probability / p0 if p0 > 0 else math.nan
         out.append({"label": label, "budget": factor, "nominal_P_c": p0, "rcs_P_c": p, "rcs_reduction": red,

@@ -13,6 +13,7 @@ import numpy as np
 
 from rcs_planner.planning.budget import plan_within_budget
 from rcs_planner.planning.exact_risk import risk_limit
+from rcs_planner.planning.plan import Plan
 from rcs_planner.planning.planner import ScenePlanner
 from rcs_planner.planning.scene import Scene, SceneError
 from rcs_planner.tools.experiments import budget_study, multi_obstacle_plots
@@ -50,13 +51,13 @@ def sweep_settings(quick: bool) -> dict:
 
 
 # ----------------------------------------------------------------------------- sweep
-def budget_plan(planner: ScenePlanner, base: Scene, samples: int, n: int, factor: float) -> dict:
+def budget_plan(planner: ScenePlanner, base: Scene, samples: int, n: int, factor: float) -> tuple[dict, Plan]:
     """The row of the time-budget plan of ``base`` with the factor ``factor``, with the search's alpha,
-    solves and obstacle weighting."""
+    solves and obstacle weighting, and the plan."""
     found = plan_within_budget(planner, base, time_budget=factor)
     row = plan_row(base, found.plan, samples, N=n, method="rcs_budget", param=factor)
     row["alpha"], row["solves"], row["weights"] = found.weight_used, found.solves, found.obstacle_weights
-    return row
+    return row, found.plan
 
 
 def sweep(ctx: Context, planner: ScenePlanner, settings: dict, progress: Progress) -> dict:
@@ -102,9 +103,10 @@ def sweep(ctx: Context, planner: ScenePlanner, settings: dict, progress: Progres
             per_method[method]["unbounded"] = best_reduction(mrows, nominal, budget=math.inf)
         limits, budgeted = {}, {}
         for factor in budget_factors:
-            row = budget_plan(planner, base, samples, n, factor)
+            row, plan = budget_plan(planner, base, samples, n, factor)
             rows.append(row)
-            lim = risk_limit(base, factor * nominal["T"])
+            # polished from the budget plan too, so that the limit is the best path known
+            lim = risk_limit(base, factor * nominal["T"], seeds=[(plan.t, plan.positions)])
             rows.append({"N": n, "method": "limit", "param": factor, "status": "solved", "T": float(lim.t[-1]),
                          "min_clearance": math.nan, "P_c": lim.collision_probability, "solve_s": math.nan,
                          "starts": 0})
@@ -119,7 +121,7 @@ def sweep(ctx: Context, planner: ScenePlanner, settings: dict, progress: Progres
             progress.step(f"N={n} budget {factor:g}: RCS P_c={row['P_c']:.3f}, limit {lim.collision_probability:.3f}, "
                           f"bound {lim.lower_bound:.3f}")
         for factor in settings["front_factors"]:  # the rest of the front's budgets
-            row = budget_plan(planner, base, samples, n, factor)
+            row, _plan = budget_plan(planner, base, samples, n, factor)
             rows.append(row)
             progress.step(f"N={n} front budget {factor:g}: RCS P_c={row['P_c']:.3f}")
         rcs_points = [(r["T"], r["P_c"]) for r in rows if r["N"] == n and r["method"] in ("rcs", "rcs_budget")

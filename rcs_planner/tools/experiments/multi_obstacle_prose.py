@@ -77,16 +77,20 @@ def prose_limits(h: dict) -> str:
         "and their Gaussian mass taken, and obstacles are independent. The Monte Carlo check agrees with it within "
         "3 standard errors on random paths (a test). The *limit* is the lowest exact P_c found among full-speed "
         "paths within the time budget: a scan of one-swing paths (lateral offset, where the swing starts and ends) "
-        "then a coordinate search on 9 free lateral waypoints, always scaled to use the whole budget; it is the "
-        "best path this search finds, so a plan can beat it. The *lower bound* holds for every path within the "
+        "then a coordinate search on 9 free lateral waypoints, always scaled to use the whole budget, started from "
+        "the best swing and from the time-budget plan of that budget (which is itself a candidate); it is the best "
+        "path this search finds, so it is an upper estimate of the true limit, never above the budget plan's P_c. "
+        "The *lower bound* holds for every path within the "
         "budget: every path crosses the track of each obstacle that moves only along its uncertain direction, and "
         "at the crossing (q, t) the obstacle collides for every u in an interval of width 2 r / t; the smallest "
         "Gaussian mass of that interval over the crossings the agent can reach in time bounds the obstacle's "
-        "P_c from below. The time-budget plans search alpha for two weightings of the obstacles in Q (the "
-        "variant `risk.obstacle_weights`): `uniform`, Q = alpha I as in the paper, and `crossing_time`, "
-        "obstacle i weighted by (T/2 / t_i)^3 where t_i is when the straight run passes it (the penalty of a "
-        "passage grows like t^2, its collision probability falls like 1 / t); the cost stays the RCS "
-        "regularizer.",
+        "P_c from below. The time-budget plans (`rcs_planner.planning.budget`) keep the RCS regularizer as the "
+        "cost and make the budget a constraint, t_f <= F T_nominal. They search alpha and the homotopy class for "
+        "two weightings of the obstacles in Q (the variant `risk.obstacle_weights`): `uniform`, Q = alpha I as in "
+        "the paper, and `crossing_time`, obstacle i weighted by (T/2 / t_i)^3 where t_i is when the straight run "
+        "passes it (the penalty of a passage grows like t^2, its collision probability falls like 1 / t). From "
+        "the best plan, a coordinate search then sets a weight factor per obstacle (the variant "
+        "`risk.obstacle_weight_factors`, Q = alpha diag(w_i f_i)), keeping a change when the exact P_c falls.",
     ]
     for key in ("1.1", "1.2"):
         items = []
@@ -131,11 +135,15 @@ def prose_limits(h: dict) -> str:
     if chosen:
         out.append(f"The crossing-time weights give the chosen plan in {chosen.count('crossing_time')} of the "
                    f"{len(chosen)} budget searches of the tables of this section, the uniform weights in the others.")
-    un = [r for rows in h.get("unseen", []) for r in rows]
+    un = [r for rows in h.get("unseen", []) for r in rows if r["share"] == r["share"]]
     if un:
-        ok = [r for r in un if r["share"] == r["share"]]
+        ok = [r for r in un if r["budget"] in (1.1, 1.2)]
+        low = "; ".join(f"{r['label']} at +{(r['budget'] - 1) * 100:.0f}%: {pct(r['share'])}" for r in ok
+                        if r["share"] < 0.9)
         out.append(f"On {len(h['unseen'])} layouts the planner was never tuned on (diagonal motion, faster "
                    "obstacles, later crossings, static obstacles, another heading), the time-budget plans reach "
                    f"{span([100 * r['share'] for r in ok], 0)}% of the limit's reduction at +10% and +20% "
-                   f"({sum(r['share'] >= 0.9 for r in ok)} of {len(ok)} cases at 90% or more).")
+                   f"({sum(r['share'] >= 0.9 for r in ok)} of {len(ok)} cases at 90% or more"
+                   + (f"; below it: {low}" if low else "") + f"; {sum(r['share'] >= 0.9 for r in un)} of {len(un)} "
+                   "over all the budgets of the table).")
     return " ".join(out) + " "

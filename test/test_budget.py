@@ -1,0 +1,108 @@
+"""Budget searches: the time budget as a bound of the problem, the per-obstacle weight factors, and
+how a warm re-solve of the node keeps them."""
+
+from __future__ import annotations
+
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from rcs_planner.planning.budget import BudgetResult, plan_within_budget
+from rcs_planner.planning.exact_risk import exact_collision_probability, risk_lower_bound
+from rcs_planner.planning.planner import PlannerSettings, ScenePlanner, time_bounds
+from rcs_planner.planning.scene import Obstacle, SceneError, load_scene, scenario_dir
+from rcs_planner.ros.scheduler import Ticket
+from rcs_planner.ros.worker import PlanJob, budget_risk
+
+
+@pytest.fixture(scope="module")
+def planner() -> ScenePlanner:
+    return ScenePlanner(PlannerSettings(max_starts=6))
+
+
+@pytest.fixture(scope="module")
+def scene():
+    return load_scene(scenario_dir() / "multi_n2.yaml")
+
+
+def test_weight_factors_scale_each_obstacles_weight(planner, scene):
+    """Factors (2, 2) at alpha 0.3 are alpha 0.6; factors are data, and the plan's settings keep them."""
+    a = planner.plan(scene.with_risk(weight=0.3, obstacle_weight_factors=(2.0, 2.0)))
+    n_problems = len(planner._problems)
+    b = planner.plan(scene.with_risk(weight=0.6))
+    assert len(planner._problems) == n_problems
+    assert a.travel_time == pytest.approx(b.travel_time, rel=1e-6)
+    np.testing.assert_allclose(a.positions, b.positions, atol=1e-4)
+    assert a.settings["risk"]["obstacle_weight_factors"] == (2.0, 2.0)
+    # one factor moves the trade-off between the two obstacles
+    c = planner.plan(scene.with_risk(weight=0.3, obstacle_weight_factors=(10.0, 1.0)))
+    assert np.max(np.abs(c.y - planner.plan(scene.with_risk(weight=0.3)).y)) > 0.1
+
+
+def test_travel_time_bound_is_a_constraint_of_the_problem(planner, scene):
+    nominal = planner.plan(scene.with_risk(weight=0.0))
+    bound = 1.05 * nominal.travel_time
+    free = planner.plan(scene.with_risk(weight=100.0))
+    n_problems = len(planner._problems)
+    bounded = planner.plan(scene.with_risk(weight=100.0, travel_time_bound=bound))
+    assert len(planner._problems) == n_problems
+    assert free.travel_time > bound  # so the bound is active, and binding
+    assert bounded.solved and bounded.travel_time == pytest.approx(bound, rel=1e-6)
+    assert bounded.travel_time <= bound * (1 + 1e-9)
+    assert bounded.settings["risk"]["travel_time_bound"] == bound
+    lo, hi = time_bounds(scene)
+    assert time_bounds(scene.with_risk(travel_time_bound=bound)) == (lo, bound)
+    assert time_bounds(scene.with_risk(travel_time_bound=1.0)) == (lo, lo)  # shorter than the line
+
+
+@pytest.mark.parametrize("changes, key", [({"obstacle_weight_factors": (1.0,)}, "risk.obstacle_weight_factors"),
+                                          ({"obstacle_weight_factors": (1.0, -2.0)},
+                                           "risk.obstacle_weight_factors[1]"),
+                                          ({"obstacle_weight_factors": (1.0, float("nan"))},
+                                           "risk.obstacle_weight_factors[1]"),
+                                          ({"travel_time_bound": 0.0}, "risk.travel_time_bound"),
+                                          ({"travel_time_bound": float("inf")}, "risk.travel_time_bound")])
+def test_bad_factors_and_bounds_name_the_key(scene, changes, key):
+    with pytest.raises(SceneError, match=key.replace("[", r"\[").replace("]", r"\]")):
+        scene.with_risk(**changes)
+
+
+def test_time_budget_plan_is_the_rcs_optimum_of_its_settings(planner, scene):
+    """The chosen plan meets the budget, prices as the exact P_c of its path, never beats the lower
+    bound of any path, and is what the RCS problem of the settings it reports solves to."""
+    found = plan_within_budget(planner, scene, time_budget=1.1)
+    plan, budget_s = found.plan, 1.1 * found.nominal_travel_time
+    assert found.status == "solved" and 1 <= found.solves <= 200
+    assert plan.travel_time <= budget_s
+    assert found.travel_time_bound == pytest.approx(budget_s, rel=1e-5)
+    radii = [scene.safe_distance_of(o) for o in scene.obstacles]
+    assert plan.collision_probability == pytest.approx(
+        exact_collision_probability(plan.t, plan.positions, list(scene.obstacles), radii), abs=1e-12)
+    assert plan.collision_probability >= risk_lower_bound(scene, budget_s)
+    # no plan the search tried within the budget is safer
+    assert all(p >= plan.collision_probability for _w, t, p in found.tried if t <= budget_s)
+    settings = found.risk_settings(scene)
+    assert settings["weight"] == found.weight_used and settings["travel_time_bound"] == found.travel_time_bound
+    again = planner.plan(scene.with_risk(**settings), warm_start=plan)
+    assert again.solved and again.iterations <= 3
+    assert again.travel_time == pytest.approx(plan.travel_time, rel=1e-5)
+    np.testing.assert_allclose(again.positions, plan.positions, atol=1e-3)
+
+
+def test_factors_follow_obstacle_ids():
+    obstacles = (Obstacle((10.0, 5.0), (0.0, -0.3), (0.0, 0.1), id="a"),
+                 Obstacle((20.0, -5.0), (0.0, 0.3), (0.0, 0.1), id="b"))
+    scene = load_scene(scenario_dir() / "multi_n2.yaml").with_(obstacles=obstacles)
+    found = BudgetResult(plan=None, status="solved", weight_used=10.0, nominal_travel_time=30.0,
+                         budget={"kind": "time", "value": 1.1}, solves=1, obstacle_weights="uniform",
+                         obstacle_weight_factors={"a": 2.0, "b": 0.5}, travel_time_bound=33.0)
+    later = scene.with_(obstacles=(obstacles[1], Obstacle((15.0, 5.0), (0.0, -0.3), (0.0, 0.1), id="c"),
+                                   obstacles[0]))
+    assert found.risk_settings(later)["obstacle_weight_factors"] == (0.5, 1.0, 2.0)
+    # a warm re-solve keeps the arrival time: the bound of the plan it continues less its age
+    warm = SimpleNamespace(settings={"risk": {"travel_time_bound": 32.0}})  # a plan's settings
+    job = PlanJob(ticket=Ticket("warm", "obstacles", 1, 0.0), scene=later, warm=warm, shift=2.5)
+    settings = budget_risk(found, job)
+    assert settings["travel_time_bound"] == pytest.approx(29.5)
+    assert later.with_risk(**settings).risk.obstacle_weight_factors == (0.5, 1.0, 2.0)
