@@ -44,8 +44,8 @@ __all__ = [
 
 #: refinement of the exact method's time grid relative to the Monte Carlo check grid
 _REFINE = 50
-#: free waypoints of the limit search's polish
-_WAYPOINTS = 9
+#: free waypoints of the limit search's polish: first coarse, then fine
+_WAYPOINTS = (9, 17)
 _SQRT2 = math.sqrt(2.0)
 
 
@@ -247,10 +247,11 @@ def risk_limit(scene: Scene, budget_s: float, offsets: int = 41, fractions: int 
     the swing starts and ends (each candidate priced exactly), then polishes the best by a
     coordinate search, and then frees the path: lateral offsets at 9 evenly spaced fractions of
     the way, improved one at a time by a shrinking step, the profile always scaled to use the
-    whole budget at full speed. ``seeds`` are other paths (knot times and positions, for example
-    plans): each one within the budget is a candidate as it is, and the free path is polished from
-    its lateral profile as well. The straight line and the seeds are candidates, so the result is
-    never worse than any of them; :func:`risk_lower_bound` is returned with it.
+    whole budget at full speed, and then the same at 17 fractions. ``seeds`` are other paths (knot
+    times and positions, for example plans): each one within the budget is a candidate as it is,
+    and the 17-waypoint path is polished from its lateral profile as well. The straight line and
+    the seeds are candidates, so the result is never worse than any of them;
+    :func:`risk_lower_bound` is returned with it.
     """
     ag = scene.agent
     start, goal = np.asarray(ag.start, float), np.asarray(ag.goal, float)
@@ -297,11 +298,8 @@ def risk_limit(scene: Scene, budget_s: float, offsets: int = 41, fractions: int 
     axis = goal - start
     u = axis / length
     normal = np.array([-u[1], u[0]])
-    fractions_w = np.linspace(0.0, 1.0, _WAYPOINTS + 2)[1:-1]
-    along = best[2][1] - start
-    y = np.interp(fractions_w * length, along @ u, along @ normal)
 
-    def waypoint_path(offsets: np.ndarray) -> tuple | None:
+    def waypoint_path(fractions_w: np.ndarray, offsets: np.ndarray) -> tuple | None:
         pts = np.vstack([start, start[None, :] + fractions_w[:, None] * axis[None, :] + offsets[:, None] * normal,
                          goal])
         seg = np.hypot(*np.diff(pts, axis=0).T)
@@ -313,28 +311,28 @@ def risk_limit(scene: Scene, budget_s: float, offsets: int = 41, fractions: int 
         xy = np.column_stack([np.interp(s_knots, cum, pts[:, 0]), np.interp(s_knots, cum, pts[:, 1])])
         return s_knots / speed, xy
 
-    def fitted(shape: np.ndarray) -> tuple | None:
+    def fitted(fractions_w: np.ndarray, shape: np.ndarray) -> tuple | None:
         """The path of lateral profile ``shape`` scaled to use the whole budget at full speed."""
         if not np.any(shape):
-            return waypoint_path(shape)
+            return waypoint_path(fractions_w, shape)
         lo, hi = 0.0, 1.0
-        while waypoint_path(hi * shape) is not None and hi < 1e6:
+        while waypoint_path(fractions_w, hi * shape) is not None and hi < 1e6:
             lo, hi = hi, 2.0 * hi
         for _ in range(40):
             mid = 0.5 * (lo + hi)
-            lo, hi = (mid, hi) if waypoint_path(mid * shape) is not None else (lo, mid)
-        return waypoint_path(lo * shape)
+            lo, hi = (mid, hi) if waypoint_path(fractions_w, mid * shape) is not None else (lo, mid)
+        return waypoint_path(fractions_w, lo * shape)
 
-    def priced(shape: np.ndarray) -> tuple[float, tuple | None]:
-        path = fitted(shape)
-        if path is None:
-            return math.inf, None
-        return exact_collision_probability(path[0], path[1], obstacles, radii), path
+    def lateral(xy: np.ndarray, fractions_w: np.ndarray) -> np.ndarray:
+        """The lateral offsets of the path ``xy`` at the fractions of the way."""
+        along = xy - start
+        return np.interp(fractions_w * length, along @ u, along @ normal)
 
-    def polished(y: np.ndarray) -> tuple[float, tuple | None]:
+    def polished(y: np.ndarray, fractions_w: np.ndarray) -> tuple[float, tuple | None]:
         """The free path from lateral offsets ``y``, improved one waypoint at a time."""
         shape = y / (float(np.max(np.abs(y))) or 1.0)
-        p_cur, path = priced(shape)
+        path = fitted(fractions_w, shape)
+        p_cur = math.inf if path is None else exact_collision_probability(path[0], path[1], obstacles, radii)
         step_y = 0.25
         while step_y > 2e-3:
             improved = False
@@ -342,24 +340,31 @@ def risk_limit(scene: Scene, budget_s: float, offsets: int = 41, fractions: int 
                 for sign in (1.0, -1.0):
                     trial = shape.copy()
                     trial[k] += sign * step_y
-                    p, trial_path = priced(trial)
+                    trial_path = fitted(fractions_w, trial)
+                    if trial_path is None:
+                        continue
+                    p = exact_collision_probability(trial_path[0], trial_path[1], obstacles, radii)
                     if p < p_cur:
                         p_cur, path, shape, improved = p, trial_path, trial, True
             if not improved:
                 step_y /= 2.0
         return p_cur, path
 
-    starts = [y]
+    coarse, fine = (np.linspace(0.0, 1.0, w + 2)[1:-1] for w in _WAYPOINTS)
+    # the swing, polished on the coarse waypoints, then on the fine ones
+    p, path = polished(lateral(best[2][1], coarse), coarse)
+    if p < best[0]:
+        best = (p, best[1], path)
+    starts = [best[2][1]]
     for t_seed, xy_seed in seeds:
         t_seed, xy_seed = np.asarray(t_seed, float), np.asarray(xy_seed, float)
         if t_seed[-1] <= budget_s * (1 + 1e-9):
             p = exact_collision_probability(t_seed, xy_seed, obstacles, radii)
             if p < best[0]:
                 best = (p, best[1], (t_seed, xy_seed))
-        along_seed = xy_seed - start
-        starts.append(np.interp(fractions_w * length, along_seed @ u, along_seed @ normal))
-    for y_start in starts:
-        p, path = polished(y_start)
+        starts.append(xy_seed)
+    for xy_start in starts:
+        p, path = polished(lateral(xy_start, fine), fine)
         if p < best[0]:
             best = (p, best[1], path)
     p, _params, path = best

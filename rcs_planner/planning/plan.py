@@ -40,8 +40,9 @@ class Plan:
     collision_probability_se: float | None = None
     scene_name: str = ""
     settings: dict = field(default_factory=dict)
-    #: the budget search that chose this plan (status, weight_used, nominal_travel_time, solves, kind,
-    #: value), None without a budget
+    #: the budget search that chose this plan (status, weight_used, obstacle_weights,
+    #: obstacle_weight_factors, travel_time_bound, nominal_travel_time, solves, kind, value), None
+    #: without a budget
     budget: dict | None = None
     #: the core solver's result, for warm starts (None for plans built elsewhere)
     result: object = field(default=None, repr=False)

@@ -62,8 +62,8 @@ class PlanJob:
     info: dict = field(default_factory=dict)
     #: a solved plan that takes longer than this is refused (a ``refused`` event that says why), s
     max_travel_time: float = math.inf
-    #: a budget (see :mod:`rcs_planner.planning.budget`): a cold plan searches the weight for it, warm
-    #: re-solves keep the weight found; None: the scene's weight
+    #: a budget (see :mod:`rcs_planner.planning.budget`): a cold plan searches the weights for it, warm
+    #: re-solves keep the weights found (and a time budget's arrival time); None: the scene's weight
     time_budget: float | None = None
     risk_budget: float | None = None
 
