@@ -106,3 +106,11 @@ def test_factors_follow_obstacle_ids():
     settings = budget_risk(found, job)
     assert settings["travel_time_bound"] == pytest.approx(29.5)
     assert later.with_risk(**settings).risk.obstacle_weight_factors == (0.5, 1.0, 2.0)
+
+
+def test_nothing_to_reduce_is_the_nominal_plan(planner, scene):
+    """With no uncertain obstacle the nominal plan is the answer, after one solve."""
+    empty = scene.with_(obstacles=())
+    found = plan_within_budget(planner, empty, time_budget=1.2)
+    assert found.status == "solved" and found.solves == 1 and found.weight_used == 0.0
+    assert found.plan.collision_probability == 0.0 and found.travel_time_bound is None
