@@ -138,7 +138,7 @@ def prose_limits(h: dict) -> str:
     un = [r for rows in h.get("unseen", []) for r in rows if r["share"] == r["share"]]
     if un:
         ok = [r for r in un if r["budget"] in (1.1, 1.2)]
-        low = "; ".join(f"{r['label']} at +{(r['budget'] - 1) * 100:.0f}%: {pct(r['share'])}" for r in ok
+        low = "; ".join(f"{r['label']} at +{(r['budget'] - 1) * 100:.0f}%: {100 * r['share']:.1f}%" for r in ok
                         if r["share"] < 0.9)
         out.append(f"On {len(h['unseen'])} layouts the planner was never tuned on (diagonal motion, faster "
                    "obstacles, later crossings, static obstacles, another heading), the time-budget plans reach "
