@@ -3,6 +3,7 @@ how a warm re-solve of the node keeps them."""
 
 from __future__ import annotations
 
+import dataclasses
 from types import SimpleNamespace
 
 import numpy as np
@@ -96,10 +97,14 @@ def test_factors_follow_obstacle_ids():
     scene = load_scene(scenario_dir() / "multi_n2.yaml").with_(obstacles=obstacles)
     found = BudgetResult(plan=None, status="solved", weight_used=10.0, nominal_travel_time=30.0,
                          budget={"kind": "time", "value": 1.1}, solves=1, obstacle_weights="uniform",
-                         obstacle_weight_factors={"a": 2.0, "b": 0.5}, travel_time_bound=33.0)
+                         obstacle_weight_factors=(2.0, 0.5), obstacle_ids=("a", "b"), travel_time_bound=33.0)
     later = scene.with_(obstacles=(obstacles[1], Obstacle((15.0, 5.0), (0.0, -0.3), (0.0, 0.1), id="c"),
                                    obstacles[0]))
     assert found.risk_settings(later)["obstacle_weight_factors"] == (0.5, 1.0, 2.0)
+    # without unique ids the order is all there is: kept for the same count, dropped for another
+    unnamed = tuple(dataclasses.replace(o, id="") for o in obstacles)
+    assert found.risk_settings(scene.with_(obstacles=unnamed))["obstacle_weight_factors"] == (2.0, 0.5)
+    assert found.risk_settings(scene.with_(obstacles=unnamed[:1]))["obstacle_weight_factors"] is None
     # a warm re-solve keeps the arrival time: the bound of the plan it continues less its age
     warm = SimpleNamespace(settings={"risk": {"travel_time_bound": 32.0}})  # a plan's settings
     job = PlanJob(ticket=Ticket("warm", "obstacles", 1, 0.0), scene=later, warm=warm, shift=2.5)

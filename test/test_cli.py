@@ -110,12 +110,12 @@ def test_time_budget_gives_the_lowest_risk_plan_within_it(tmp_path):
     assert 1 <= data["budget"]["solves"] <= 200
     assert data["travel_time"] <= 1.1 * data["nominal_travel_time"] * (1 + 1e-9)
     assert data["weight_used"] > 0.0 and data["settings"]["risk"]["weight"] == data["weight_used"]
-    # the budget is the plan's travel time bound; weight factors, if any, are given by obstacle id
+    # the budget is the plan's travel time bound; weight factors, if any, in the obstacles' order
     assert data["budget"]["travel_time_bound"] == data["settings"]["risk"]["travel_time_bound"]
     assert data["budget"]["travel_time_bound"] == pytest.approx(1.1 * data["nominal_travel_time"], rel=1e-5)
     factors = data["budget"]["obstacle_weight_factors"]
-    assert factors is None or (set(factors) == {"o1", "o2"}
-                               and list(factors.values()) == data["settings"]["risk"]["obstacle_weight_factors"])
+    assert factors == data["settings"]["risk"]["obstacle_weight_factors"]
+    assert factors is None or (len(factors) == 2 and min(factors) > 0.0)
     # lower than the nominal plan's exact P_c
     scene = load_scene(scenario_dir() / "multi_n2.yaml")
     t = np.linspace(0.0, data["nominal_travel_time"], 41)

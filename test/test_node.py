@@ -876,5 +876,7 @@ def test_a_time_budget_plans_the_lowest_risk_path_within_it(static: Static):
         # the budget is a bound of the problem, and the plan keeps it (to the 6 digits of each value)
         assert float(values["travel_time_s"]) <= float(values["travel_time_bound_s"]) * (1 + 1e-5)
         assert float(values["travel_time_bound_s"]) <= 1.1 * float(values["nominal_travel_time_s"]) * (1 + 1e-5)
+        for pair in values.get("obstacle_weight_factors", "").split():  # id:factor, one per obstacle
+            assert float(pair.rpartition(":")[2]) > 0.0
         assert values["collision_probability_method"] in ("exact", "monte_carlo")
         assert planner.set_parameters([Parameter("risk.time_budget", value=0.0)])[0].successful

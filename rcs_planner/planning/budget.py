@@ -98,19 +98,35 @@ class BudgetResult:
     tried: list[tuple[float, float, float]] = field(default_factory=list)
     #: the per-obstacle weighting of the chosen plan (``risk.obstacle_weights``)
     obstacle_weights: str = "uniform"
-    #: the chosen plan's factor of each obstacle's weight, by obstacle id (time budgets); None: all 1
-    obstacle_weight_factors: dict[str, float] | None = None
+    #: the chosen plan's factor of each obstacle's weight, in the scene's obstacle order (time
+    #: budgets); None: all 1
+    obstacle_weight_factors: tuple[float, ...] | None = None
+    #: the ids of the scene's obstacles, in the same order
+    obstacle_ids: tuple[str, ...] = ()
     #: the bound of the travel time the chosen plan was solved with (time budgets); None: free
     travel_time_bound: float | None = None
 
     def risk_settings(self, scene: Scene) -> dict:
-        """The chosen plan's risk settings for :meth:`Scene.with_risk` of ``scene`` (a later scene of
-        the same obstacles: factors are matched by obstacle id, 1 for a new one)."""
-        factors = self.obstacle_weight_factors
+        """The chosen plan's risk settings for :meth:`Scene.with_risk` of ``scene``, a later scene of
+        the same obstacles. Factors follow the obstacle ids when those are unique (1 for a new
+        obstacle), else the obstacle order when the count is the same; else they are dropped."""
         return {"weight": self.weight_used, "obstacle_weights": self.obstacle_weights,
-                "obstacle_weight_factors": None if factors is None
-                else tuple(float(factors.get(o.id, 1.0)) for o in scene.obstacles),
-                "travel_time_bound": self.travel_time_bound}
+                "obstacle_weight_factors": self._factors_for(scene), "travel_time_bound": self.travel_time_bound}
+
+    def _factors_for(self, scene: Scene) -> tuple[float, ...] | None:
+        factors = self.obstacle_weight_factors
+        if factors is None:
+            return None
+        ids = [o.id for o in scene.obstacles]
+        if _unique_ids(self.obstacle_ids) and _unique_ids(ids):
+            by_id = dict(zip(self.obstacle_ids, factors))
+            return tuple(float(by_id.get(i, 1.0)) for i in ids)
+        return tuple(factors) if len(ids) == len(factors) else None
+
+
+def _unique_ids(ids) -> bool:
+    """Whether obstacle ids are all given and all different."""
+    return all(ids) and len(set(ids)) == len(ids)
 
 
 def plan_within_budget(planner: ScenePlanner, scene: Scene, *, time_budget: float | None = None,
@@ -141,11 +157,10 @@ def plan_within_budget(planner: ScenePlanner, scene: Scene, *, time_budget: floa
     if found is None:  # risk budget missed by every plan: the safest one
         found = min(search.candidates, key=lambda c: (c.plan.collision_probability, c.plan.travel_time))
         status = RISK_UNATTAINABLE
-    factors = found.settings.get("obstacle_weight_factors")
-    return BudgetResult(found.plan, status, float(found.settings["weight"]), t_nominal, budget, search.solves,
-                        search.tried, found.settings["obstacle_weights"],
-                        None if factors is None else {o.id: float(f) for o, f in zip(scene.obstacles, factors)},
-                        found.settings.get("travel_time_bound"))
+    s = found.settings
+    return BudgetResult(found.plan, status, float(s["weight"]), t_nominal, budget, search.solves, search.tried,
+                        s["obstacle_weights"], s["obstacle_weight_factors"], tuple(o.id for o in scene.obstacles),
+                        s["travel_time_bound"])
 
 
 @dataclass

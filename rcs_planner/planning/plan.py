@@ -41,8 +41,8 @@ class Plan:
     scene_name: str = ""
     settings: dict = field(default_factory=dict)
     #: the budget search that chose this plan (status, weight_used, obstacle_weights,
-    #: obstacle_weight_factors, travel_time_bound, nominal_travel_time, solves, kind, value), None
-    #: without a budget
+    #: obstacle_weight_factors, obstacle_ids, travel_time_bound, nominal_travel_time, solves, kind,
+    #: value), None without a budget
     budget: dict | None = None
     #: the core solver's result, for warm starts (None for plans built elsewhere)
     result: object = field(default=None, repr=False)

@@ -206,7 +206,8 @@ class Reporter:
                 values["travel_time_bound_s"] = f"{bound:.6g}"
             if b["obstacle_weight_factors"] is not None:
                 values["obstacle_weight_factors"] = " ".join(
-                    f"{oid}:{f:.3g}" for oid, f in b["obstacle_weight_factors"].items())
+                    f"{oid or i}:{f:.3g}" for i, (oid, f) in enumerate(zip(b["obstacle_ids"],
+                                                                          b["obstacle_weight_factors"])))
             if b["status"] == RISK_UNATTAINABLE and level == OK:
                 values["status"] = NodeStatus.RISK_UNATTAINABLE.value
                 level_out = WARN

@@ -224,6 +224,7 @@ class PlanningWorker:
                 plan.budget = {"status": found.status, "weight_used": found.weight_used,
                                "obstacle_weights": found.obstacle_weights,
                                "obstacle_weight_factors": found.obstacle_weight_factors,
+                               "obstacle_ids": found.obstacle_ids,
                                "travel_time_bound": found.travel_time_bound,
                                "nominal_travel_time": found.nominal_travel_time, "solves": found.solves,
                                **found.budget}

@@ -262,7 +262,8 @@ def main(argv: list[str] | None = None) -> int:
               f"{budgeted.solves} solves")
         factors = budgeted.obstacle_weight_factors
         if factors is not None:
-            print("  weight factors   " + ", ".join(f"{oid} {f:.3g}" for oid, f in factors.items()))
+            print("  weight factors   " + ", ".join(f"{oid or i} {f:.3g}" for i, (oid, f)
+                                                    in enumerate(zip(budgeted.obstacle_ids, factors))))
     if args.json is not None:
         data = plan_to_dict(scene, plan, build_time)
         if budgeted is not None:
@@ -270,7 +271,8 @@ def main(argv: list[str] | None = None) -> int:
                         weight_used=budgeted.weight_used, nominal_travel_time=budgeted.nominal_travel_time,
                         budget=dict(budgeted.budget, solves=budgeted.solves,
                                     obstacle_weights=budgeted.obstacle_weights,
-                                    obstacle_weight_factors=budgeted.obstacle_weight_factors,
+                                    obstacle_weight_factors=None if budgeted.obstacle_weight_factors is None
+                                    else list(budgeted.obstacle_weight_factors),
                                     travel_time_bound=budgeted.travel_time_bound))
         args.json.write_text(json.dumps(data, indent=2) + "\n")
     if args.plot is not None:
