@@ -4,7 +4,6 @@ how a warm re-solve of the node keeps them."""
 from __future__ import annotations
 
 import dataclasses
-from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -91,7 +90,7 @@ def test_time_budget_plan_is_the_rcs_optimum_of_its_settings(planner, scene):
     np.testing.assert_allclose(again.positions, plan.positions, atol=1e-3)
 
 
-def test_factors_follow_obstacle_ids():
+def test_factors_follow_obstacle_ids(planner):
     obstacles = (Obstacle((10.0, 5.0), (0.0, -0.3), (0.0, 0.1), id="a"),
                  Obstacle((20.0, -5.0), (0.0, 0.3), (0.0, 0.1), id="b"))
     scene = load_scene(scenario_dir() / "multi_n2.yaml").with_(obstacles=obstacles)
@@ -106,7 +105,8 @@ def test_factors_follow_obstacle_ids():
     assert found.risk_settings(scene.with_(obstacles=unnamed))["obstacle_weight_factors"] == (2.0, 0.5)
     assert found.risk_settings(scene.with_(obstacles=unnamed[:1]))["obstacle_weight_factors"] is None
     # a warm re-solve keeps the arrival time: the bound of the plan it continues less its age
-    warm = SimpleNamespace(settings={"risk": {"travel_time_bound": 32.0}})  # a plan's settings
+    warm = planner.plan(scene.with_risk(weight=1.0, travel_time_bound=32.0))
+    assert warm.solved and warm.travel_time_bound == 32.0
     job = PlanJob(ticket=Ticket("warm", "obstacles", 1, 0.0), scene=later, warm=warm, shift=2.5)
     settings = budget_risk(found, job)
     assert settings["travel_time_bound"] == pytest.approx(29.5)

@@ -146,7 +146,7 @@ def plan_within_budget(planner: ScenePlanner, scene: Scene, *, time_budget: floa
     own = scene.risk.obstacle_weights
     nominal = search.solve(search.scene.with_risk(weight=0.0), own)
     if not nominal.solved:
-        return BudgetResult(nominal, nominal.status.value, 0.0, math.nan, budget, search.solves, search.tried, own)
+        return BudgetResult(nominal, nominal.status.value, 0.0, math.nan, budget, search.solves, search.tried(), own)
     t_nominal = float(nominal.travel_time)
     if time_budget is not None:
         bound = time_budget * t_nominal * (1.0 - BOUND_MARGIN)
@@ -155,35 +155,32 @@ def plan_within_budget(planner: ScenePlanner, scene: Scene, *, time_budget: floa
         found = search.fastest(nominal, risk_budget)
     status = "solved"
     if found is None:  # risk budget missed by every plan: the safest one
-        found = min(search.candidates, key=lambda c: (c.plan.collision_probability, c.plan.travel_time))
+        found = min(search.candidates, key=lambda plan: (plan.collision_probability, plan.travel_time))
         status = RISK_UNATTAINABLE
-    s = found.settings
-    return BudgetResult(found.plan, status, float(s["weight"]), t_nominal, budget, search.solves, search.tried,
-                        s["obstacle_weights"], s["obstacle_weight_factors"], tuple(o.id for o in scene.obstacles),
-                        s["travel_time_bound"])
-
-
-@dataclass
-class _Candidate:
-    """A solved plan of the search and the risk settings it was solved with."""
-
-    plan: Plan
-    settings: dict
+    r = found.settings["risk"]  # the risk settings the chosen plan was solved with
+    return BudgetResult(found, status, float(r["weight"]), t_nominal, budget, search.solves, search.tried(),
+                        r["obstacle_weights"], r["obstacle_weight_factors"], tuple(o.id for o in scene.obstacles),
+                        r["travel_time_bound"])
 
 
 class _Search:
-    """The solves of one budget search: their count, bound, and every solved plan priced exactly."""
+    """The solves of one budget search: their count, bound, and every solved plan priced exactly (each
+    plan's ``settings["risk"]`` holds the risk settings it was solved with)."""
 
     def __init__(self, planner: ScenePlanner, scene: Scene, max_solves: int) -> None:
         self.planner, self.scene, self.max_solves = planner, scene, max_solves
         self.solves = 0
-        self.tried: list[tuple[float, float, float]] = []
-        self.candidates: list[_Candidate] = []
+        self.candidates: list[Plan] = []
 
     @property
     def spent(self) -> bool:
         """Whether the bound on solves is reached."""
         return self.solves >= self.max_solves
+
+    def tried(self) -> list[tuple[float, float, float]]:
+        """(weight, t_f, P_c) of every solved plan, in order."""
+        return [(float(p.settings["risk"]["weight"]), float(p.travel_time), float(p.collision_probability))
+                for p in self.candidates]
 
     def solve(self, scene: Scene, weighting: str, start: Plan | None = None, guess: object = None) -> Plan:
         """One solve of ``scene`` with ``weighting``, warm from ``start`` or cold from ``guess`` (the
@@ -196,11 +193,7 @@ class _Search:
             plan = self.planner.plan(scene, guesses=None if guess is None else [guess])
         if plan.solved:
             attach_risk(self.scene, plan)
-            r = scene.risk
-            self.tried.append((float(r.weight), float(plan.travel_time), float(plan.collision_probability)))
-            self.candidates.append(_Candidate(plan, {
-                "weight": float(r.weight), "obstacle_weights": r.obstacle_weights,
-                "obstacle_weight_factors": r.obstacle_weight_factors, "travel_time_bound": r.travel_time_bound}))
+            self.candidates.append(plan)
         return plan
 
     def chains(self, nominal: Plan) -> list["_Chain"]:
@@ -235,25 +228,25 @@ class _Search:
                 else:
                     reached.append((chain.weighting, plan))
 
-    def lowest_risk(self, nominal: Plan, bound: float, meets: Callable[[Plan], bool]) -> _Candidate | None:
+    def lowest_risk(self, nominal: Plan, bound: float, meets: Callable[[Plan], bool]) -> Plan | None:
         """The time budget: chains with the travel time bounded by ``bound``, then the per-obstacle
         factors' coordinate search from the best plan."""
-        def best() -> _Candidate | None:
-            within = [c for c in self.candidates if meets(c.plan)]
-            return min(within, key=lambda c: (c.plan.collision_probability, c.plan.travel_time), default=None)
+        def best() -> Plan | None:
+            within = [plan for plan in self.candidates if meets(plan)]
+            return min(within, key=lambda plan: (plan.collision_probability, plan.travel_time), default=None)
 
         if nominal.collision_probability <= 0.0:  # nothing to reduce
             return best()
         bounded = self.scene.with_risk(travel_time_bound=bound)
         self.climb(self.chains(nominal), BOUNDED_LADDER, bounded, meets, lambda chain: False)
         found = best()
-        if found is None or found.settings["weight"] <= 0.0 or not self.scene.obstacles:
+        if found is None or found.settings["risk"]["weight"] <= 0.0 or not self.scene.obstacles:
             return found
-        s = found.settings
-        scene = bounded.with_risk(weight=s["weight"])
+        r = found.settings["risk"]
+        scene = bounded.with_risk(weight=r["weight"])
         factors = np.ones(len(self.scene.obstacles))
         step = FACTOR_STEP
-        while step >= FACTOR_STEP_MIN and not self.spent and found.plan.collision_probability > 0.0:
+        while step >= FACTOR_STEP_MIN and not self.spent and found.collision_probability > 0.0:
             kept = False
             for i in range(factors.size):
                 for change in (step, 1.0 / step):
@@ -262,16 +255,16 @@ class _Search:
                     trial = factors.copy()
                     trial[i] *= change
                     plan = self.solve(scene.with_risk(obstacle_weight_factors=tuple(float(f) for f in trial)),
-                                      s["obstacle_weights"], start=found.plan)
+                                      r["obstacle_weights"], start=found)
                     if plan.solved and meets(plan) \
-                            and plan.collision_probability < found.plan.collision_probability * (1.0 - 1e-6):
-                        found, factors, kept = self.candidates[-1], trial, True
+                            and plan.collision_probability < found.collision_probability * (1.0 - 1e-6):
+                        found, factors, kept = plan, trial, True
                         break
             if not kept:
                 step = math.sqrt(step)
         return found
 
-    def fastest(self, nominal: Plan, risk_budget: float) -> _Candidate | None:
+    def fastest(self, nominal: Plan, risk_budget: float) -> Plan | None:
         """The risk budget: chains with a free final time up the ladder, then bisection of each chain's
         weight between the rungs where it came within the budget."""
         def meets(plan: Plan) -> bool:
@@ -293,8 +286,8 @@ class _Search:
                     break
                 lo, hi = (lo, mid) if meets(plan) else (mid, hi)
                 start = plan
-        within = [c for c in self.candidates if meets(c.plan)]
-        return min(within, key=lambda c: (c.plan.travel_time, c.plan.collision_probability), default=None)
+        within = [plan for plan in self.candidates if meets(plan)]
+        return min(within, key=lambda plan: (plan.travel_time, plan.collision_probability), default=None)
 
 
 @dataclass

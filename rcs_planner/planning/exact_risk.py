@@ -328,11 +328,16 @@ def risk_limit(scene: Scene, budget_s: float, offsets: int = 41, fractions: int 
         along = xy - start
         return np.interp(fractions_w * length, along @ u, along @ normal)
 
+    def priced(fractions_w: np.ndarray, shape: np.ndarray) -> tuple[float, tuple | None]:
+        path = fitted(fractions_w, shape)
+        if path is None:
+            return math.inf, None
+        return exact_collision_probability(path[0], path[1], obstacles, radii), path
+
     def polished(y: np.ndarray, fractions_w: np.ndarray) -> tuple[float, tuple | None]:
         """The free path from lateral offsets ``y``, improved one waypoint at a time."""
         shape = y / (float(np.max(np.abs(y))) or 1.0)
-        path = fitted(fractions_w, shape)
-        p_cur = math.inf if path is None else exact_collision_probability(path[0], path[1], obstacles, radii)
+        p_cur, path = priced(fractions_w, shape)
         step_y = 0.25
         while step_y > 2e-3:
             improved = False
@@ -340,10 +345,7 @@ def risk_limit(scene: Scene, budget_s: float, offsets: int = 41, fractions: int 
                 for sign in (1.0, -1.0):
                     trial = shape.copy()
                     trial[k] += sign * step_y
-                    trial_path = fitted(fractions_w, trial)
-                    if trial_path is None:
-                        continue
-                    p = exact_collision_probability(trial_path[0], trial_path[1], obstacles, radii)
+                    p, trial_path = priced(fractions_w, trial)
                     if p < p_cur:
                         p_cur, path, shape, improved = p, trial_path, trial, True
             if not improved:

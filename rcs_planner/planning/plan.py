@@ -53,6 +53,12 @@ class Plan:
         return self.status is Status.SOLVED
 
     @property
+    def travel_time_bound(self) -> float | None:
+        """The bound of the travel time this plan was solved with (``risk.travel_time_bound`` of its
+        settings); None when free or when the plan has no settings."""
+        return self.settings["risk"]["travel_time_bound"] if self.settings else None
+
+    @property
     def positions(self) -> np.ndarray:
         """Knot positions, shape (K, 2)."""
         return np.column_stack([self.x, self.y])

@@ -109,7 +109,7 @@ def budget_risk(found: BudgetResult, job: PlanJob) -> dict:
     job's obstacles, and the arrival time of the plan it continues (its travel time bound less the
     time since it started)."""
     settings = found.risk_settings(job.scene)
-    bound = job.warm.settings.get("risk", {}).get("travel_time_bound") if job.warm.settings else None
+    bound = job.warm.travel_time_bound
     settings["travel_time_bound"] = None if bound is None else float(bound) - job.shift
     return settings
 
