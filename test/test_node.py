@@ -709,7 +709,9 @@ def static(context: Context) -> Iterator[Static]:
 
 
 def test_planners_in_namespaces_do_not_cross_talk(static: Static):
-    assert spin_until(static.executor, lambda: static.plans("ns1") > 0 and static.plans("ns2") > 0, FIRST_PLAN_S)
+    # a plan is published from the worker thread before the node records it on its executor: wait for both
+    assert spin_until(static.executor, lambda: all(static.plans(ns) > 0 and static.planners[ns].last_scene is not None
+                                                   for ns in ("ns1", "ns2")), FIRST_PLAN_S)
     for ns, goal, obstacles in (("ns1", NS1_GOAL, NS1_OBSTACLES), ("ns2", NS2_GOAL, NS2_OBSTACLES)):
         planner, probe = static.planners[ns], static.probes[ns]
         for path in probe.plans:
