@@ -17,11 +17,12 @@ RADIUS = 0.6
 VARIANCE = 0.1
 
 
-def single_obstacle_problem(obstacle_as_state: bool = False) -> OptimalControlProblem:
+def single_obstacle_problem(obstacle_as_state: bool = False, relevance_weight=None) -> OptimalControlProblem:
     """The paper's single-obstacle problem: constant-speed agent, heading control, free time.
 
     With ``obstacle_as_state`` the obstacle's y is a state with y_o' = -v_o, so its
     sensitivity is propagated by S' = A S + B; otherwise its motion enters g directly.
+    ``relevance_weight(xa, ya, t)`` gives the constraint's relevance weight (None: 1).
     """
     ocp = OptimalControlProblem(FreeTime(guess=12.0, lower=1.0, upper=100.0), name="single_obstacle")
     xa = ocp.state("xa")
@@ -42,7 +43,8 @@ def single_obstacle_problem(obstacle_as_state: bool = False) -> OptimalControlPr
         yo = OBSTACLE[1] - vo * ocp.t
     ocp.add_terminal_cost(ocp.T)
     ocp.add_terminal_constraint(ca.vertcat(xa, ya) - goal)
-    ocp.add_path_constraint(RADIUS - ca.sqrt((xa - OBSTACLE[0]) ** 2 + (ya - yo) ** 2), "obstacle")
+    ocp.add_path_constraint(RADIUS - ca.sqrt((xa - OBSTACLE[0]) ** 2 + (ya - yo) ** 2), "obstacle",
+                            relevance_weight=None if relevance_weight is None else relevance_weight(xa, ya, ocp.t))
     return ocp
 
 
@@ -67,8 +69,9 @@ def distance_to_obstacle(result) -> np.ndarray:
     return np.hypot(result.state("xa") - OBSTACLE[0], result.state("ya") - yo)
 
 
-def family_obstacle_problem(count: int) -> OptimalControlProblem:
-    """The single-obstacle problem with the obstacle as a member of a family of ``count`` slots."""
+def family_obstacle_problem(count: int, relevance_weight=None) -> OptimalControlProblem:
+    """The single-obstacle problem with the obstacle as a member of a family of ``count`` slots;
+    ``relevance_weight(xa, ya, centre, t)`` gives the member's relevance weight (None: 1)."""
     ocp = OptimalControlProblem(FreeTime(guess=12.0, lower=1.0, upper=100.0), name=f"family_{count}")
     xa = ocp.state("xa")
     ya = ocp.state("ya")
@@ -86,7 +89,9 @@ def family_obstacle_problem(count: int) -> OptimalControlProblem:
     radius = obstacle.data("radius")
     velocity = obstacle.parameter("velocity", 2)
     centre = position + velocity * ocp.t
-    obstacle.add_path_constraint(radius - ca.sqrt((xa - centre[0]) ** 2 + (ya - centre[1]) ** 2 + 1e-12))
+    obstacle.add_path_constraint(radius - ca.sqrt((xa - centre[0]) ** 2 + (ya - centre[1]) ** 2 + 1e-12),
+                                 relevance_weight=None if relevance_weight is None
+                                 else relevance_weight(xa, ya, centre, ocp.t))
     return ocp
 
 

@@ -84,6 +84,7 @@ def test_time_budget_plan_is_the_rcs_optimum_of_its_settings(planner, scene):
     assert all(p >= plan.collision_probability for _w, t, p in found.tried if t <= budget_s)
     settings = found.risk_settings(scene)
     assert settings["weight"] == found.weight_used and settings["travel_time_bound"] == found.travel_time_bound
+    assert settings["track_relevance"] == found.track_relevance == plan.settings["risk"]["track_relevance"]
     again = planner.plan(scene.with_risk(**settings), warm_start=plan)
     assert again.solved and again.iterations <= 3
     assert again.travel_time == pytest.approx(plan.travel_time, rel=1e-5)

@@ -611,3 +611,79 @@ def test_sqp_needs_multiple_shooting_and_reports_infeasible_start():
     solver = SqpSolver(single_obstacle_problem(), RiskSettings(weight=1.0), MultipleShooting(10, 2))
     res = solver.solve(data={"start": [5.0, 2.0]})  # the start is the obstacle's centre
     assert res.status is Status.INFEASIBLE
+
+
+# ----------------------------------------------------------------------------- relevance weights
+
+
+def _logistic_derivative(g: np.ndarray) -> np.ndarray:
+    s = 1.0 / (1.0 + np.exp(-np.minimum(g, 0.0)))
+    return s * (1.0 - s)
+
+
+@pytest.mark.parametrize("method", ["ipopt", "sqp"])
+def test_a_relevance_weight_multiplies_the_relevance(method):
+    """S_r = diag(w rho(g)) S_g with a state-dependent w, for a problem's row and a family member's,
+    with both solvers; the plan differs from the unweighted one."""
+    from core_problems import family_obstacle_problem, single_obstacle_members
+
+    from rcs_planner.core.sqp import SqpSolver
+
+    def w(xa):
+        return 1.0 + 0.1 * xa
+
+    solver_of = SqpSolver if method == "sqp" else RcsSolver
+    settings, tr = RiskSettings(weight=1.0), MultipleShooting(40, 4)
+    guesses = swing_guesses(40, sides=(3.0,))
+    plain = solver_of(single_obstacle_problem(), settings, tr).solve(guess=guesses)
+    res = solver_of(single_obstacle_problem(relevance_weight=lambda xa, ya, t: w(xa)), settings, tr).solve(
+        guess=guesses)
+    assert plain.status is Status.SOLVED and res.status is Status.SOLVED
+    expected = w(res.state("xa")) * _logistic_derivative(res.g[:, 0]) * res.S_g[:, 0, 0]
+    assert np.max(np.abs(expected)) > 1e-3
+    assert np.allclose(res.S_r[:, 0, 0], expected, rtol=1e-9, atol=1e-12)
+    assert abs(res.T - plain.T) > 1e-4
+    fam = solver_of(family_obstacle_problem(2, relevance_weight=lambda xa, ya, c, t: w(xa)), settings, tr).solve(
+        guess=guesses, members={"obstacle": single_obstacle_members()})
+    assert fam.status is Status.SOLVED
+    assert fam.T == pytest.approx(res.T, rel=1e-6)
+    # the member's rows (the first slot; the second is inactive, g = -1 and S_g = 0)
+    expected = w(fam.state("xa"))[:, None] * _logistic_derivative(fam.g[:, :1]) * fam.S_g[:, 0, :]
+    assert np.allclose(fam.S_r[:, 0, :], expected, rtol=1e-9, atol=1e-12)
+
+
+def test_a_constant_relevance_weight_is_the_weight_squared():
+    """A constant relevance weight c scales S_r by c, so the penalty by c^2: c = 2 at alpha 1 is the
+    problem at alpha 4; c = 1 is no weight at all."""
+    guesses = swing_guesses(40, sides=(3.0,))
+    tr = MultipleShooting(40, 4)
+    doubled = RcsSolver(single_obstacle_problem(relevance_weight=lambda xa, ya, t: 2.0), RiskSettings(weight=1.0),
+                        tr).solve(guess=guesses)
+    heavier = RcsSolver(single_obstacle_problem(), RiskSettings(weight=4.0), tr).solve(guess=guesses)
+    assert doubled.status is Status.SOLVED and heavier.status is Status.SOLVED
+    assert doubled.T == pytest.approx(heavier.T, rel=1e-6)
+    assert doubled.penalty_cost == pytest.approx(heavier.penalty_cost, rel=1e-6)
+    assert single_obstacle_problem(relevance_weight=lambda xa, ya, t: 1.0).finalize().w is None
+    assert single_obstacle_problem(relevance_weight=lambda xa, ya, t: 2.0).finalize().w is not None
+
+
+def test_bad_relevance_weights_name_the_field():
+    ocp = OptimalControlProblem(final_time=1.0)
+    x = ocp.state("x")
+    u = ocp.control("u")
+    ocp.set_der(x, u)
+    ocp.set_initial(x, 0.0)
+    with pytest.raises(ValueError, match=r"add_path_constraint\(g\): relevance_weight: expected one row or one "
+                                         r"per constraint row \(2\), got 3"):
+        ocp.add_path_constraint(ca.vertcat(x - 1.0, -x - 1.0), "g", relevance_weight=ca.vertcat(1.0, 2.0, 3.0))
+    ocp.add_path_constraint(x - 1.0, "g", relevance_weight=1.0 + u**2)
+    with pytest.raises(ValueError, match="relevance weight: may not depend on"):
+        ocp.finalize()
+    fam = OptimalControlProblem(final_time=1.0)
+    y = fam.state("y")
+    fam.set_der(y, 1.0)
+    fam.set_initial(y, 0.0)
+    members = fam.family("m", 2)
+    with pytest.raises(ValueError, match=r"family m: add_path_constraint: relevance_weight: expected one row or "
+                                         r"one per constraint row \(1\), got 2"):
+        members.add_path_constraint(y - members.data("c"), relevance_weight=ca.vertcat(y, y))

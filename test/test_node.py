@@ -875,6 +875,7 @@ def test_a_time_budget_plans_the_lowest_risk_path_within_it(static: Static):
         assert float(values["travel_time_s"]) <= 1.1 * float(values["nominal_travel_time_s"]) * (1 + 1e-9)
         assert 1 <= int(values["budget_solves"]) <= 200
         assert values["obstacle_weights"] in ("uniform", "crossing_time")
+        assert values["track_relevance"] in ("true", "false")
         # the budget is a bound of the problem, and the plan keeps it (to the 6 digits of each value)
         assert float(values["travel_time_s"]) <= float(values["travel_time_bound_s"]) * (1 + 1e-5)
         assert float(values["travel_time_bound_s"]) <= 1.1 * float(values["nominal_travel_time_s"]) * (1 + 1e-5)

@@ -12,7 +12,7 @@ from rcs_planner.core.solver import Guess, Status
 from rcs_planner.core.sqp import SqpOptions
 from rcs_planner.planning.guesses import initial_guesses
 from rcs_planner.planning.obstacles import crossing_weights
-from rcs_planner.planning.planner import PlannerSettings, ScenePlanner, plan_risk, time_bounds
+from rcs_planner.planning.planner import PlannerSettings, ScenePlanner, plan_risk, time_bounds, track_normals
 from rcs_planner.planning.risk import clearance_profile
 from rcs_planner.planning.scene import Agent, Obstacle, RiskConfig, Scene, load_scene, scenario_dir
 
@@ -142,6 +142,43 @@ def test_crossing_time_weights_are_data_and_change_the_plan(planner):
     c = planner.plan(one.with_risk(obstacle_weights="crossing_time"))
     d = planner.plan(one.with_risk(weight=0.3 * w))
     assert c.travel_time == pytest.approx(d.travel_time, rel=1e-6)
+
+
+def test_track_normals_are_the_normals_of_the_one_uncertain_component():
+    obstacles = (Obstacle((5.0, 5.0), (0.0, -0.25), (0.0, 0.1)),   # y uncertain: a vertical track
+                 Obstacle((5.0, 5.0), (0.25, 0.0), (0.1, 0.0)),    # x uncertain: a horizontal track
+                 Obstacle((5.0, 5.0), (0.25, 0.0), (0.1, 0.1)),    # both: no track, weight 1
+                 Obstacle((5.0, 5.0), (0.25, 0.0), (0.0, 0.0)))    # certain: no penalty anyway
+    scene = Scene(agent=Agent(start=(0.0, 0.0), goal=(10.0, 0.0)), obstacles=obstacles,
+                  risk=RiskConfig(track_relevance=True))
+    np.testing.assert_array_equal(track_normals(scene), [[1.0, 0.0], [0.0, 1.0], [0.0, 0.0], [0.0, 0.0]])
+    np.testing.assert_array_equal(track_normals(scene.with_risk(track_relevance=False)), np.zeros((4, 2)))
+
+
+def test_track_relevance_is_data_with_its_closed_form_and_changes_the_plan(planner):
+    """risk.track_relevance needs no rebuild; the member's relevance weight is exp(-(d / 2r)^4) at a
+    distance d from the track (1 with the normal 0); on multi_n3 it changes the plan, and with both
+    velocity components uncertain (no track) it changes nothing."""
+    scene = load_scene(scenario_dir() / "multi_n3.yaml").with_risk(weight=0.3)
+    a = planner.plan(scene)
+    n_problems = len(planner._problems)
+    b = planner.plan(scene.with_risk(track_relevance=True))
+    assert len(planner._problems) == n_problems
+    assert a.solved and b.solved
+    assert a.settings["risk"]["track_relevance"] is False and b.settings["risk"]["track_relevance"] is True
+    assert np.max(np.abs(b.y - a.y)) > 0.1
+    # the weight at the agent (3, 2), t = 4 s, of an obstacle from (5, 5) at (0, -0.25) with r = 1.5:
+    # its centre (5, 4) is 2 m away in x and in y, so d = 2 for either normal and 2r = 3
+    fam = planner.problem(scene).ocp.finalize().families[0]
+    for normal, expected in (((1.0, 0.0), math.exp(-((2.0 / 3.0) ** 2) ** 2)),
+                             ((0.0, 1.0), math.exp(-((2.0 / 3.0) ** 2) ** 2)),
+                             ((0.0, 0.0), 1.0)):
+        w = fam.w([3.0, 2.0], [], 4.0, [0.0, 0.0, 30.0, 0.0, 1.0], [5.0, 5.0, 1.5, *normal], [0.0, -0.25])
+        assert float(w) == pytest.approx(expected, rel=1e-12)
+    both = scene.with_(obstacles=tuple(o.__class__(o.position, o.velocity, (0.1, 0.1), id=o.id)
+                                       for o in scene.obstacles))
+    c, d = planner.plan(both), planner.plan(both.with_risk(track_relevance=True))
+    np.testing.assert_array_equal(c.positions, d.positions)
 
 
 def test_warm_replan_uses_fewer_iterations(planner):

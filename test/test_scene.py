@@ -39,6 +39,7 @@ BAD = [
     ("unknown mode", lambda d: d["risk"].update(mode="fancy"), "risk.mode"),
     ("unknown relevance", lambda d: d["risk"].update(relevance="sigmoid"), "risk.relevance"),
     ("unknown obstacle weights", lambda d: d["risk"].update(obstacle_weights="heaviest"), "risk.obstacle_weights"),
+    ("track relevance not a bool", lambda d: d["risk"].update(track_relevance="yes"), "risk.track_relevance"),
     ("wrong type", lambda d: d["agent"].update(max_speed="fast"), "agent.max_speed"),
     ("wrong type list", lambda d: d["obstacles"][0].update(position=[1.0]), "obstacles[0].position"),
     ("wrong type samples", lambda d: d["monte_carlo"].update(samples=10.5), "monte_carlo.samples"),

@@ -41,7 +41,7 @@ from typing import Callable, Sequence
 import casadi as ca
 import numpy as np
 
-from rcs_planner.core.families import Family, FamilyFunctions, MemberValues, member_block
+from rcs_planner.core.families import Family, FamilyFunctions, MemberValues, member_block, relevance_weight_rows
 from rcs_planner.core.symbols import Variable, as_column, as_scalar, as_vector
 
 #: the public names, some defined in :mod:`rcs_planner.core.families` and :mod:`rcs_planner.core.symbols`
@@ -107,6 +107,7 @@ class OptimalControlProblem:
         self._terminal_eq: list[ca.SX] = []
         self._path: list[ca.SX] = []
         self._path_names: list[str] = []
+        self._path_weights: list[ca.SX] = []
         self.families: dict[str, Family] = {}
 
     # ----------------------------------------------------------------- declarations
@@ -258,9 +259,15 @@ class OptimalControlProblem:
         """Add terminal equalities psi(x(T), T) = 0."""
         self._terminal_eq.append(as_column(expr, "add_terminal_constraint"))
 
-    def add_path_constraint(self, expr, name: str = "") -> None:
-        """Add path inequalities g(x, p, t) <= 0 that hold for all t in [0, T]."""
-        g = as_column(expr, f"add_path_constraint({name})" if name else "add_path_constraint")
+    def add_path_constraint(self, expr, name: str = "", relevance_weight=None) -> None:
+        """Add path inequalities g(x, p, t) <= 0 that hold for all t in [0, T].
+
+        ``relevance_weight`` (an expression of x, p, d and t, one row or one per row of ``expr``;
+        default 1) multiplies each row's relevance in the penalty: S_r = diag(w rho(g)) S_g.
+        """
+        label = f"add_path_constraint({name})" if name else "add_path_constraint"
+        g = as_column(expr, label)
+        self._path_weights.append(relevance_weight_rows(relevance_weight, g.numel(), label))
         self._path.append(g)
         self._path_names.extend(
             [name or f"g{len(self._path_names) + i}" for i in range(g.numel())]
@@ -350,6 +357,7 @@ class OptimalControlProblem:
         terminal = sum(self._terminal, ca.SX(0))
         psi = ca.vertcat(*self._terminal_eq) if self._terminal_eq else ca.SX(0, 1)
         g = ca.vertcat(*self._path) if self._path else ca.SX(0, 1)
+        w = ca.vertcat(*self._path_weights) if self._path else ca.SX(0, 1)
         allowed = {
             "dynamics": [x, u, p, d, t],
             "initial value": [d],
@@ -357,6 +365,7 @@ class OptimalControlProblem:
             "terminal cost": [x, d, T],
             "terminal constraint": [x, d, T],
             "path constraint": [x, p, d, t],
+            "relevance weight": [x, p, d, t],
         }
         exprs = {
             "dynamics": f,
@@ -365,6 +374,7 @@ class OptimalControlProblem:
             "terminal cost": terminal,
             "terminal constraint": psi,
             "path constraint": g,
+            "relevance weight": w,
         }
         for label, expr in exprs.items():
             _check_depends(expr, allowed[label], label, self)
@@ -372,7 +382,9 @@ class OptimalControlProblem:
         for fam in self.families.values():
             md, mp = fam.stack("data"), fam.stack("parameter")
             gf = ca.vertcat(*fam.path) if fam.path else ca.SX(0, 1)
+            wf = ca.vertcat(*fam.relevance_weights) if fam.path else ca.SX(0, 1)
             _check_depends(gf, [x, p, d, t, md, mp], f"family {fam.name} path constraint", self)
+            _check_depends(wf, [x, p, d, t, md, mp], f"family {fam.name} relevance weight", self)
             families.append(FamilyFunctions(
                 name=fam.name,
                 count=fam.count,
@@ -381,6 +393,7 @@ class OptimalControlProblem:
                 nmp=mp.numel(),
                 ng=gf.numel(),
                 family=fam,
+                w=_weight_function(f"w_{fam.name}", wf, [x, p, t, d, md, mp], ["x", "p", "t", "d", "md", "mp"]),
             ))
         return ProblemFunctions(
             f=ca.Function("f", [x, u, p, t, d], [f], ["x", "u", "p", "t", "d"], ["xdot"]),
@@ -395,6 +408,7 @@ class OptimalControlProblem:
             nd=d.numel(),
             ng=g.numel(),
             families=families,
+            w=_weight_function("w", w, [x, p, t, d], ["x", "p", "t", "d"]),
         )
 
     def data_vector(self, values: dict | None) -> np.ndarray:
@@ -465,4 +479,12 @@ class ProblemFunctions:
     ng: int
     families: list["FamilyFunctions"] = field(default_factory=list)
     extra: dict = field(default_factory=dict)
+    #: w(x, p, t, d): the relevance weight of each row of g (None: all 1)
+    w: ca.Function | None = None
 
+
+def _weight_function(name: str, w: ca.SX, inputs: list, names: list[str]) -> ca.Function | None:
+    """The relevance weights ``w`` as a Function of ``inputs``; None when every row is the constant 1."""
+    if w.numel() == 0 or (w.is_constant() and np.all(np.asarray(ca.DM(w)) == 1.0)):
+        return None
+    return ca.Function(name, inputs, [w], names, ["w"])

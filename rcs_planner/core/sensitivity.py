@@ -13,7 +13,9 @@ z = [x; vec S] and the penalty integrand of each mode:
 with Q = alpha * diag(q_j) over the entries of column j (parameter j): q = 1 by default,
 or the parameter variances. Only the structurally non-zero entries of S become states:
 a state whose dynamics do not depend on p, directly or through other states, has an
-identically zero sensitivity and costs nothing.
+identically zero sensitivity and costs nothing. A path constraint may carry a relevance weight
+w(x, p, t) per row (``add_path_constraint(..., relevance_weight=w)``, default 1), which
+multiplies its relevance: S_r = diag(w rho(g)) S_g.
 
 A family's member (see :class:`~rcs_planner.core.ocp.Family`) adds its own rows: with member
 parameters m, S_g = [dg/dx S + dg/dp, dg/dm] and the penalty weights [q; q_m]. Its terms
@@ -98,6 +100,8 @@ class SensitivityModel:
         g = pf.g(x, p, t, d)
         Sg = ca.jacobian(g, x) @ S + ca.jacobian(g, p)
         rho = self.rho(g) if pf.ng else ca.SX(0, 1)
+        if pf.ng and pf.w is not None:
+            rho = pf.w(x, p, t, d) * rho
         Sr = ca.diag(rho) @ Sg if pf.ng else ca.SX(0, pf.np_)
         alpha = ca.SX.sym("alpha")
         qw = ca.SX.sym("qw", pf.np_)
@@ -134,7 +138,10 @@ class SensitivityModel:
         mq = ca.SX.sym("mq", ff.nmp)
         g = ff.g(x, p, t, d, md, mp)
         Sg = ca.horzcat(ca.jacobian(g, x) @ S + ca.jacobian(g, p), ca.jacobian(g, mp))
-        Sr = ca.diag(self.rho(g)) @ Sg if ff.ng else ca.SX(0, Sg.size2())
+        rho = self.rho(g)
+        if ff.ng and ff.w is not None:
+            rho = ff.w(x, p, t, d, md, mp) * rho
+        Sr = ca.diag(rho) @ Sg if ff.ng else ca.SX(0, Sg.size2())
         penalty = ca.SX(0)
         if self.mode in ("rcs", "constraint_sensitivity") and Sg.size2() and ff.ng:
             penalty = _weighted_squares(alpha, ca.vertcat(qw, mq), Sr if self.mode == "rcs" else Sg)

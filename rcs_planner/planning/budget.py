@@ -7,9 +7,12 @@ of its chain (continuation in alpha): the planner's multi-start, and one chain f
 either side of the start-goal line at 2, 4 and 6 safe distances
 (:func:`rcs_planner.planning.guesses.swing_guesses`, the shape of the best open-loop paths on
 crossing-obstacle layouts: homotopy classes the multi-start's continuation does not reach). There
-is one set of chains for each per-obstacle weighting of the penalty (``risk.obstacle_weights``: the
-scene's own first, then the other), and a chain that reaches the path of another of its set is
-dropped. Every solved plan is priced by its exact collision probability
+is one set of chains for each variant of the penalty (:func:`variants`: the scene's own first),
+and a chain that reaches the path of another of its set is dropped. The variants are each
+per-obstacle weighting (``risk.obstacle_weights``) with and without the track relevance
+(``risk.track_relevance``, which counts an obstacle's sensitivity where the path is near the
+obstacle's track, the line its uncertain speed moves it along: where a collision can happen).
+Every solved plan is priced by its exact collision probability
 (:func:`rcs_planner.planning.planner.plan_risk_estimate`). The number of solves is bounded
 (``max_solves``) and reported.
 
@@ -44,7 +47,7 @@ __all__ = ["RISK_UNATTAINABLE", "BudgetResult", "check_risk_budget", "check_time
 #: the weights tried in turn by a risk budget's chains, after the nominal plan
 LADDER = (0.03, 0.1, 0.3, 1.0, 3.0, 10.0, 30.0, 100.0, 300.0, 1000.0)
 #: the weights tried in turn by a time budget's chains, whose travel time is bounded by the budget
-BOUNDED_LADDER = (1.0, 10.0, 100.0)
+BOUNDED_LADDER = (1.0, 10.0, 100.0, 1000.0)
 #: the first step of the per-obstacle factors' coordinate search, and the step at which it stops
 FACTOR_STEP, FACTOR_STEP_MIN = 3.0, 1.2
 #: how far under the budget the travel time is bounded, so that the solver's tolerance keeps it
@@ -105,13 +108,16 @@ class BudgetResult:
     obstacle_ids: tuple[str, ...] = ()
     #: the bound of the travel time the chosen plan was solved with (time budgets); None: free
     travel_time_bound: float | None = None
+    #: whether the chosen plan's penalty has the track relevance (``risk.track_relevance``)
+    track_relevance: bool = False
 
     def risk_settings(self, scene: Scene) -> dict:
         """The chosen plan's risk settings for :meth:`Scene.with_risk` of ``scene``, a later scene of
         the same obstacles. Factors follow the obstacle ids when those are unique (1 for a new
         obstacle), else the obstacle order when the count is the same; else they are dropped."""
         return {"weight": self.weight_used, "obstacle_weights": self.obstacle_weights,
-                "obstacle_weight_factors": self._factors_for(scene), "travel_time_bound": self.travel_time_bound}
+                "obstacle_weight_factors": self._factors_for(scene), "travel_time_bound": self.travel_time_bound,
+                "track_relevance": self.track_relevance}
 
     def _factors_for(self, scene: Scene) -> tuple[float, ...] | None:
         factors = self.obstacle_weight_factors
@@ -143,10 +149,10 @@ def plan_within_budget(planner: ScenePlanner, scene: Scene, *, time_budget: floa
     if not isinstance(max_solves, int) or max_solves < 2:
         raise ValueError(f"max_solves: must be an integer >= 2, got {max_solves!r}")
     search = _Search(planner, scene.with_risk(obstacle_weight_factors=None, travel_time_bound=None), max_solves)
-    own = scene.risk.obstacle_weights
-    nominal = search.solve(search.scene.with_risk(weight=0.0), own)
+    nominal = search.solve(search.scene.with_risk(weight=0.0), variants(search.scene)[0])
     if not nominal.solved:
-        return BudgetResult(nominal, nominal.status.value, 0.0, math.nan, budget, search.solves, search.tried(), own)
+        return BudgetResult(nominal, nominal.status.value, 0.0, math.nan, budget, search.solves, search.tried(),
+                            scene.risk.obstacle_weights, track_relevance=scene.risk.track_relevance)
     t_nominal = float(nominal.travel_time)
     if time_budget is not None:
         bound = time_budget * t_nominal * (1.0 - BOUND_MARGIN)
@@ -160,7 +166,7 @@ def plan_within_budget(planner: ScenePlanner, scene: Scene, *, time_budget: floa
     r = found.settings["risk"]  # the risk settings the chosen plan was solved with
     return BudgetResult(found, status, float(r["weight"]), t_nominal, budget, search.solves, search.tried(),
                         r["obstacle_weights"], r["obstacle_weight_factors"], tuple(o.id for o in scene.obstacles),
-                        r["travel_time_bound"])
+                        r["travel_time_bound"], r["track_relevance"])
 
 
 class _Search:
@@ -182,11 +188,12 @@ class _Search:
         return [(float(p.settings["risk"]["weight"]), float(p.travel_time), float(p.collision_probability))
                 for p in self.candidates]
 
-    def solve(self, scene: Scene, weighting: str, start: Plan | None = None, guess: object = None) -> Plan:
-        """One solve of ``scene`` with ``weighting``, warm from ``start`` or cold from ``guess`` (the
-        planner's multi-start when both are None), priced and recorded when it solves."""
+    def solve(self, scene: Scene, variant: dict, start: Plan | None = None, guess: object = None) -> Plan:
+        """One solve of ``scene`` with the penalty ``variant`` (risk settings), warm from ``start`` or
+        cold from ``guess`` (the planner's multi-start when both are None), priced and recorded
+        when it solves."""
         self.solves += 1
-        scene = scene.with_risk(obstacle_weights=weighting)
+        scene = scene.with_risk(**variant)
         if start is not None:
             plan = self.planner.plan(scene, warm_start=start)
         else:
@@ -197,36 +204,34 @@ class _Search:
         return plan
 
     def chains(self, nominal: Plan) -> list["_Chain"]:
-        """For each weighting (the scene's own first), the multi-start continued from ``nominal`` and
-        one chain from each swing guess."""
+        """For each penalty variant (:func:`variants`), the multi-start continued from ``nominal``
+        and one chain from each swing guess."""
         scene = self.scene
         swings = [g for d in SWING_OFFSETS for g in swing_guesses(scene, self.planner.settings.intervals,
                                                                   d * scene.safe_distance)]
-        own = scene.risk.obstacle_weights
-        weightings = [own] + [w for w in OBSTACLE_WEIGHTS if w != own]
-        return [_Chain(w, None if k == 0 else swings[k - 1], nominal if k == 0 else None)
-                for w in weightings for k in range(len(swings) + 1)]
+        return [_Chain(v, None if k == 0 else swings[k - 1], nominal if k == 0 else None)
+                for v in variants(scene) for k in range(len(swings) + 1)]
 
     def climb(self, chains: list["_Chain"], ladder, scene: Scene, meets: Callable[[Plan], bool],
               done: Callable[["_Chain"], bool]) -> None:
         """Each chain up ``ladder`` (weights of ``scene``), warm-started along it; a chain that is
         ``done`` stops, and one that joins another of its weighting is merged."""
         for weight in ladder:
-            reached: list[tuple[str, Plan]] = []
+            reached: list[tuple[dict, Plan]] = []
             for chain in chains:
                 if self.spent or chain.merged or done(chain):
                     continue
-                plan = self.solve(scene.with_risk(weight=weight), chain.weighting, chain.plan,
+                plan = self.solve(scene.with_risk(weight=weight), chain.variant, chain.plan,
                                   chain.guess if chain.plan is None else None)
                 if not plan.solved:
                     continue
                 chain.plan = plan
                 (chain.met if meets(plan) else chain.missed).append((weight, plan))
-                # a chain that has joined another of its weighting repeats it from here on
-                if any(w == chain.weighting and _same_path(plan, other) for w, other in reached):
+                # a chain that has joined another of its variant repeats it from here on
+                if any(v == chain.variant and _same_path(plan, other) for v, other in reached):
                     chain.merged = True
                 else:
-                    reached.append((chain.weighting, plan))
+                    reached.append((chain.variant, plan))
 
     def lowest_risk(self, nominal: Plan, bound: float, meets: Callable[[Plan], bool]) -> Plan | None:
         """The time budget: chains with the travel time bounded by ``bound``, then the per-obstacle
@@ -255,7 +260,7 @@ class _Search:
                     trial = factors.copy()
                     trial[i] *= change
                     plan = self.solve(scene.with_risk(obstacle_weight_factors=tuple(float(f) for f in trial)),
-                                      r["obstacle_weights"], start=found)
+                                      _variant_of(found), start=found)
                     if plan.solved and meets(plan) \
                             and plan.collision_probability < found.collision_probability * (1.0 - 1e-6):
                         found, factors, kept = plan, trial, True
@@ -281,7 +286,7 @@ class _Search:
                 if self.spent or not 0.0 < lo < hi:
                     break
                 mid = math.sqrt(lo * hi)
-                plan = self.solve(self.scene.with_risk(weight=mid), chain.weighting, start)
+                plan = self.solve(self.scene.with_risk(weight=mid), chain.variant, start)
                 if not plan.solved:
                     break
                 lo, hi = (lo, mid) if meets(plan) else (mid, hi)
@@ -292,16 +297,41 @@ class _Search:
 
 @dataclass
 class _Chain:
-    """One chain of the search: its per-obstacle weighting, the swing guess it starts from (None:
-    the planner's multi-start, continued from the nominal plan) and where it has got to."""
+    """One chain of the search: its penalty variant, the swing guess it starts from (None: the
+    planner's multi-start, continued from the nominal plan) and where it has got to."""
 
-    weighting: str
+    variant: dict
     guess: object
     plan: Plan | None
     met: list[tuple[float, Plan]] = field(default_factory=list)
     missed: list[tuple[float, Plan]] = field(default_factory=list)
-    #: it reached the path of another chain of its weighting, and would repeat it
+    #: it reached the path of another chain of its variant, and would repeat it
     merged: bool = False
+
+
+#: the penalty variants a budget search tries, by the risk settings that make them
+VARIANT_KEYS = ("obstacle_weights", "track_relevance")
+#: whether the search also tries the track relevance (``risk.track_relevance``)
+TRACK_RELEVANCE = (False, True)
+
+
+def variants(scene: Scene) -> list[dict]:
+    """The penalty variants of a budget search of ``scene``, its own first: each per-obstacle
+    weighting (``risk.obstacle_weights``) with and without the track relevance."""
+    own = {"obstacle_weights": scene.risk.obstacle_weights, "track_relevance": scene.risk.track_relevance}
+    out = [own]
+    for track in TRACK_RELEVANCE:
+        for weighting in OBSTACLE_WEIGHTS:
+            v = {"obstacle_weights": weighting, "track_relevance": track}
+            if v not in out:
+                out.append(v)
+    return out
+
+
+def _variant_of(plan: Plan) -> dict:
+    """The penalty variant a plan was solved with, from its risk settings."""
+    r = plan.settings["risk"]
+    return {k: r[k] for k in VARIANT_KEYS}
 
 
 def _same_path(a: Plan, b: Plan, tol: float = 1e-3) -> bool:

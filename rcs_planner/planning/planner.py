@@ -54,6 +54,9 @@ from rcs_planner.planning.risk import min_clearance
 from rcs_planner.planning.scene import Scene, validate_scene
 
 CONSTRAINT_FORMS = ("auto", "distance", "track")
+#: the half-width of the track relevance (``risk.track_relevance``), in safe distances: the
+#: weight is exp(-(d / (TRACK_WIDTH r))^4) at a distance d from the obstacle's track
+TRACK_WIDTH = 2.0
 
 #: tolerances of a real-time warm update (the node's ``warm_tol`` and ``warm_feasibility_tol``):
 #: the re-solve stops at this step, relative to each variable's scale, and this constraint
@@ -157,10 +160,11 @@ def _freeze(value):
     return value
 
 
-#: settings that do not change the problem (only how plans are made or checked)
 #: risk settings that are data of a solve, not structure
-_RISK_DATA = frozenset({"weight", "obstacle_weights", "obstacle_weight_factors", "travel_time_bound"})
+_RISK_DATA = frozenset({"weight", "obstacle_weights", "obstacle_weight_factors", "travel_time_bound",
+                        "track_relevance"})
 
+#: settings that do not change the problem (only how plans are made or checked)
 _RUN_SETTINGS = frozenset({"monte_carlo", "max_starts", "workers", "slots", "warm_tol", "warm_feasibility_tol",
                            "start_tol", "start_max_iter"})
 
@@ -249,11 +253,17 @@ class _SceneProblem:
             ratio2 = ((x - centre[0]) / width) ** 2
             indicator = ca.exp(-(ratio2 ** (gamma / 2.0)))
             g = indicator * (radius**2 - (agent[1] - centre[1]) ** 2)
+            weight = None
         else:
             lam = float(risk.constraint_power)
             dist2 = ca.sumsqr(agent - centre) + 1e-12
             g = radius**lam - dist2 ** (lam / 2.0)
-        obstacle.add_path_constraint(g, name="obstacle")
+            # the track relevance (risk.track_relevance): 1 near the line the uncertain velocity
+            # component moves the obstacle along, fading off it; the normal 0 makes it 1 everywhere
+            normal = obstacle.data("track_normal", 2)
+            ratio2 = ca.dot(agent - centre, normal) ** 2 / (TRACK_WIDTH * radius) ** 2
+            weight = ca.exp(-(ratio2**2))
+        obstacle.add_path_constraint(g, name="obstacle", relevance_weight=weight)
         self.ocp = ocp
         risk_settings = RiskSettings(mode=risk.mode, weight=risk.weight, relevance=risk.relevance,
                                      q_scaling=settings.q_scaling)
@@ -284,6 +294,8 @@ class _SceneProblem:
         }
         if self.form == "track":
             member_data["track_half_width"] = np.array([o.track_half_width for o in obs], float).reshape(-1, 1)
+        else:
+            member_data["track_normal"] = track_normals(scene)
         members = MemberValues(
             data=member_data,
             nominal={"velocity": np.array([o.velocity for o in obs], float).reshape(-1, 2)},
@@ -509,6 +521,19 @@ def obstacle_weights(scene: Scene) -> np.ndarray | None:
     if r.obstacle_weight_factors is not None:
         weights = weights * np.asarray(r.obstacle_weight_factors, float)
     return weights
+
+
+def track_normals(scene: Scene) -> np.ndarray:
+    """(N, 2) unit normals of the obstacles' tracks for the track relevance: the normal of the
+    uncertain velocity component of an obstacle with exactly one, else 0 (relevance weight 1);
+    all 0 unless ``risk.track_relevance``."""
+    out = np.zeros((len(scene.obstacles), 2))
+    if scene.risk.track_relevance:
+        for i, o in enumerate(scene.obstacles):
+            vx, vy = o.uncertain
+            if vx != vy:  # the track of an x uncertainty is horizontal: its normal is y
+                out[i] = (0.0, 1.0) if vx else (1.0, 0.0)
+    return out
 
 
 def time_bounds(scene: Scene) -> tuple[float, float]:

@@ -87,6 +87,9 @@ class RiskConfig:
     #: upper bound (s) of the travel time, a constraint of the problem (the time budget's
     #: F * T_nominal); None: only the planner's own bounds
     travel_time_bound: float | None = None
+    #: weight each obstacle's relevance by the agent's nearness to the obstacle's track, the line
+    #: its one uncertain velocity component moves it along (an RCS variant; False: the paper's)
+    track_relevance: bool = False
 
     def __post_init__(self) -> None:
         if self.obstacle_weight_factors is not None:
@@ -134,7 +137,8 @@ class Scene:
 _TOP_KEYS = {"name", "agent", "safe_distance", "obstacles", "risk", "monte_carlo"}
 _AGENT_KEYS = {"model", "start", "goal", "max_speed"}
 _OBSTACLE_KEYS = {"id", "position", "velocity", "velocity_variance", "track_half_width", "radius"}
-_RISK_KEYS = {"weight", "mode", "relevance", "constraint_power", "super_gaussian_order", "obstacle_weights"}
+_RISK_KEYS = {"weight", "mode", "relevance", "constraint_power", "super_gaussian_order", "obstacle_weights",
+              "track_relevance"}
 _MC_KEYS = {"samples", "seed"}
 
 
@@ -247,6 +251,7 @@ def scene_from_dict(data: Any, source: str | None = None) -> Scene:
         super_gaussian_order=_number(r.get("super_gaussian_order", dr.super_gaussian_order),
                                      "risk.super_gaussian_order", source),
         obstacle_weights=r.get("obstacle_weights", dr.obstacle_weights),
+        track_relevance=r.get("track_relevance", dr.track_relevance),
     )
     m = _mapping(top.get("monte_carlo"), "monte_carlo", _MC_KEYS, source)
     dm = MonteCarloConfig()
@@ -280,6 +285,8 @@ def validate_scene(scene: Scene, source: str | None = None) -> None:
         except (TypeError, ValueError) as exc:
             raise SceneError(f"{source}: {exc}" if source else str(exc)) from None
     _choice(scene.risk.obstacle_weights, "risk.obstacle_weights", OBSTACLE_WEIGHTS, source)
+    if not isinstance(scene.risk.track_relevance, bool):
+        raise _err("risk.track_relevance", f"expected true or false, got {scene.risk.track_relevance!r}", source)
     _number(scene.risk.weight, "risk.weight", source, minimum=0.0)
     _number(scene.risk.constraint_power, "risk.constraint_power", source, positive=True)
     _number(scene.risk.super_gaussian_order, "risk.super_gaussian_order", source, positive=True)

@@ -123,6 +123,9 @@ PLANNER_PARAMETERS: tuple[ParameterSpec, ...] = (
     _P("risk.obstacle_weights", "uniform", "per-obstacle weights of the penalty: uniform (Q = alpha I) or "
        "crossing_time (obstacle i weighted by (T/2 / t_i)^3, t_i its crossing time on the straight run); a budget "
        "search tries both", choices=OBSTACLE_WEIGHTS, on_change="replan"),
+    _P("risk.track_relevance", False, "weight each obstacle's relevance by the robot's nearness to the obstacle's "
+       "track, the line its one uncertain velocity component moves it along (an RCS variant; a budget search "
+       "tries both)", on_change="replan"),
     _P("risk.constraint_power", 1.0, "distance power lambda of the collision constraint r^lambda - d^lambda <= 0",
        floats=(0.1, 10.0), read_only=True),
     _P("risk.time_budget", 0.0, "0: plan with risk.weight; a factor F >= 1: the lowest-risk plan with t_f <= F x "
@@ -307,6 +310,7 @@ class NodeSettings:
     relevance: str
     constraint_power: float
     obstacle_weights: str
+    track_relevance: bool
     drift_tolerance: float
     timeout: float
     max_obstacles: int
@@ -331,7 +335,8 @@ class NodeSettings:
             max_speed=get("max_speed"), safe_distance=get("safe_distance"), start=tuple(get("start")),
             goal_tolerance=get("goal_tolerance"), weight=get("risk.weight"), mode=get("risk.mode"),
             relevance=get("risk.relevance"), constraint_power=get("risk.constraint_power"),
-            obstacle_weights=get("risk.obstacle_weights"), drift_tolerance=get("replan.drift_tolerance"),
+            obstacle_weights=get("risk.obstacle_weights"), track_relevance=get("risk.track_relevance"),
+            drift_tolerance=get("replan.drift_tolerance"),
             timeout=get("obstacle_timeout_s"),
             max_obstacles=get("max_obstacles"), samples=get("monte_carlo.samples"), seed=get("monte_carlo.seed"),
             workspace_radius=get("workspace_radius_m"), max_travel_time=get("max_travel_time_s"),

@@ -55,7 +55,8 @@ class PlanningLoop:
                                                         max_speed=s.max_speed),
                      safe_distance=s.safe_distance, obstacles=(),
                      risk=RiskConfig(weight=s.weight, mode=s.mode, relevance=s.relevance,
-                                     constraint_power=s.constraint_power, obstacle_weights=s.obstacle_weights))
+                                     constraint_power=s.constraint_power, obstacle_weights=s.obstacle_weights,
+                                     track_relevance=s.track_relevance))
 
     # ------------------------------------------------------------------ scheduling
     def _kick(self) -> None:
@@ -176,7 +177,7 @@ class PlanningLoop:
             safe_distance=s.safe_distance,
             obstacles=tuple(kept),
             risk=RiskConfig(weight=s.weight, mode=s.mode, relevance=s.relevance, constraint_power=s.constraint_power,
-                            obstacle_weights=s.obstacle_weights),
+                            obstacle_weights=s.obstacle_weights, track_relevance=s.track_relevance),
             monte_carlo=MonteCarloConfig(samples=max(s.samples, 1), seed=s.seed),
         )
         try:

@@ -226,6 +226,7 @@ class PlanningWorker:
                                "obstacle_weight_factors": found.obstacle_weight_factors,
                                "obstacle_ids": found.obstacle_ids,
                                "travel_time_bound": found.travel_time_bound,
+                               "track_relevance": found.track_relevance,
                                "nominal_travel_time": found.nominal_travel_time, "solves": found.solves,
                                **found.budget}
             elif ticket.kind == "cold" or job.warm is None:

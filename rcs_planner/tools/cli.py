@@ -73,6 +73,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--constraint-power", type=_positive_float, help="lambda in g = r^lambda - d^lambda")
     p.add_argument("--obstacle-weights", choices=OBSTACLE_WEIGHTS,
                    help="per-obstacle weights of the penalty: uniform (Q = alpha I) or crossing_time")
+    p.add_argument("--track-relevance", action=argparse.BooleanOptionalAction, default=None,
+                   help="weight each obstacle's relevance by the nearness to its track, the line its uncertain "
+                        "velocity component moves it along (an RCS variant)")
     p.add_argument("--samples", type=_positive_int, help="Monte Carlo samples")
     p.add_argument("--seed", type=_non_negative_int, help="Monte Carlo seed")
     p.add_argument("--intervals", type=_positive_int, default=40, help="control intervals (default 40)")
@@ -104,7 +107,8 @@ def apply_overrides(scene: Scene, args: argparse.Namespace) -> Scene:
     risk = scene.risk
     changes = {k: v for k, v in (("weight", args.weight), ("mode", args.mode), ("relevance", args.relevance),
                                  ("constraint_power", args.constraint_power),
-                                 ("obstacle_weights", args.obstacle_weights)) if v is not None}
+                                 ("obstacle_weights", args.obstacle_weights),
+                                 ("track_relevance", args.track_relevance)) if v is not None}
     mc = scene.monte_carlo
     mc_changes = {k: v for k, v in (("samples", args.samples), ("seed", args.seed)) if v is not None}
     return scene.with_(risk=replace(risk, **changes), monte_carlo=replace(mc, **mc_changes))
@@ -258,7 +262,9 @@ def main(argv: list[str] | None = None) -> int:
     if budgeted is not None:
         b = budgeted.budget
         print(f"  budget           {b['kind']} {b['value']:g}: {budgeted.status}, alpha {budgeted.weight_used:.4g}, "
-              f"{budgeted.obstacle_weights} obstacle weights, nominal t_f {budgeted.nominal_travel_time:.3f} s, "
+              f"{budgeted.obstacle_weights} obstacle weights"
+              f"{', track relevance' if budgeted.track_relevance else ''}, "
+              f"nominal t_f {budgeted.nominal_travel_time:.3f} s, "
               f"{budgeted.solves} solves")
         factors = budgeted.obstacle_weight_factors
         if factors is not None:
@@ -273,7 +279,8 @@ def main(argv: list[str] | None = None) -> int:
                                     obstacle_weights=budgeted.obstacle_weights,
                                     obstacle_weight_factors=None if budgeted.obstacle_weight_factors is None
                                     else list(budgeted.obstacle_weight_factors),
-                                    travel_time_bound=budgeted.travel_time_bound))
+                                    travel_time_bound=budgeted.travel_time_bound,
+                                    track_relevance=budgeted.track_relevance))
         args.json.write_text(json.dumps(data, indent=2) + "\n")
     if args.plot is not None:
         plot_plan(scene, plan, args.plot)

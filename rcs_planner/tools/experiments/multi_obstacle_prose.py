@@ -90,7 +90,11 @@ def prose_limits(h: dict) -> str:
         "the paper, and `crossing_time`, obstacle i weighted by (T/2 / t_i)^3 where t_i is when the straight run "
         "passes it (the penalty of a passage grows like t^2, its collision probability falls like 1 / t). From "
         "the best plan, a coordinate search then sets a weight factor per obstacle (the variant "
-        "`risk.obstacle_weight_factors`, Q = alpha diag(w_i f_i)), keeping a change when the exact P_c falls.",
+        "`risk.obstacle_weight_factors`, Q = alpha diag(w_i f_i)), keeping a change when the exact P_c falls. "
+        "Each weighting is searched with and without the track relevance (the variant `risk.track_relevance`): "
+        "S_r = diag(w rho(g)) S_g, where w = exp(-(d / 2r)^4) falls off with the distance d of the path from the "
+        "obstacle's track, the line its uncertain speed moves it along, so that an obstacle's sensitivity counts "
+        "where a collision can happen and not where the path is merely near the obstacle's nominal position.",
     ]
     for key in ("1.1", "1.2"):
         items = []
@@ -101,7 +105,7 @@ def prose_limits(h: dict) -> str:
             share = bud["reduction"] / lim["reduction"] if lim["reduction"] > 0 else math.nan
             items.append(f"N = {n}: RCS {pct(bud['reduction'])} against the limit's {pct(lim['reduction'])} "
                          f"({pct(share)} of it; no path beats {pct(lim['lb_reduction'])}; "
-                         f"{bud['weights']} weights)")
+                         f"{bud['weights']} weights{', track relevance' if bud['track'] else ''})")
         if items:
             out.append(f"Within +{(float(key) - 1) * 100:.0f}% t_f, the time-budget plans (`--time-budget`) "
                        "reach: " + "; ".join(items) + ".")
@@ -133,8 +137,11 @@ def prose_limits(h: dict) -> str:
     chosen = [b["weights"] for v in head.values() for b in v["rcs_budget"].values()] + [
         r["weights"] for key in ("sd01", "unseen") for rows in h.get(key, []) for r in rows]
     if chosen:
+        tracked = sum(b["track"] for v in head.values() for b in v["rcs_budget"].values()) + sum(
+            r["track"] for key in ("sd01", "unseen") for rows in h.get(key, []) for r in rows)
         out.append(f"The crossing-time weights give the chosen plan in {chosen.count('crossing_time')} of the "
-                   f"{len(chosen)} budget searches of the tables of this section, the uniform weights in the others.")
+                   f"{len(chosen)} budget searches of the tables of this section, the uniform weights in the "
+                   f"others; the track relevance is on in {tracked} of them.")
     un = [r for rows in h.get("unseen", []) for r in rows if r["share"] == r["share"]]
     if un:
         ok = [r for r in un if r["budget"] in (1.1, 1.2)]
