@@ -18,10 +18,11 @@ Every solved plan is priced by its exact collision probability
 
 - ``time_budget`` F: the plan of lowest P_c with t_f <= F * T_nominal. The budget is a constraint
   of the problem (``risk.travel_time_bound``), so each chain climbs :data:`BOUNDED_LADDER` and
-  spends the whole budget on risk. From the best plan, a coordinate search on a log scale sets one
-  weight factor per obstacle (``risk.obstacle_weight_factors``): each factor in turn is multiplied
-  and divided by a step (first :data:`FACTOR_STEP`), a change is kept when the exact P_c falls, and
-  the step shrinks to its square root after a pass that kept nothing. Which obstacle deserves how
+  spends the whole budget on risk; a chain that still leaves time unspent at the top rung climbs
+  on by factors of 10, up to :data:`MAX_WEIGHT`. From the best plan, a coordinate search on a log
+  scale sets one weight factor per obstacle (``risk.obstacle_weight_factors``): each factor in turn
+  is multiplied and divided by a step (first :data:`FACTOR_STEP`), a change is kept when the exact
+  P_c falls, and the step shrinks to its square root after a pass that kept nothing. Which obstacle deserves how
   much of the penalty depends on when and how near the path passes it, which no fixed weighting
   captures on every layout.
 - ``risk_budget`` P: the fastest plan with P_c <= P, or the status ``risk_unattainable`` with the
@@ -48,6 +49,9 @@ __all__ = ["RISK_UNATTAINABLE", "BudgetResult", "check_risk_budget", "check_time
 LADDER = (0.03, 0.1, 0.3, 1.0, 3.0, 10.0, 30.0, 100.0, 300.0, 1000.0)
 #: the weights tried in turn by a time budget's chains, whose travel time is bounded by the budget
 BOUNDED_LADDER = (1.0, 10.0, 100.0, 1000.0)
+#: the largest weight a time budget's chain climbs to, by factors of 10 after the ladder, while it
+#: leaves more than the share UNSPENT of the budget unspent
+MAX_WEIGHT, UNSPENT = 1e6, 1e-3
 #: the first step of the per-obstacle factors' coordinate search, and the step at which it stops
 FACTOR_STEP, FACTOR_STEP_MIN = 3.0, 1.2
 #: how far under the budget the travel time is bounded, so that the solver's tolerance keeps it
@@ -243,7 +247,19 @@ class _Search:
         if nominal.collision_probability <= 0.0:  # nothing to reduce
             return best()
         bounded = self.scene.with_risk(travel_time_bound=bound)
-        self.climb(self.chains(nominal), BOUNDED_LADDER, bounded, meets, lambda chain: False)
+        chains = self.chains(nominal)
+        self.climb(chains, BOUNDED_LADDER, bounded, meets, lambda chain: False)
+        # a chain that leaves time unspent at the top of the ladder climbs on: a penalty whose
+        # relevance fades fast off the obstacles' tracks needs a larger alpha to spend the budget
+        weight = BOUNDED_LADDER[-1]
+        while weight < MAX_WEIGHT and not self.spent:
+            weight *= 10.0
+            unspent = [chain for chain in chains if not chain.merged and chain.plan is not None
+                       and chain.plan.settings["risk"]["weight"] == weight / 10.0
+                       and chain.plan.travel_time < bound * (1.0 - UNSPENT)]
+            if not unspent:
+                break
+            self.climb(unspent, (weight,), bounded, meets, lambda chain: False)
         found = best()
         if found is None or found.settings["risk"]["weight"] <= 0.0 or not self.scene.obstacles:
             return found

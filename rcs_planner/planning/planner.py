@@ -205,9 +205,10 @@ def problem_key(scene: Scene, settings: PlannerSettings) -> tuple:
 class _SceneProblem:
     """The core problem of one structure and the mapping from a Scene to its data.
 
-    Obstacles are the members of the family ``obstacle``: data ``position``, ``radius`` (and
-    ``track_half_width`` for the track form), parameter ``velocity``. A velocity component
-    with variance 0 is certain: its penalty weight is 0.
+    Obstacles are the members of the family ``obstacle``: data ``position``, ``radius`` and
+    ``track_normal`` (:func:`track_normals`; ``track_half_width`` instead for the track form),
+    parameter ``velocity``. A velocity component with variance 0 is certain: its penalty weight
+    is 0.
     """
 
     def __init__(self, scene: Scene, settings: PlannerSettings, slots: int) -> None:
