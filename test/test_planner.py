@@ -11,8 +11,8 @@ import pytest
 from rcs_planner.core.solver import Guess, Status
 from rcs_planner.core.sqp import SqpOptions
 from rcs_planner.planning.guesses import initial_guesses
-from rcs_planner.planning.obstacles import crossing_weights
-from rcs_planner.planning.planner import PlannerSettings, ScenePlanner, plan_risk, time_bounds, track_normals
+from rcs_planner.planning.obstacles import crossing_weights, track_normals
+from rcs_planner.planning.planner import PlannerSettings, ScenePlanner, plan_risk, time_bounds
 from rcs_planner.planning.risk import clearance_profile
 from rcs_planner.planning.scene import Agent, Obstacle, RiskConfig, Scene, load_scene, scenario_dir
 
@@ -149,10 +149,8 @@ def test_track_normals_are_the_normals_of_the_one_uncertain_component():
                  Obstacle((5.0, 5.0), (0.25, 0.0), (0.1, 0.0)),    # x uncertain: a horizontal track
                  Obstacle((5.0, 5.0), (0.25, 0.0), (0.1, 0.1)),    # both: no track, weight 1
                  Obstacle((5.0, 5.0), (0.25, 0.0), (0.0, 0.0)))    # certain: no penalty anyway
-    scene = Scene(agent=Agent(start=(0.0, 0.0), goal=(10.0, 0.0)), obstacles=obstacles,
-                  risk=RiskConfig(track_relevance=True))
-    np.testing.assert_array_equal(track_normals(scene), [[1.0, 0.0], [0.0, 1.0], [0.0, 0.0], [0.0, 0.0]])
-    np.testing.assert_array_equal(track_normals(scene.with_risk(track_relevance=False)), np.zeros((4, 2)))
+    np.testing.assert_array_equal(track_normals(obstacles), [[1.0, 0.0], [0.0, 1.0], [0.0, 0.0], [0.0, 0.0]])
+    assert track_normals(()).shape == (0, 2)
 
 
 def test_track_relevance_is_data_with_its_closed_form_and_changes_the_plan(planner):

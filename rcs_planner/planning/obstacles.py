@@ -28,6 +28,7 @@ __all__ = [
     "relevance_gaps",
     "select_relevant",
     "select_relevant_index",
+    "track_normals",
 ]
 
 
@@ -225,6 +226,18 @@ def crossing_weights(obstacles: Sequence[Obstacle], start: Sequence[float], goal
     horizon = length / max_speed
     times = np.maximum(crossing_times(obstacles, start, goal, max_speed), CROSSING_TIME_FLOOR * horizon)
     return (0.5 * horizon / times) ** CROSSING_WEIGHT_POWER
+
+
+def track_normals(obstacles: Sequence[Obstacle]) -> np.ndarray:
+    """(N, 2) unit normals of the obstacles' tracks, the lines their one uncertain velocity component
+    moves them along (an uncertain x gives a horizontal track, normal y); 0 for an obstacle with
+    two uncertain components or none, which has no track."""
+    out = np.zeros((len(obstacles), 2))
+    for i, o in enumerate(obstacles):
+        vx, vy = o.uncertain
+        if vx != vy:
+            out[i] = (0.0, 1.0) if vx else (1.0, 0.0)
+    return out
 
 
 def drift(plan: Plan, plan_start: float, now: float, robot_xy: Sequence[float]) -> float:

@@ -48,7 +48,7 @@ from rcs_planner.core.sqp import SqpOptions, SqpSolver
 from rcs_planner.core.transcription import DirectCollocation, MultipleShooting
 from rcs_planner.planning.exact_risk import RiskEstimate, plan_collision_risk
 from rcs_planner.planning.guesses import initial_guesses
-from rcs_planner.planning.obstacles import crossing_weights
+from rcs_planner.planning.obstacles import crossing_weights, track_normals
 from rcs_planner.planning.plan import Plan
 from rcs_planner.planning.risk import min_clearance
 from rcs_planner.planning.scene import Scene, validate_scene
@@ -206,7 +206,8 @@ class _SceneProblem:
     """The core problem of one structure and the mapping from a Scene to its data.
 
     Obstacles are the members of the family ``obstacle``: data ``position``, ``radius`` and
-    ``track_normal`` (:func:`track_normals`; ``track_half_width`` instead for the track form),
+    ``track_normal`` (:func:`~rcs_planner.planning.obstacles.track_normals` with
+    ``risk.track_relevance``, else 0; ``track_half_width`` instead for the track form),
     parameter ``velocity``. A velocity component with variance 0 is certain: its penalty weight
     is 0.
     """
@@ -296,7 +297,8 @@ class _SceneProblem:
         if self.form == "track":
             member_data["track_half_width"] = np.array([o.track_half_width for o in obs], float).reshape(-1, 1)
         else:
-            member_data["track_normal"] = track_normals(scene)
+            member_data["track_normal"] = (track_normals(obs) if scene.risk.track_relevance
+                                           else np.zeros((len(obs), 2)))
         members = MemberValues(
             data=member_data,
             nominal={"velocity": np.array([o.velocity for o in obs], float).reshape(-1, 2)},
@@ -522,19 +524,6 @@ def obstacle_weights(scene: Scene) -> np.ndarray | None:
     if r.obstacle_weight_factors is not None:
         weights = weights * np.asarray(r.obstacle_weight_factors, float)
     return weights
-
-
-def track_normals(scene: Scene) -> np.ndarray:
-    """(N, 2) unit normals of the obstacles' tracks for the track relevance: the normal of the
-    uncertain velocity component of an obstacle with exactly one, else 0 (relevance weight 1);
-    all 0 unless ``risk.track_relevance``."""
-    out = np.zeros((len(scene.obstacles), 2))
-    if scene.risk.track_relevance:
-        for i, o in enumerate(scene.obstacles):
-            vx, vy = o.uncertain
-            if vx != vy:  # the track of an x uncertainty is horizontal: its normal is y
-                out[i] = (0.0, 1.0) if vx else (1.0, 0.0)
-    return out
 
 
 def time_bounds(scene: Scene) -> tuple[float, float]:
