@@ -8,10 +8,11 @@ import dataclasses
 import numpy as np
 import pytest
 
+from rcs_planner.planning import budget
 from rcs_planner.planning.budget import BudgetResult, plan_within_budget
 from rcs_planner.planning.exact_risk import exact_collision_probability, risk_lower_bound
 from rcs_planner.planning.planner import PlannerSettings, ScenePlanner, time_bounds
-from rcs_planner.planning.scene import Obstacle, SceneError, load_scene, scenario_dir
+from rcs_planner.planning.scene import Agent, Obstacle, Scene, SceneError, load_scene, scenario_dir
 from rcs_planner.ros.scheduler import Ticket
 from rcs_planner.ros.worker import PlanJob, budget_risk
 
@@ -120,3 +121,22 @@ def test_nothing_to_reduce_is_the_nominal_plan(planner, scene):
     found = plan_within_budget(planner, empty, time_budget=1.2)
     assert found.status == "solved" and found.solves == 1 and found.weight_used == 0.0
     assert found.plan.collision_probability == 0.0 and found.travel_time_bound is None
+
+
+def test_a_chain_with_time_unspent_at_the_top_rung_climbs_on(planner, monkeypatch):
+    """With the track relevance alone, alpha = 1000 leaves part of the budget unspent on a crossing
+    of one obstacle: the chains climb on by factors of 10, the chosen plan spends the budget (or has
+    reached the largest weight) and is safer than every plan of the ladder."""
+    monkeypatch.setattr(budget, "TRACK_RELEVANCE", (True,))
+    obstacle = Obstacle((8.0, 13.0), (0.25, 0.0), (0.1, 0.0), id="a")  # a horizontal track, y = 13
+    scene = Scene(agent=Agent(start=(0.0, 0.0), goal=(21.0, 21.0)), obstacles=(obstacle,)).with_risk(
+        track_relevance=True)
+    found = plan_within_budget(planner, scene, time_budget=1.2)
+    bound = 1.2 * found.nominal_travel_time
+    assert found.status == "solved" and found.track_relevance
+    assert found.weight_used > budget.BOUNDED_LADDER[-1]
+    above = sorted({w for w, _t, _p in found.tried if w > budget.BOUNDED_LADDER[-1]})
+    assert above == [10.0 ** k for k in range(4, 4 + len(above))] and above[-1] <= budget.MAX_WEIGHT
+    assert (found.plan.travel_time >= bound * (1.0 - budget.UNSPENT) * (1.0 - 1e-6)
+            or found.weight_used == budget.MAX_WEIGHT)
+    assert found.plan.collision_probability < min(p for w, _t, p in found.tried if w <= budget.BOUNDED_LADDER[-1])
