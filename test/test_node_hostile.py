@@ -10,6 +10,7 @@ next valid input gives a new valid plan. Every wait is bounded; nothing is sleep
 from __future__ import annotations
 
 import math
+import re
 import signal
 import time
 from collections.abc import Callable, Iterator
@@ -336,7 +337,10 @@ def test_stale_and_future_stamps_are_rejected(hostile: Hostile):
     h.probe.repeat_cloud(None)
     h.probe.cloud_pub.publish(pointcloud_from_obstacles(list(SCENE), now - 3600.0, "map"))
     assert h.wait_counter("stale_messages", stale + 3), h.values()
-    assert "track 'old': stamped 3600" in h.log()  # throttled per topic: the first names its track
+    # throttled per topic: the first names its track and its age (an hour, and however long the
+    # message took to be read)
+    named = re.search(r"track 'old': stamped (\d+\.\d+) s ago", h.log())
+    assert named and float(named.group(1)) >= 3600.0, h.log()
     h.probe.repeat_cloud(lambda t: h.valid_cloud())
     h.recovers("stale and future stamps")
 
