@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import time
 from collections.abc import Callable
 
 import rclpy
@@ -29,9 +30,10 @@ def run_node(make: Callable[[], Node], name: str, args: list[str] | None = None)
                 break
             except RuntimeError:
                 # rclpy's signal handler shuts the context down from another thread, at any moment: a
-                # publish or the executor's next wait set then raises RCLError (a RuntimeError). That
-                # is the shutdown asked for, not a failure.
-                if not rclpy.ok():
+                # publish, a take or the executor's next wait set then raises RCLError (a
+                # RuntimeError), sometimes before the context reads as shut down. That is the
+                # shutdown asked for, not a failure.
+                if _shut_down_within(SHUTDOWN_GRACE_S):
                     break
                 raise
     except ParameterException as exc:  # bad parameter value at start-up: say which, without a traceback
@@ -45,6 +47,20 @@ def run_node(make: Callable[[], Node], name: str, args: list[str] | None = None)
         rclpy.try_shutdown()
     if failed:
         raise SystemExit(1)
+
+
+#: how long an error in spin may wait for the context to read as shut down before it is raised
+SHUTDOWN_GRACE_S = 1.0
+
+
+def _shut_down_within(seconds: float) -> bool:
+    """Whether the context is shut down now or within ``seconds`` (polled every 10 ms)."""
+    deadline = time.monotonic() + seconds
+    while rclpy.ok():
+        if time.monotonic() >= deadline:
+            return False
+        time.sleep(0.01)
+    return True
 
 
 def guard_change_state(node: Node, warn: Callable[[str, str], None]) -> None:
