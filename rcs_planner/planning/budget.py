@@ -22,9 +22,9 @@ Every solved plan is priced by its exact collision probability
   on by factors of 10, up to :data:`MAX_WEIGHT`. From the best plan, a coordinate search on a log
   scale sets one weight factor per obstacle (``risk.obstacle_weight_factors``): each factor in turn
   is multiplied and divided by a step (first :data:`FACTOR_STEP`), a change is kept when the exact
-  P_c falls, and the step shrinks to its square root after a pass that kept nothing. Which obstacle deserves how
-  much of the penalty depends on when and how near the path passes it, which no fixed weighting
-  captures on every layout.
+  P_c falls, and the step shrinks to its square root after a pass that kept nothing. Which
+  obstacle deserves how much of the penalty depends on when and how near the path passes it,
+  which no fixed weighting captures on every layout.
 - ``risk_budget`` P: the fastest plan with P_c <= P, or the status ``risk_unattainable`` with the
   safest plan found. Each chain climbs :data:`LADDER` with a free final time, and between the last
   rung below the budget and the first within it the weight is refined by bisection on a log scale.
@@ -334,8 +334,7 @@ TRACK_RELEVANCE = (False, True)
 def variants(scene: Scene) -> list[dict]:
     """The penalty variants of a budget search of ``scene``, its own first: each per-obstacle
     weighting (``risk.obstacle_weights``) with and without the track relevance."""
-    own = {"obstacle_weights": scene.risk.obstacle_weights, "track_relevance": scene.risk.track_relevance}
-    out = [own]
+    out = [{k: getattr(scene.risk, k) for k in VARIANT_KEYS}]
     for track in TRACK_RELEVANCE:
         for weighting in OBSTACLE_WEIGHTS:
             v = {"obstacle_weights": weighting, "track_relevance": track}

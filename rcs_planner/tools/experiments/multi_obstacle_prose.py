@@ -135,14 +135,13 @@ def prose_limits(h: dict) -> str:
             + ". " + ("The paper's 95% is reached for " + ", ".join(
                 r["label"] for r in sd if r["rcs_reduction"] >= PAPER_REDUCTION) if any(
                 r["rcs_reduction"] >= PAPER_REDUCTION for r in sd) else "The paper's 95% is not reached") + ".")
-    chosen = [b["weights"] for v in head.values() for b in v["rcs_budget"].values()] + [
-        r["weights"] for key in ("sd01", "unseen") for rows in h.get(key, []) for r in rows]
-    if chosen:
-        tracked = sum(b["track"] for v in head.values() for b in v["rcs_budget"].values()) + sum(
-            r["track"] for key in ("sd01", "unseen") for rows in h.get(key, []) for r in rows)
-        out.append(f"The crossing-time weights give the chosen plan in {chosen.count('crossing_time')} of the "
-                   f"{len(chosen)} budget searches of the tables of this section, the uniform weights in the "
-                   f"others; the track relevance is on in {tracked} of them.")
+    searches = [b for v in head.values() for b in v["rcs_budget"].values()] + [
+        r for key in ("sd01", "unseen") for rows in h.get(key, []) for r in rows]
+    if searches:
+        crossing = sum(b["weights"] == "crossing_time" for b in searches)
+        out.append(f"The crossing-time weights give the chosen plan in {crossing} of the "
+                   f"{len(searches)} budget searches of the tables of this section, the uniform weights in the "
+                   f"others; the track relevance is on in {sum(b['track'] for b in searches)} of them.")
     un = [r for rows in h.get("unseen", []) for r in rows if r["share"] == r["share"]]
     if un:
         ok = [r for r in un if r["budget"] in (1.1, 1.2)]
