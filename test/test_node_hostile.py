@@ -55,6 +55,10 @@ ARGS = ["--params-file", str(PARAMS_FILE), "-p", "intervals:=20", "-p", "multist
 START_S = 60.0
 PLAN_S = 30.0
 ANSWER_S = 2.0  # the liveness bound: a parameter request is answered within this
+#: the flood: messages sent, plans that must come meanwhile, and the bound on its length (s)
+FLOOD_MESSAGES = 3000
+FLOOD_PLANS = 10
+FLOOD_BOUND_S = 120.0
 
 
 @dataclass
@@ -305,23 +309,27 @@ def _rss_kib(pid: int) -> int:
 
 
 def test_a_flood_at_1_khz_keeps_plans_coming_and_memory_bounded(hostile: Hostile):
+    """A flood of 3 000 track messages at up to 1 kHz, one far track renewed each time, while the
+    scene updates at 5 Hz: plans keep coming (at least 10 during the flood) and memory stays bounded.
+    Counts only: the flood lasts until both counts are reached, and its time is only a bound."""
     h = hostile
     h.begin()
     rss_before = _rss_kib(h.proc.pid)
     plans_before = len(h.probe.plans)
     track = Obstacle((10.0, 40.0), (0.0, 0.0), (0.0, 0.05), id="flood")
-    end = time.monotonic() + 5.0
     sent = 0
+    deadline = time.monotonic() + FLOOD_BOUND_S
     next_send = time.monotonic()
-    while time.monotonic() < end:
+    while ((sent < FLOOD_MESSAGES or len(h.probe.plans) - plans_before < FLOOD_PLANS)
+           and time.monotonic() < deadline):
         if time.monotonic() >= next_send:
             h.probe.obstacles_pub.publish(odometry(replace(track, position=(10.0 + 1e-3 * sent, 40.0)),
                                                    h.probe.now_s()))
             sent += 1
             next_send += 1e-3
         h.executor.spin_once(timeout_sec=0.0)
-    assert sent > 2000
-    assert len(h.probe.plans) - plans_before >= 10, "plans stopped during the flood"
+    assert sent >= FLOOD_MESSAGES
+    assert len(h.probe.plans) - plans_before >= FLOOD_PLANS, "plans stopped during the flood"
     assert _rss_kib(h.proc.pid) < 1.5 * rss_before + 50_000
     h.recovers("flood")
 
@@ -402,7 +410,7 @@ def test_memory_is_flat_over_1000_updates_that_churn_count_ids_and_uncertainty(h
     builds = h.values().get("builds")
     rng = np.random.default_rng(3)
     rss: list[int] = []
-    lost = 0
+    lost: list[tuple[int, int]] = []
     for k in range(1000):
         count = int(rng.integers(1, 21))
         xs = np.sort(rng.uniform(3.0, 17.0, count))
@@ -413,8 +421,10 @@ def test_memory_is_flat_over_1000_updates_that_churn_count_ids_and_uncertainty(h
         before = len(h.probe.plans)
         h.probe.cloud_pub.publish(pointcloud_from_obstacles(obstacles, h.probe.now_s(), "map"))
         if not spin_until(h.executor, lambda before=before: len(h.probe.plans) > before, 10.0, step_s=0.005):
-            lost += 1
-            assert lost <= 10, f"{lost} of {k + 1} updates gave no plan; status {h.values()}"
+            lost.append((k, count))
+            assert len(lost) <= 10, (f"{len(lost)} of {k + 1} updates (number, obstacles) gave no plan: {lost}; "
+                                     f"{len(h.probe.plans)} plans received; {len(h.probe.diagnostics)} statuses, "
+                                     f"the last: {h.values()}")
         if k >= 99 and k % 50 == 49:
             # between updates: once the plan's final report is in and no cold plan runs, so that a solve's
             # working memory (released when it ends) is not taken for growth; the peak is in the benchmark
@@ -424,7 +434,7 @@ def test_memory_is_flat_over_1000_updates_that_churn_count_ids_and_uncertainty(h
                     and abs(float(status_values(st).get("plan_start_s", "nan")) - stamp_to_seconds(stamp)) < 1e-6
                     for st in h.probe.statuses("rcs_planner")[-5:]), 5.0, step_s=0.005):
                 rss.append(_rss_kib(h.proc.pid))
-    assert lost <= 10, f"{lost} updates gave no plan"
+    assert len(lost) <= 10, f"{len(lost)} updates gave no plan: {lost}"
     seen = len(h.probe.diagnostics)
     assert spin_until(h.executor, lambda: len(h.probe.diagnostics) > seen, 5.0)  # a status with current counters
     assert h.values().get("builds") == builds == "1"

@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import math
 import signal
+import subprocess
+from collections import Counter
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -113,6 +115,15 @@ def test_bad_params_file_leaves_the_node_unconfigured_not_crashed(ros_env: dict[
     assert "risk.mode" in err and "Traceback" not in err
 
 
+def seen(probe: Probe, proc: subprocess.Popen) -> str:
+    """What a failed wait saw: the statuses the probe received (status and message, counted) and the
+    end of the process's log."""
+    counts = Counter((s.name, status_values(s).get("status"), s.message) for s in probe.diagnostics)
+    alive = "running" if proc.poll() is None else f"exited with {proc.returncode}"
+    return (f"{len(probe.diagnostics)} statuses: {dict(counts)}; process {alive}; "
+            f"log:\n{process_stderr(proc)[-3000:]}")
+
+
 def test_parameters_are_answered_while_a_long_solve_runs(ros_env: dict[str, str], probe_on, tmp_path: Path):
     """A parameter request sent while the planner works on a long first plan (20 obstacles, 8 cold
     starts, interpreted functions) is answered before that plan arrives: the executor never waits
@@ -125,7 +136,8 @@ def test_parameters_are_answered_while_a_long_solve_runs(ros_env: dict[str, str]
         client = probe.create_client(GetParameters, "/rcs_planner/get_parameters")
         assert spin_until(executor, lambda: client.service_is_ready() or planner.poll() is not None, FIRST_PLAN_S)
         assert spin_until(executor, lambda: any(status_values(s).get("status") == "ready"
-                                                for s in probe.statuses("rcs_planner")), FIRST_PLAN_S)
+                                                for s in probe.statuses("rcs_planner")), FIRST_PLAN_S), \
+            seen(probe, planner)
         assert spin_until(executor, lambda: probe.cloud_pub.get_subscription_count() > 0
                           and probe.goal_pub.get_subscription_count() > 0, FIRST_PLAN_S)
         crossing = [Obstacle((1.5 * (i + 1), 6.0 if i % 2 else -6.0), (0.0, -0.4 if i % 2 else 0.4), (0.0, 0.05),
