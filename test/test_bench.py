@@ -258,6 +258,17 @@ def test_module_runs_as_the_command(tmp_path):
     assert "--obstacles: counts must be >= 1" in proc.stderr
 
 
+#: exits with 3 on SIGINT; it sets the handler itself, since a shell's background job starts with
+#: SIGINT ignored, and Python then installs none
+POLITE = """
+import signal, time
+signal.signal(signal.SIGINT, signal.default_int_handler)
+try:
+    print("ready", flush=True)
+    time.sleep(300)
+except KeyboardInterrupt:
+    raise SystemExit(3)
+"""
 STUBBORN = """
 import signal, subprocess, sys
 signal.signal(signal.SIGINT, signal.SIG_IGN)
@@ -275,9 +286,7 @@ def test_stopping_a_node_process_escalates_to_its_process_group():
     within the bounded waits, and reported as forced (None)."""
     from rcs_planner.ros.processes import start_process, stop_processes
 
-    polite = start_process([sys.executable, "-c", "import time\ntry:\n    print('ready', flush=True)\n"
-                            "    time.sleep(300)\nexcept KeyboardInterrupt:\n    raise SystemExit(3)\n"],
-                           os.environ, stdout=subprocess.PIPE)
+    polite = start_process([sys.executable, "-c", POLITE], os.environ, stdout=subprocess.PIPE)
     stubborn = start_process([sys.executable, "-c", STUBBORN], os.environ, stdout=subprocess.PIPE)
     assert polite.stdout.readline().strip() == b"ready"
     grandchild = int(stubborn.stdout.readline())
