@@ -115,6 +115,14 @@ class BudgetResult:
     #: whether the chosen plan's penalty has the track relevance (``risk.track_relevance``)
     track_relevance: bool = False
 
+    def report(self) -> dict:
+        """What the search reports with its plan (JSON types): the budget's kind and value, the
+        solves, and the chosen plan's penalty variant and travel-time bound."""
+        return dict(self.budget, solves=self.solves, obstacle_weights=self.obstacle_weights,
+                    obstacle_weight_factors=None if self.obstacle_weight_factors is None
+                    else list(self.obstacle_weight_factors),
+                    travel_time_bound=self.travel_time_bound, track_relevance=self.track_relevance)
+
     def risk_settings(self, scene: Scene) -> dict:
         """The chosen plan's risk settings for :meth:`Scene.with_risk` of ``scene``, a later scene of
         the same obstacles. Factors follow the obstacle ids when those are unique (1 for a new

@@ -222,13 +222,8 @@ class PlanningWorker:
                 plan = found.plan
                 self.budget_search = found
                 plan.budget = {"status": found.status, "weight_used": found.weight_used,
-                               "obstacle_weights": found.obstacle_weights,
-                               "obstacle_weight_factors": found.obstacle_weight_factors,
                                "obstacle_ids": found.obstacle_ids,
-                               "travel_time_bound": found.travel_time_bound,
-                               "track_relevance": found.track_relevance,
-                               "nominal_travel_time": found.nominal_travel_time, "solves": found.solves,
-                               **found.budget}
+                               "nominal_travel_time": found.nominal_travel_time, **found.report()}
             elif ticket.kind == "cold" or job.warm is None:
                 plan = self.planner.plan(job.scene, interrupt=lambda: self._generation() > ticket.generation)
             else:

@@ -275,12 +275,7 @@ def main(argv: list[str] | None = None) -> int:
         if budgeted is not None:
             data.update(status=budgeted.status if budgeted.status == RISK_UNATTAINABLE else data["status"],
                         weight_used=budgeted.weight_used, nominal_travel_time=budgeted.nominal_travel_time,
-                        budget=dict(budgeted.budget, solves=budgeted.solves,
-                                    obstacle_weights=budgeted.obstacle_weights,
-                                    obstacle_weight_factors=None if budgeted.obstacle_weight_factors is None
-                                    else list(budgeted.obstacle_weight_factors),
-                                    travel_time_bound=budgeted.travel_time_bound,
-                                    track_relevance=budgeted.track_relevance))
+                        budget=budgeted.report())
         args.json.write_text(json.dumps(data, indent=2) + "\n")
     if args.plot is not None:
         plot_plan(scene, plan, args.plot)
