@@ -442,6 +442,18 @@ def test_max_obstacles_drops_the_least_relevant(graph: Graph):
     graph.probe.cloud_pub.publish(pointcloud_from_obstacles([], graph.probe.now_s(), "map"))
 
 
+def test_settings_are_read_once_per_parameter_change(graph: Graph):
+    """The changeable parameters are read once after each change, not once per message: the same
+    settings until a parameter is set, then its new value."""
+    node = graph.planner
+    first = node._settings()
+    assert node._settings() is first
+    with restored(node, "max_speed"):
+        assert node.set_parameters([Parameter("max_speed", value=0.9 * first.max_speed)])[0].successful
+        assert node._settings().max_speed == pytest.approx(0.9 * first.max_speed)
+    assert node._settings().max_speed == first.max_speed
+
+
 def test_a_track_without_updates_times_out(graph: Graph):
     assert graph.wait_plan(timeout_s=FIRST_PLAN_S) is not None
     ghost = Obstacle((15.0, -30.0), (0.1, 0.05), (0.01, 0.01), id="z_ghost")  # far away: changes little

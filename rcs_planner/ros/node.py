@@ -57,7 +57,7 @@ from rcs_planner.ros.parameters import (
     COLD_PARAMETERS,
     PARAMETERS,
     REPLAN_PARAMETERS,
-    NodeSettings,
+    SettingsReader,
     check_parameter,
     parse_frame_offsets,
     planner_settings,
@@ -83,6 +83,8 @@ class RcsPlannerNode(InputCallbacks, MakePlanService, PlanningLoop, LifecycleNod
         name, default, descriptor = next(p for p in PARAMETERS if p[0] == "autostart")
         self.declare_parameter(name, default, descriptor)
         self._slots: int | None = None
+        #: the changeable parameters, read again after each change
+        self._settings = SettingsReader(lambda name: self.get_parameter(name).value)
         self._active = False
         self._configured = False
         self._worker: PlanningWorker | None = None
@@ -136,6 +138,7 @@ class RcsPlannerNode(InputCallbacks, MakePlanService, PlanningLoop, LifecycleNod
             self.report.unconfigured(f"configure failed: {self.configure_error}", self._now())
             return TransitionCallbackReturn.FAILURE
         self.configure_error = ""
+        self._settings.changed()
         self.frame_id: str = self.get_parameter("frame_id").value
         self.agent_model: str = self.get_parameter("agent_model").value
         #: obstacle slots of the one problem structure (max_obstacles at start-up)
@@ -251,6 +254,7 @@ class RcsPlannerNode(InputCallbacks, MakePlanService, PlanningLoop, LifecycleNod
         return SetParametersResult(successful=not reasons, reason="; ".join(reasons))
 
     def _after_set_parameters(self, parameters: list[Parameter]) -> None:
+        self._settings.changed()
         for p in parameters:
             if p.name in COLD_PARAMETERS:
                 self._worker.budget_search = None  # the next plan searches the budget's weights again
@@ -266,9 +270,6 @@ class RcsPlannerNode(InputCallbacks, MakePlanService, PlanningLoop, LifecycleNod
             elif p.name == "startup.wait_for_obstacles_s":
                 self._scheduler.configure(startup_wait_s=p.value)
         self._kick()
-
-    def _settings(self) -> NodeSettings:
-        return NodeSettings.read(lambda name: self.get_parameter(name).value)
 
     def _now(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9

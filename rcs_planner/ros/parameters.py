@@ -348,6 +348,24 @@ class NodeSettings:
         )
 
 
+class SettingsReader:
+    """A node's :class:`NodeSettings`, read from its parameters once after each change."""
+
+    def __init__(self, get: Callable[[str], object]) -> None:
+        self._get = get
+        self._read: NodeSettings | None = None
+
+    def __call__(self) -> NodeSettings:
+        """The settings, read now if a parameter changed since the last read."""
+        if self._read is None:
+            self._read = NodeSettings.read(self._get)
+        return self._read
+
+    def changed(self) -> None:
+        """Parameters changed: the next call reads them again."""
+        self._read = None
+
+
 def planner_settings(get: Callable[[str], object]) -> PlannerSettings:
     """The planner of the node's read-only parameters (``get(name)``: a parameter's value): SQP with
     ``max_obstacles`` slots, warm re-solves to real-time tolerances, P_c left to the worker."""
