@@ -454,6 +454,30 @@ def test_settings_are_read_once_per_parameter_change(graph: Graph):
     assert node._settings().max_speed == first.max_speed
 
 
+class _MutedGuard:
+    """A guard condition whose every trigger is lost."""
+
+    def trigger(self) -> None:
+        pass
+
+
+def test_results_whose_wake_up_is_lost_are_still_taken(graph: Graph):
+    """The worker wakes the executor with a guard condition to take its results. When those wake-ups
+    are lost (rmw_wait can miss a trigger that races it), the heartbeat takes them: with every trigger
+    dropped, plans still finish, are counted, and the next ones follow."""
+    node = graph.planner
+    guard = node._guard
+    node._guard = _MutedGuard()
+    try:
+        published = node.published_plans
+        assert spin_until(graph.executor, lambda: node.published_plans >= published + 3, WAIT_S), \
+            f"{node.published_plans - published} plans taken; status {node.report.last_status}"
+    finally:
+        node._guard = guard
+    published = node.published_plans
+    assert spin_until(graph.executor, lambda: node.published_plans > published, WAIT_S)
+
+
 def test_a_track_without_updates_times_out(graph: Graph):
     assert graph.wait_plan(timeout_s=FIRST_PLAN_S) is not None
     ghost = Obstacle((15.0, -30.0), (0.1, 0.05), (0.01, 0.01), id="z_ghost")  # far away: changes little

@@ -95,9 +95,10 @@ class RcsPlannerNode(InputCallbacks, MakePlanService, PlanningLoop, LifecycleNod
         guard_change_state(self, self.report.warn)
         self._reset_state()
         self.configure_error = ""
-        #: republishes the last status with current counters (in every lifecycle state)
+        #: republishes the last status with current counters (in every lifecycle state), and takes
+        #: results whose wake-up was lost
         self._heartbeat = self.create_timer(DIAGNOSTICS_PERIOD_S, self.report.guarded("heartbeat",
-                                                                                      self.report.heartbeat))
+                                                                                      self._on_heartbeat))
         if self.get_parameter("autostart").value:
             if self.trigger_configure() == TransitionCallbackReturn.SUCCESS:
                 self.trigger_activate()

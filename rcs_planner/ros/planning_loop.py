@@ -38,7 +38,7 @@ MIN_WAKE_S = 1e-4
 
 class PlanningLoop:
     """Scheduling and results of :class:`~rcs_planner.ros.node.RcsPlannerNode` (a mixin: it uses the
-    node's ``report``, ``_scheduler``, ``_worker``, ``_wake`` timer, ``_events``, ``_guard``,
+    node's ``report``, ``_scheduler``, ``_worker``, ``_wake`` timer, ``_events``, ``_guard``, ``_configured``,
     publishers, settings and stored inputs)."""
 
     def _report_state(self, level: bytes, key: str, message: str, now: float, s: NodeSettings | None = None) -> None:
@@ -205,6 +205,14 @@ class PlanningLoop:
             self._guard.trigger()
         except RuntimeError:  # the guard is gone while the node shuts down: nothing to wake
             pass
+
+    def _on_heartbeat(self) -> None:
+        """Take the worker's results whose wake-up was lost, then republish the status. The guard
+        condition's trigger can be missed by rmw_wait when it races the wait (ros2/rmw_fastrtps#895),
+        and nothing would wake the executor for those results again: the node would wait forever."""
+        if self._configured and not self._events.empty():
+            self._on_events()
+        self.report.heartbeat()
 
     def _on_events(self) -> None:
         while True:
