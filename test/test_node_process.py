@@ -135,7 +135,8 @@ def test_parameters_are_answered_while_a_long_solve_runs(ros_env: dict[str, str]
     try:
         client = probe.create_client(GetParameters, "/rcs_planner/get_parameters")
         assert spin_until(executor, lambda: client.service_is_ready() or planner.poll() is not None, FIRST_PLAN_S)
-        assert spin_until(executor, lambda: any(status_values(s).get("status") == "ready"
+        # built: "ready", then at once "waiting_for_goal", which is all that a late subscriber may see
+        assert spin_until(executor, lambda: any(status_values(s).get("status") in ("ready", "waiting_for_goal")
                                                 for s in probe.statuses("rcs_planner")), FIRST_PLAN_S), \
             seen(probe, planner)
         assert spin_until(executor, lambda: probe.cloud_pub.get_subscription_count() > 0
