@@ -678,6 +678,27 @@ def test_a_bad_parameter_at_start_up_leaves_the_node_unconfigured_with_the_reaso
         manual.destroy_node()
 
 
+def test_a_parameter_set_while_unconfigured_applies_at_the_next_configure(context: Context):
+    """After cleanup a changed parameter is accepted (not an error of the node's reaction to it) and
+    the next configure reads it; that reaction then runs once per change, not once per configure."""
+    node = RcsPlannerNode(context=context, namespace="recfg", cli_args=PARAMS_ARGS, parameter_overrides=FAST)
+    success = TransitionCallbackReturn.SUCCESS
+    try:
+        assert node.trigger_deactivate() == success and node.trigger_cleanup() == success
+        result = node.set_parameters([Parameter("risk.time_budget", value=1.1)])[0]
+        assert result.successful, result.reason
+        assert node.trigger_configure() == success
+        assert node._settings().time_budget == pytest.approx(1.1)
+        changes: list[str] = []
+        changed = node._scheduler.changed
+        node._scheduler.changed = lambda trigger, **kw: (changes.append(trigger), changed(trigger, **kw))[1]
+        assert node.set_parameters([Parameter("risk.time_budget", value=1.2)])[0].successful
+        assert changes == ["parameter risk.time_budget"]
+        assert node._settings().time_budget == pytest.approx(1.2)
+    finally:
+        node.destroy_node()
+
+
 # ============================================================================= static planners in namespaces
 NS1_GOAL = (20.0, 0.0)
 NS2_GOAL = (0.0, 20.0)

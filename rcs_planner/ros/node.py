@@ -85,6 +85,7 @@ class RcsPlannerNode(InputCallbacks, MakePlanService, PlanningLoop, LifecycleNod
         self._slots: int | None = None
         #: the changeable parameters, read again after each change
         self._settings = SettingsReader(lambda name: self.get_parameter(name).value)
+        self.add_post_set_parameters_callback(self._after_set_parameters)
         self._active = False
         self._configured = False
         self._worker: PlanningWorker | None = None
@@ -95,8 +96,7 @@ class RcsPlannerNode(InputCallbacks, MakePlanService, PlanningLoop, LifecycleNod
         guard_change_state(self, self.report.warn)
         self._reset_state()
         self.configure_error = ""
-        #: republishes the last status with current counters (in every lifecycle state), and takes
-        #: results whose wake-up was lost
+        #: republishes the last status with current counters (in every state); takes lost-wake-up results
         self._heartbeat = self.create_timer(DIAGNOSTICS_PERIOD_S, self.report.guarded("heartbeat",
                                                                                       self._on_heartbeat))
         if self.get_parameter("autostart").value:
@@ -175,8 +175,6 @@ class RcsPlannerNode(InputCallbacks, MakePlanService, PlanningLoop, LifecycleNod
         #: periodic: track expiry, drift and goal checks
         self._housekeeping = self.create_timer(1.0 / self.get_parameter("replan_rate_hz").value,
                                                self.report.guarded("housekeeping", self._on_housekeeping))
-        if not self._configured:
-            self.add_post_set_parameters_callback(self._after_set_parameters)
         self._configured = True
         self.report.last_state = None
         self._report_state(OK, NodeStatus.BUILDING.value, f"building the problem ({self._slots} obstacle slots)",
@@ -256,6 +254,8 @@ class RcsPlannerNode(InputCallbacks, MakePlanService, PlanningLoop, LifecycleNod
 
     def _after_set_parameters(self, parameters: list[Parameter]) -> None:
         self._settings.changed()
+        if not self._configured:  # nothing to replan or retime; configure reads the new values
+            return
         for p in parameters:
             if p.name in COLD_PARAMETERS:
                 self._worker.budget_search = None  # the next plan searches the budget's weights again
