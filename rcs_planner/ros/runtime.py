@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import signal
 import time
 from collections.abc import Callable
 
@@ -17,16 +18,23 @@ __all__ = ["guard_change_state", "run_node"]
 def run_node(make: Callable[[], Node], name: str, args: list[str] | None = None) -> None:
     """``rclpy.init``, build the node with ``make()``, spin it until SIGINT or SIGTERM, destroy it and
     shut down. A bad parameter at start-up ends the process with status 1 and the reason, without
-    a traceback."""
+    a traceback. SIGINT, like SIGTERM, only shuts the context down: Python's own handler would raise
+    KeyboardInterrupt wherever the main thread is, even halfway through building an rclpy object,
+    which then fails when it is collected and prints a traceback at exit."""
+    signal.signal(signal.SIGINT, _ignore_signal)  # rclpy's handler, installed by init, chains to it
     rclpy.init(args=args)
     node = None
     failed = False
     try:
-        node = make()
-        while rclpy.ok():
+        try:
+            node = make()
+        except RuntimeError:  # SIGINT or SIGTERM while the node was being built
+            if not _shut_down_within(SHUTDOWN_GRACE_S):
+                raise
+        while node is not None and rclpy.ok():
             try:
                 rclpy.spin(node)
-            except (KeyboardInterrupt, ExternalShutdownException):
+            except ExternalShutdownException:
                 break
             except RuntimeError:
                 # rclpy's signal handler shuts the context down from another thread, at any moment: a
@@ -39,8 +47,6 @@ def run_node(make: Callable[[], Node], name: str, args: list[str] | None = None)
     except ParameterException as exc:  # bad parameter value at start-up: say which, without a traceback
         get_logger(name).fatal(f"invalid parameters: {exc}")
         failed = True
-    except KeyboardInterrupt:  # SIGINT while the node was being built
-        pass
     finally:
         if node is not None:
             node.destroy_node()
@@ -51,6 +57,10 @@ def run_node(make: Callable[[], Node], name: str, args: list[str] | None = None)
 
 #: how long an error in spin may wait for the context to read as shut down before it is raised
 SHUTDOWN_GRACE_S = 1.0
+
+
+def _ignore_signal(signum: int, frame: object) -> None:
+    """A Python-level signal handler that does nothing (rclpy's own handler acts on the signal)."""
 
 
 def _shut_down_within(seconds: float) -> bool:
