@@ -10,7 +10,8 @@ import pytest
 
 from rcs_planner.planning import budget
 from rcs_planner.planning.budget import BudgetResult, plan_within_budget
-from rcs_planner.planning.exact_risk import exact_collision_probability, risk_lower_bound
+from rcs_planner.planning.exact_risk import exact_collision_probability, risk_limit, risk_lower_bound
+from rcs_planner.planning.guesses import path_guess
 from rcs_planner.planning.planner import PlannerSettings, ScenePlanner, time_bounds
 from rcs_planner.planning.scene import Agent, Obstacle, Scene, SceneError, load_scene, scenario_dir
 from rcs_planner.ros.scheduler import Ticket
@@ -140,3 +141,26 @@ def test_a_chain_with_time_unspent_at_the_top_rung_climbs_on(planner, monkeypatc
     assert (found.plan.travel_time >= bound * (1.0 - budget.UNSPENT) * (1.0 - 1e-6)
             or found.weight_used == budget.MAX_WEIGHT)
     assert found.plan.collision_probability < min(p for w, _t, p in found.tried if w <= budget.BOUNDED_LADDER[-1])
+
+
+def test_the_guide_follows_the_quick_limit_path(planner, scene):
+    """The guided chains start from the safest open-loop path of a quick limit search, one per penalty
+    variant; without an exact P_c (two uncertain components) or for a line agent there is no guide."""
+    search = budget._Search(planner, scene, max_solves=10)
+    budget_s = 1.1 * 30.0
+    guide = search.guide(budget_s)
+    safest = risk_limit(scene, budget_s, **budget.GUIDE_SEARCH)
+    expected = path_guess(scene, planner.settings.intervals, safest.xy)
+    assert guide.T == pytest.approx(expected.T) and guide.T <= budget_s * (1 + 1e-9)
+    np.testing.assert_allclose(guide.x, expected.x)
+    np.testing.assert_allclose(guide.x[[0, -1], :2], [scene.agent.start, scene.agent.goal], atol=1e-9)
+    assert safest.collision_probability < safest.straight  # the guide leaves the line
+    chains = search.chains(None, guide)
+    guided = [chain for chain in chains if chain.guided]
+    assert [chain.variant for chain in guided] == budget.variants(scene)
+    assert all(chain.guess is guide and chain.plan is None for chain in guided)
+    assert not any(chain.guided for chain in search.chains(None))
+    both = scene.with_(obstacles=(Obstacle((10.0, 5.0), (0.0, -0.3), (0.1, 0.1), id="a"),))
+    assert budget._Search(planner, both, 10).guide(budget_s) is None
+    line = load_scene(scenario_dir() / "car_vs_train.yaml")
+    assert line.agent.model == "line" and budget._Search(planner, line, 10).guide(budget_s) is None

@@ -109,3 +109,23 @@ def test_a_seed_path_is_a_candidate_of_the_limit():
     # too slow for the budget: not a candidate as it is, and the path returned keeps the budget
     tight = risk_limit(scene, 30.5, offsets=3, fractions=2, seeds=[(seed_t, seed_xy)])
     assert tight.t[-1] <= 30.5 * (1 + 1e-9) < seed_t[-1]
+
+
+def test_a_quick_limit_is_priced_on_the_default_grid():
+    """Fewer waypoints and a coarse pricing grid make a quick search: its answer is priced again on
+    the default grid and is still never worse than the straight line, nor better than the bound."""
+    scene = load_scene(scenario_dir() / "multi_n3.yaml")
+    budget = 1.1 * 30.0
+    quick = risk_limit(scene, budget, offsets=5, fractions=3, waypoints=(5,), refine=3)
+    radii = [scene.safe_distance_of(o) for o in scene.obstacles]
+    assert quick.t[-1] <= budget * (1 + 1e-9)
+    assert quick.collision_probability == pytest.approx(
+        exact_collision_probability(quick.t, quick.xy, scene.obstacles, radii), abs=1e-12)
+    straight = exact_collision_probability([0.0, 30.0], [scene.agent.start, scene.agent.goal], scene.obstacles, radii)
+    assert quick.straight == pytest.approx(straight, abs=1e-6)  # the same line on other knots
+    assert quick.lower_bound <= quick.collision_probability <= quick.straight
+    # the coarse grid prices close to the default one
+    assert exact_collision_probability(quick.t, quick.xy, scene.obstacles, radii, refine=3) == pytest.approx(
+        quick.collision_probability, abs=0.01)
+    with pytest.raises(ValueError, match="waypoints"):
+        risk_limit(scene, budget, waypoints=())

@@ -6,7 +6,9 @@ nominal path (alpha = 0). Then it runs chains of solves, each warm-started from 
 of its chain (continuation in alpha): the planner's multi-start, and one chain from each swing to
 either side of the start-goal line at 2, 4 and 6 safe distances
 (:func:`rcs_planner.planning.guesses.swing_guesses`, the shape of the best open-loop paths on
-crossing-obstacle layouts: homotopy classes the multi-start's continuation does not reach). There
+crossing-obstacle layouts: homotopy classes the multi-start's continuation does not reach). A time
+budget adds a guided chain: from the safest open-loop path that a quick exact-P_c search finds
+within the budget (:meth:`_Search.guide`), which may pass each obstacle on another side. There
 is one set of chains for each variant of the penalty (:func:`variants`: the scene's own first),
 and a chain that reaches the path of another of its set is dropped. The variants are each
 per-obstacle weighting (``risk.obstacle_weights``) with and without the track relevance
@@ -22,7 +24,8 @@ Every solved plan is priced by its exact collision probability
   on by factors of 10, up to :data:`MAX_WEIGHT`. From the best plan, a coordinate search on a log
   scale sets one weight factor per obstacle (``risk.obstacle_weight_factors``): each factor in turn
   is multiplied and divided by a step (first :data:`FACTOR_STEP`), a change is kept when the exact
-  P_c falls, and the step shrinks to its square root after a pass that kept nothing. Which
+  P_c falls, and the step shrinks to its square root after a pass that kept nothing. It runs from
+  the best plan, and also from the guided chains' best when that is another path. Which
   obstacle deserves how much of the penalty depends on when and how near the path passes it,
   which no fixed weighting captures on every layout.
 - ``risk_budget`` P: the fastest plan with P_c <= P, or the status ``risk_unattainable`` with the
@@ -38,7 +41,8 @@ from typing import Callable
 
 import numpy as np
 
-from rcs_planner.planning.guesses import swing_guesses
+from rcs_planner.planning.exact_risk import exactly_computable, risk_limit
+from rcs_planner.planning.guesses import path_guess, swing_guesses
 from rcs_planner.planning.plan import Plan
 from rcs_planner.planning.planner import ScenePlanner, attach_risk
 from rcs_planner.planning.scene import OBSTACLE_WEIGHTS, Scene
@@ -60,6 +64,9 @@ BOUND_MARGIN = 1e-6
 SWING_OFFSETS = (2.0, 4.0, 6.0)
 #: bisection steps of the weight after the ladder
 BISECTIONS = 4
+#: the quick search for the safest open-loop path within a time budget that guides the guided
+#: chains (:func:`rcs_planner.planning.exact_risk.risk_limit` on a coarse grid)
+GUIDE_SEARCH = {"offsets": 21, "fractions": 5, "waypoints": (9, 17), "refine": 5}
 
 
 def check_time_budget(value: float, name: str = "time_budget") -> float:
@@ -215,14 +222,26 @@ class _Search:
             self.candidates.append(plan)
         return plan
 
-    def chains(self, nominal: Plan) -> list["_Chain"]:
-        """For each penalty variant (:func:`variants`), the multi-start continued from ``nominal``
-        and one chain from each swing guess."""
+    def chains(self, nominal: Plan, guide: object = None) -> list["_Chain"]:
+        """For each penalty variant (:func:`variants`), the multi-start continued from ``nominal``,
+        one chain from each swing guess and, given a ``guide`` guess, one chain from it (guided)."""
         scene = self.scene
         swings = [g for d in SWING_OFFSETS for g in swing_guesses(scene, self.planner.settings.intervals,
                                                                   d * scene.safe_distance)]
-        return [_Chain(v, None if k == 0 else swings[k - 1], nominal if k == 0 else None)
-                for v in variants(scene) for k in range(len(swings) + 1)]
+        out = [_Chain(v, None if k == 0 else swings[k - 1], nominal if k == 0 else None)
+               for v in variants(scene) for k in range(len(swings) + 1)]
+        if guide is not None:
+            out += [_Chain(v, guide, None, guided=True) for v in variants(scene)]
+        return out
+
+    def guide(self, budget_s: float) -> object:
+        """The guess along the safest open-loop path found quickly within ``budget_s`` (exact P_c,
+        :data:`GUIDE_SEARCH`), or None when the exact P_c does not apply or the agent keeps to a line."""
+        obstacles = self.scene.obstacles
+        if not obstacles or not exactly_computable(obstacles) or self.scene.agent.model == "line":
+            return None  # a line agent cannot leave its line
+        safest = risk_limit(self.scene, budget_s, **GUIDE_SEARCH)
+        return path_guess(self.scene, self.planner.settings.intervals, safest.xy)
 
     def climb(self, chains: list["_Chain"], ladder, scene: Scene, meets: Callable[[Plan], bool],
               done: Callable[["_Chain"], bool]) -> None:
@@ -247,15 +266,16 @@ class _Search:
 
     def lowest_risk(self, nominal: Plan, bound: float, meets: Callable[[Plan], bool]) -> Plan | None:
         """The time budget: chains with the travel time bounded by ``bound``, then the per-obstacle
-        factors' coordinate search from the best plan."""
-        def best() -> Plan | None:
-            within = [plan for plan in self.candidates if meets(plan)]
+        factors' coordinate search from the best plan, and from the guided chains' best when that
+        is another path (the solves left are shared between the two)."""
+        def best(plans: list[Plan]) -> Plan | None:
+            within = [plan for plan in plans if meets(plan)]
             return min(within, key=lambda plan: (plan.collision_probability, plan.travel_time), default=None)
 
         if nominal.collision_probability <= 0.0:  # nothing to reduce
-            return best()
+            return best(self.candidates)
         bounded = self.scene.with_risk(travel_time_bound=bound)
-        chains = self.chains(nominal)
+        chains = self.chains(nominal, self.guide(bound))
         self.climb(chains, BOUNDED_LADDER, bounded, meets, lambda chain: False)
         # a chain that leaves time unspent at the top of the ladder climbs on: a penalty whose
         # relevance fades fast off the obstacles' tracks needs a larger alpha to spend the budget
@@ -268,18 +288,30 @@ class _Search:
             if not unspent:
                 break
             self.climb(unspent, (weight,), bounded, meets, lambda chain: False)
-        found = best()
+        found = best(self.candidates)
         if found is None or found.settings["risk"]["weight"] <= 0.0 or not self.scene.obstacles:
             return found
+        starts = [found]
+        guided = best([plan for chain in chains if chain.guided for _w, plan in chain.met])
+        if guided is not None and guided.settings["risk"]["weight"] > 0.0 and not _same_path(guided, found):
+            starts.append(guided)
+        for k, start in enumerate(starts):
+            share = (self.max_solves - self.solves) // (len(starts) - k)
+            self.factor_search(start, bounded, meets, self.solves + share)
+        return best(self.candidates)
+
+    def factor_search(self, found: Plan, bounded: Scene, meets: Callable[[Plan], bool], cap: int) -> Plan:
+        """The per-obstacle factors' coordinate search from ``found`` (a solve of ``bounded``), within
+        ``cap`` solves in all; the best plan it reaches."""
         r = found.settings["risk"]
         scene = bounded.with_risk(weight=r["weight"])
         factors = np.ones(len(self.scene.obstacles))
         step = FACTOR_STEP
-        while step >= FACTOR_STEP_MIN and not self.spent and found.collision_probability > 0.0:
+        while step >= FACTOR_STEP_MIN and self.solves < cap and found.collision_probability > 0.0:
             kept = False
             for i in range(factors.size):
                 for change in (step, 1.0 / step):
-                    if self.spent:
+                    if self.solves >= cap:
                         break
                     trial = factors.copy()
                     trial[i] *= change
@@ -331,6 +363,8 @@ class _Chain:
     missed: list[tuple[float, Plan]] = field(default_factory=list)
     #: it reached the path of another chain of its variant, and would repeat it
     merged: bool = False
+    #: it starts from the guide, the safest open-loop path found quickly
+    guided: bool = False
 
 
 #: the penalty variants a budget search tries, by the risk settings that make them

@@ -72,14 +72,15 @@ def _uncertain_axis(ob: Obstacle) -> tuple[np.ndarray, float]:
     return np.array([0.0, 1.0]), math.sqrt(vy)
 
 
-def _fine_grid(t: np.ndarray, xy: np.ndarray, obstacles: Sequence[Obstacle], radii: np.ndarray) -> np.ndarray:
-    """The Monte Carlo check grid with every step split ``_REFINE`` times (6-sigma speeds bound it)."""
+def _fine_grid(t: np.ndarray, xy: np.ndarray, obstacles: Sequence[Obstacle], radii: np.ndarray,
+               refine: int = _REFINE) -> np.ndarray:
+    """The Monte Carlo check grid with every step split ``refine`` times (6-sigma speeds bound it)."""
     v = []
     for ob in obstacles:
         e, s = _uncertain_axis(ob)
         v.append(np.asarray(ob.velocity, float) + 6.0 * s * e)
     coarse = _check_times(t, xy, np.array(v).reshape(-1, 2), radii, 1 << 40)
-    frac = np.arange(_REFINE) / _REFINE
+    frac = np.arange(refine) / refine
     grid = (coarse[:-1, None] + np.diff(coarse)[:, None] * frac[None, :]).ravel()
     return np.append(grid, coarse[-1])
 
@@ -160,15 +161,17 @@ def _merged_mass(intervals: list[tuple[float, float]], sigma: float) -> float:
     return float(np.sum(_phi(arr[:, 1]) - _phi(arr[:, 0])))
 
 
-def exact_collision_probability(t_knots, xy_knots, obstacles: Sequence[Obstacle], safe_distances) -> float:
+def exact_collision_probability(t_knots, xy_knots, obstacles: Sequence[Obstacle], safe_distances,
+                                refine: int = _REFINE) -> float:
     """Exact P_c of the plan (knots ``t_knots``, ``xy_knots``), see the module docstring; obstacles
-    may have at most one uncertain velocity component each (ValueError otherwise)."""
+    may have at most one uncertain velocity component each (ValueError otherwise). ``refine`` is the
+    time grid's refinement of the Monte Carlo check grid: a coarser one is cheaper and less precise."""
     t, xy = _knots(t_knots, xy_knots)
     obstacles = list(obstacles)
     if not obstacles:
         return 0.0
     radii = np.broadcast_to(np.asarray(safe_distances, float), (len(obstacles),)).copy()
-    grid = _fine_grid(t, xy, obstacles, radii)
+    grid = _fine_grid(t, xy, obstacles, radii, refine)
     agent = np.column_stack([np.interp(grid, t, xy[:, 0]), np.interp(grid, t, xy[:, 1])])
     free = 1.0
     for ob, r in zip(obstacles, radii):
@@ -238,7 +241,8 @@ def _swing_path(start: np.ndarray, goal: np.ndarray, speed: float, offset: float
 
 
 def risk_limit(scene: Scene, budget_s: float, offsets: int = 41, fractions: int = 9,
-               seeds: Sequence[tuple[np.ndarray, np.ndarray]] = ()) -> RiskLimit:
+               seeds: Sequence[tuple[np.ndarray, np.ndarray]] = (), waypoints: Sequence[int] = _WAYPOINTS,
+               refine: int = _REFINE) -> RiskLimit:
     """The lowest exact P_c of full-speed paths from start to goal within ``budget_s`` seconds.
 
     The search follows what the best paths do on crossing-obstacle layouts (waiting never helps:
@@ -251,8 +255,13 @@ def risk_limit(scene: Scene, budget_s: float, offsets: int = 41, fractions: int 
     times and positions, for example plans): each one within the budget is a candidate as it is,
     and the 17-waypoint path is polished from its lateral profile as well. The straight line and
     the seeds are candidates, so the result is never worse than any of them;
-    :func:`risk_lower_bound` is returned with it.
+    :func:`risk_lower_bound` is returned with it. ``waypoints`` are the numbers of free waypoints of
+    the polish stages, and ``refine`` the time grid of the pricing (see
+    :func:`exact_collision_probability`): fewer and coarser make a quick search, whose result is
+    priced again on the default grid.
     """
+    if not waypoints or any(int(w) < 1 for w in waypoints):
+        raise ValueError(f"waypoints: expected numbers >= 1 of free waypoints, got {waypoints!r}")
     ag = scene.agent
     start, goal = np.asarray(ag.start, float), np.asarray(ag.goal, float)
     obstacles = list(scene.obstacles)
@@ -264,7 +273,7 @@ def risk_limit(scene: Scene, budget_s: float, offsets: int = 41, fractions: int 
         path = _swing_path(start, goal, speed, offset, a, b, budget_s)
         if path is None:
             return math.inf, None
-        return exact_collision_probability(path[0], path[1], obstacles, radii), path
+        return exact_collision_probability(path[0], path[1], obstacles, radii, refine), path
 
     # the largest offset the budget allows with the shortest swing (a = b = 0.5)
     reach = 0.5 * math.sqrt(max((speed * budget_s) ** 2 - length**2, 0.0))
@@ -315,12 +324,19 @@ def risk_limit(scene: Scene, budget_s: float, offsets: int = 41, fractions: int 
         """The path of lateral profile ``shape`` scaled to use the whole budget at full speed."""
         if not np.any(shape):
             return waypoint_path(fractions_w, shape)
+        base = start[None, :] + fractions_w[:, None] * axis[None, :]
+
+        def fits(scale: float) -> bool:
+            """Whether the profile scaled by ``scale`` is within the budget (as :func:`waypoint_path`)."""
+            pts = np.vstack([start, base + (scale * shape)[:, None] * normal, goal])
+            return float(np.sum(np.hypot(*np.diff(pts, axis=0).T))) / speed <= budget_s * (1 + 1e-12)
+
         lo, hi = 0.0, 1.0
-        while waypoint_path(fractions_w, hi * shape) is not None and hi < 1e6:
+        while fits(hi) and hi < 1e6:
             lo, hi = hi, 2.0 * hi
         for _ in range(40):
             mid = 0.5 * (lo + hi)
-            lo, hi = (mid, hi) if waypoint_path(fractions_w, mid * shape) is not None else (lo, mid)
+            lo, hi = (mid, hi) if fits(mid) else (lo, mid)
         return waypoint_path(fractions_w, lo * shape)
 
     def lateral(xy: np.ndarray, fractions_w: np.ndarray) -> np.ndarray:
@@ -332,7 +348,7 @@ def risk_limit(scene: Scene, budget_s: float, offsets: int = 41, fractions: int 
         path = fitted(fractions_w, shape)
         if path is None:
             return math.inf, None
-        return exact_collision_probability(path[0], path[1], obstacles, radii), path
+        return exact_collision_probability(path[0], path[1], obstacles, radii, refine), path
 
     def polished(y: np.ndarray, fractions_w: np.ndarray) -> tuple[float, tuple | None]:
         """The free path from lateral offsets ``y``, improved one waypoint at a time."""
@@ -352,24 +368,30 @@ def risk_limit(scene: Scene, budget_s: float, offsets: int = 41, fractions: int 
                 step_y /= 2.0
         return p_cur, path
 
-    coarse, fine = (np.linspace(0.0, 1.0, w + 2)[1:-1] for w in _WAYPOINTS)
-    # the swing, polished on the coarse waypoints, then on the fine ones
-    p, path = polished(lateral(best[2][1], coarse), coarse)
-    if p < best[0]:
-        best = (p, best[1], path)
-    starts = [best[2][1]]
-    for t_seed, xy_seed in seeds:
-        t_seed, xy_seed = np.asarray(t_seed, float), np.asarray(xy_seed, float)
-        if t_seed[-1] <= budget_s * (1 + 1e-9):
-            p = exact_collision_probability(t_seed, xy_seed, obstacles, radii)
+    stages = [np.linspace(0.0, 1.0, int(w) + 2)[1:-1] for w in waypoints]
+    # the swing, polished on the first stage's waypoints; the seeds are candidates as they are, and
+    # the last stage is polished from the best path so far and from each seed
+    for k, fractions_w in enumerate(stages):
+        starts = [best[2][1]]
+        if k == len(stages) - 1:
+            for t_seed, xy_seed in seeds:
+                t_seed, xy_seed = np.asarray(t_seed, float), np.asarray(xy_seed, float)
+                if t_seed[-1] <= budget_s * (1 + 1e-9):
+                    p = exact_collision_probability(t_seed, xy_seed, obstacles, radii, refine)
+                    if p < best[0]:
+                        best = (p, best[1], (t_seed, xy_seed))
+                starts.append(xy_seed)
+        for xy_start in starts:
+            p, path = polished(lateral(xy_start, fractions_w), fractions_w)
             if p < best[0]:
-                best = (p, best[1], (t_seed, xy_seed))
-        starts.append(xy_seed)
-    for xy_start in starts:
-        p, path = polished(lateral(xy_start, fine), fine)
-        if p < best[0]:
-            best = (p, best[1], path)
+                best = (p, best[1], path)
     p, _params, path = best
+    if refine != _REFINE:  # priced again on the default grid, with the candidates it must not be worse than
+        kept = [path, straight_path] + [(np.asarray(ts, float), np.asarray(xs, float)) for ts, xs in seeds
+                                        if float(np.asarray(ts)[-1]) <= budget_s * (1 + 1e-9)]
+        prices = [exact_collision_probability(c[0], c[1], obstacles, radii) for c in kept]
+        k = int(np.argmin(prices))
+        p, path, straight_p = prices[k], kept[k], prices[1]
     return RiskLimit(budget_s, float(p), path[0], path[1], risk_lower_bound(scene, budget_s), float(straight_p))
 
 

@@ -86,6 +86,12 @@ def swing_guesses(scene: Scene, intervals: int, offset: float | None = None) -> 
             for side in (1.0, -1.0)]
 
 
+def path_guess(scene: Scene, intervals: int, xy: np.ndarray) -> Guess:
+    """A guess that follows the path through the points ``xy`` (start to goal) at full speed, for
+    example the safest open-loop path of :func:`rcs_planner.planning.exact_risk.risk_limit`."""
+    return _guess_from_polyline(scene, intervals, np.asarray(xy, float))
+
+
 def _guess_crossing(scene: Scene, guess: Guess) -> float:
     """How deep a guess enters the safe distance of the nominal obstacles (0: not at all), at its
     knots and the midpoints between them."""
