@@ -293,7 +293,7 @@ class _Search:
             return found
         starts = [found]
         guided = best([plan for chain in chains if chain.guided for _w, plan in chain.met])
-        if guided is not None and guided.settings["risk"]["weight"] > 0.0 and not _same_path(guided, found):
+        if guided is not None and not _same_path(guided, found):  # guided plans have alpha >= 1
             starts.append(guided)
         for k, start in enumerate(starts):
             share = (self.max_solves - self.solves) // (len(starts) - k)

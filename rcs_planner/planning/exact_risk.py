@@ -308,28 +308,31 @@ def risk_limit(scene: Scene, budget_s: float, offsets: int = 41, fractions: int 
     u = axis / length
     normal = np.array([-u[1], u[0]])
 
-    def waypoint_path(fractions_w: np.ndarray, offsets: np.ndarray) -> tuple | None:
+    def corners(fractions_w: np.ndarray, offsets: np.ndarray) -> tuple[np.ndarray, np.ndarray, bool]:
+        """The polyline through the waypoints, its segment lengths, and whether it keeps the budget
+        at full speed."""
         pts = np.vstack([start, start[None, :] + fractions_w[:, None] * axis[None, :] + offsets[:, None] * normal,
                          goal])
         seg = np.hypot(*np.diff(pts, axis=0).T)
-        total = float(np.sum(seg))
-        if total / speed > budget_s * (1 + 1e-12):
+        return pts, seg, float(np.sum(seg)) / speed <= budget_s * (1 + 1e-12)
+
+    def waypoint_path(fractions_w: np.ndarray, offsets: np.ndarray) -> tuple | None:
+        pts, seg, keeps = corners(fractions_w, offsets)
+        if not keeps:
             return None
-        s_knots = np.linspace(0.0, total, 121)
+        s_knots = np.linspace(0.0, float(np.sum(seg)), 121)
         cum = np.concatenate([[0.0], np.cumsum(seg)])
         xy = np.column_stack([np.interp(s_knots, cum, pts[:, 0]), np.interp(s_knots, cum, pts[:, 1])])
         return s_knots / speed, xy
 
     def fitted(fractions_w: np.ndarray, shape: np.ndarray) -> tuple | None:
-        """The path of lateral profile ``shape`` scaled to use the whole budget at full speed."""
+        """The path of lateral profile ``shape`` scaled to use the whole budget at full speed (the
+        scale bisected on the polyline alone, the path built once)."""
         if not np.any(shape):
             return waypoint_path(fractions_w, shape)
-        base = start[None, :] + fractions_w[:, None] * axis[None, :]
 
         def fits(scale: float) -> bool:
-            """Whether the profile scaled by ``scale`` is within the budget (as :func:`waypoint_path`)."""
-            pts = np.vstack([start, base + (scale * shape)[:, None] * normal, goal])
-            return float(np.sum(np.hypot(*np.diff(pts, axis=0).T))) / speed <= budget_s * (1 + 1e-12)
+            return corners(fractions_w, scale * shape)[2]
 
         lo, hi = 0.0, 1.0
         while fits(hi) and hi < 1e6:
@@ -369,29 +372,29 @@ def risk_limit(scene: Scene, budget_s: float, offsets: int = 41, fractions: int 
         return p_cur, path
 
     stages = [np.linspace(0.0, 1.0, int(w) + 2)[1:-1] for w in waypoints]
-    # the swing, polished on the first stage's waypoints; the seeds are candidates as they are, and
-    # the last stage is polished from the best path so far and from each seed
+    seeds = [(np.asarray(t_seed, float), np.asarray(xy_seed, float)) for t_seed, xy_seed in seeds]
+    in_budget = [seed for seed in seeds if seed[0][-1] <= budget_s * (1 + 1e-9)]
+    # the swing, polished on the first stage's waypoints; the seeds within the budget are candidates
+    # as they are, and the last stage is polished from the best path so far and from every seed
     for k, fractions_w in enumerate(stages):
         starts = [best[2][1]]
         if k == len(stages) - 1:
-            for t_seed, xy_seed in seeds:
-                t_seed, xy_seed = np.asarray(t_seed, float), np.asarray(xy_seed, float)
-                if t_seed[-1] <= budget_s * (1 + 1e-9):
-                    p = exact_collision_probability(t_seed, xy_seed, obstacles, radii, refine)
-                    if p < best[0]:
-                        best = (p, best[1], (t_seed, xy_seed))
-                starts.append(xy_seed)
+            for seed in in_budget:
+                p = exact_collision_probability(seed[0], seed[1], obstacles, radii, refine)
+                if p < best[0]:
+                    best = (p, best[1], seed)
+            starts += [xy_seed for _t, xy_seed in seeds]
         for xy_start in starts:
             p, path = polished(lateral(xy_start, fractions_w), fractions_w)
             if p < best[0]:
                 best = (p, best[1], path)
     p, _params, path = best
     if refine != _REFINE:  # priced again on the default grid, with the candidates it must not be worse than
-        kept = [path, straight_path] + [(np.asarray(ts, float), np.asarray(xs, float)) for ts, xs in seeds
-                                        if float(np.asarray(ts)[-1]) <= budget_s * (1 + 1e-9)]
-        prices = [exact_collision_probability(c[0], c[1], obstacles, radii) for c in kept]
-        k = int(np.argmin(prices))
-        p, path, straight_p = prices[k], kept[k], prices[1]
+        straight_p = exact_collision_probability(straight_path[0], straight_path[1], obstacles, radii)
+        priced_paths = [(exact_collision_probability(path[0], path[1], obstacles, radii), path),
+                        (straight_p, straight_path)]
+        priced_paths += [(exact_collision_probability(c[0], c[1], obstacles, radii), c) for c in in_budget]
+        p, path = min(priced_paths, key=lambda priced_path: priced_path[0])
     return RiskLimit(budget_s, float(p), path[0], path[1], risk_lower_bound(scene, budget_s), float(straight_p))
 
 
