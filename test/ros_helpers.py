@@ -21,6 +21,7 @@ import numpy as np
 from diagnostic_msgs.msg import DiagnosticStatus
 from nav_msgs.msg import Odometry
 from nav_msgs.msg import Path as PathMsg
+from rclpy.client import Client
 from rclpy.context import Context
 from rclpy.executors import Executor
 from sensor_msgs.msg import PointCloud2
@@ -40,7 +41,7 @@ from rcs_planner.ros.processes import (
     stop_processes,
 )
 
-__all__ = ["LATCHED", "PARAMS_FILE", "RELIABLE", "REPO", "Probe", "finite", "goal_message", "path_xy",
+__all__ = ["LATCHED", "PARAMS_FILE", "RELIABLE", "REPO", "Probe", "call_service", "finite", "goal_message", "path_xy",
            "private_context", "process_stderr", "spin_for", "spin_until", "start_ros_process", "status_values",
            "stop_ros_process"]
 
@@ -65,6 +66,31 @@ def spin_until(executor: Executor, predicate: Callable[[], bool], timeout_s: flo
 def spin_for(executor: Executor, duration_s: float, step_s: float = 0.05) -> None:
     """Keep spinning ``executor`` for ``duration_s`` (to show that something does NOT happen)."""
     spin_until(executor, lambda: False, duration_s, step_s)
+
+
+def call_service(executor: Executor, client: Client, request: object, timeout_s: float,
+                 resend_s: float | None = None) -> object | None:
+    """The first reply to ``request``, or None when none came within ``timeout_s``.
+
+    Without a reply the request is sent again every ``resend_s`` (a third of ``timeout_s`` unless
+    given). A Fast DDS server drops a reply when it has not yet matched the client's reply reader
+    100 ms after the request came ("client will not receive response"): on a loaded machine that
+    can happen to the first call of a client that was just discovered, and a copy sent later gets
+    through. Only for requests that may be served more than once.
+    """
+    resend_s = timeout_s / 3.0 if resend_s is None else resend_s
+    deadline = time.monotonic() + timeout_s
+    futures, answered = [], None
+    while (left := deadline - time.monotonic()) > 0.0:
+        futures.append(client.call_async(request))
+        spin_until(executor, lambda: any(f.done() for f in futures), min(resend_s, left))
+        answered = next((f for f in futures if f.done()), None)
+        if answered is not None:
+            break
+    for future in futures:
+        if not future.done():
+            client.remove_pending_request(future)
+    return None if answered is None else answered.result()
 
 
 def path_xy(path: PathMsg) -> tuple[np.ndarray, np.ndarray]:

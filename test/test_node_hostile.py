@@ -28,6 +28,7 @@ from rclpy.executors import SingleThreadedExecutor
 from ros_helpers import (
     PARAMS_FILE,
     Probe,
+    call_service,
     goal_message,
     path_xy,
     private_context,
@@ -106,10 +107,8 @@ class Hostile:
 
     def parameter(self, name: str, timeout_s: float = ANSWER_S) -> ParameterValue | None:
         """The value of one parameter, or None without an answer within ``timeout_s``."""
-        future = self.get.call_async(GetParameters.Request(names=[name]))
-        if not spin_until(self.executor, future.done, timeout_s, step_s=0.01):
-            return None
-        return future.result().values[0]
+        reply = call_service(self.executor, self.get, GetParameters.Request(names=[name]), timeout_s)
+        return None if reply is None else reply.values[0]
 
     def set_parameter(self, name: str, value: ParameterValue) -> tuple[bool, str]:
         """Set one parameter: (successful, reason)."""

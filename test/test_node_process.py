@@ -21,6 +21,7 @@ from rclpy.executors import SingleThreadedExecutor
 from ros_helpers import (
     PARAMS_FILE,
     Probe,
+    call_service,
     goal_message,
     path_xy,
     private_context,
@@ -148,10 +149,10 @@ def test_parameters_are_answered_while_a_long_solve_runs(ros_env: dict[str, str]
         assert spin_until(executor, lambda: any(status_values(s).get("status") == "planning"
                                                 for s in probe.statuses("rcs_planner")), FIRST_PLAN_S)
         assert not probe.plans
-        future = client.call_async(GetParameters.Request(names=["max_speed", "max_obstacles"]))
-        assert spin_until(executor, future.done, 10.0), "no parameter answer while the planner solves"
+        reply = call_service(executor, client, GetParameters.Request(names=["max_speed", "max_obstacles"]), 10.0)
+        assert reply is not None, "no parameter answer while the planner solves"
         plans_when_answered = len(probe.plans)
-        assert [v.double_value for v in future.result().values[:1]] == [1.0]
+        assert [v.double_value for v in reply.values[:1]] == [1.0]
         assert spin_until(executor, lambda: len(probe.plans) > 0 or planner.poll() is not None, FIRST_PLAN_S)
         assert probe.plans, "the long plan never came"
         assert plans_when_answered == 0  # the answer came while the solve was still running

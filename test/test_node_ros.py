@@ -21,6 +21,7 @@ from rclpy.executors import SingleThreadedExecutor
 from ros_helpers import (
     PARAMS_FILE,
     Probe,
+    call_service,
     goal_message,
     path_xy,
     private_context,
@@ -43,6 +44,10 @@ BASE = ["--params-file", str(PARAMS_FILE), "-p", "intervals:=20", "-p", "multist
         "-p", "monte_carlo.samples:=100", "-p", "replan_rate_hz:=20.0", "-p", "solver.codegen:=false"]
 START_S = 60.0
 WAIT_S = 30.0
+#: the state each transition this file requests leads to
+GOAL_STATES = {Transition.TRANSITION_CONFIGURE: "inactive", Transition.TRANSITION_ACTIVATE: "active",
+               Transition.TRANSITION_DEACTIVATE: "inactive", Transition.TRANSITION_CLEANUP: "unconfigured",
+               Transition.TRANSITION_INACTIVE_SHUTDOWN: "finalized"}
 OBSTACLES = [Obstacle((8.0, 3.0), (0.0, -0.3), (0.0, 0.05), id="1")]
 
 
@@ -59,11 +64,12 @@ class Client:
         self.clock_pub = probe.create_publisher(Clock, "/clock", 10)
         self.pose_pub = probe.create_publisher(PoseWithCovarianceStamped, "pose", 10)
 
-    def call(self, client, request, timeout_s: float = WAIT_S):
+    def call(self, client, request, timeout_s: float = WAIT_S, resend_s: float | None = None):
+        """The reply of a request that may be served twice (sent again while no reply comes)."""
         assert spin_until(self.executor, client.service_is_ready, START_S), f"{client.srv_name} not ready"
-        future = client.call_async(request)
-        assert spin_until(self.executor, future.done, timeout_s), f"no answer from {client.srv_name}"
-        return future.result()
+        reply = call_service(self.executor, client, request, timeout_s, resend_s)
+        assert reply is not None, f"no answer from {client.srv_name}"
+        return reply
 
     def wait_up(self) -> None:
         """Until the node's subscriptions are matched and it reports its problem built."""
@@ -75,7 +81,18 @@ class Client:
         return self.call(self.state, GetState.Request()).current_state.label
 
     def transition(self, transition_id: int) -> bool:
-        return self.call(self.change, ChangeState.Request(transition=Transition(id=transition_id))).success
+        """Whether the node took the transition. A transition must not be requested twice, so a request
+        without a reply is sent again only when the state shows that nothing happened (see call_service)."""
+        request = ChangeState.Request(transition=Transition(id=transition_id))
+        before = self.lifecycle()
+        assert spin_until(self.executor, self.change.service_is_ready, START_S), "change_state not ready"
+        for _ in range(3):
+            reply = call_service(self.executor, self.change, request, WAIT_S / 3, resend_s=WAIT_S)
+            if reply is not None:
+                return reply.success
+            if (now := self.lifecycle()) != before:  # taken (or failed on the way), the reply lost
+                return now == GOAL_STATES[transition_id]
+        raise AssertionError("no answer from /rcs_planner/change_state")
 
     def values(self) -> dict[str, str]:
         statuses = self.probe.statuses("rcs_planner")
@@ -90,7 +107,7 @@ class Client:
                     if predicate(status_values(s)))
 
     def make_plan(self, start: PoseStamped, goal: PoseStamped) -> GetPlan.Response:
-        return self.call(self.plan, GetPlan.Request(start=start, goal=goal), timeout_s=WAIT_S)
+        return self.call(self.plan, GetPlan.Request(start=start, goal=goal), timeout_s=2 * WAIT_S, resend_s=WAIT_S)
 
 
 @pytest.fixture
