@@ -164,3 +164,78 @@ def test_the_guide_follows_the_quick_limit_path(planner, scene):
     assert budget._Search(planner, both, 10).guide(budget_s) is None
     line = load_scene(scenario_dir() / "car_vs_train.yaml")
     assert line.agent.model == "line" and budget._Search(planner, line, 10).guide(budget_s) is None
+
+
+@dataclasses.dataclass
+class FakePlan:
+    """What a climb reads of a plan; ``k`` is the chain it belongs to."""
+
+    k: int
+    collision_probability: float
+    settings: dict
+    solved: bool = True
+    travel_time: float = 30.0
+    t: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(2))
+
+    @property
+    def positions(self) -> np.ndarray:
+        return np.full((2, 2), float(self.k))  # every chain on a path of its own: none merges
+
+
+def test_halving_climbs_on_with_the_better_half_of_the_unguided_chains():
+    """From rung ``halve_from`` on, each rung is climbed only by the better half of the unguided chains
+    still climbing: plans that miss the budget rank last, then by exact P_c; guided chains all climb."""
+    risk = {k: None for k in budget.VARIANT_KEYS}
+
+    class Search(budget._Search):
+        def solve(self, scene, variant, start=None, guess=None):
+            """Chain k's plans have P_c 0.1 k, a little lower at each rung."""
+            self.solves += 1
+            k, weight = (guess if start is None else start.k), scene.risk.weight
+            return FakePlan(k, 0.1 * k - 0.01 * np.log10(weight), {"risk": dict(risk, weight=weight)})
+
+    search = Search(None, Scene(agent=Agent(start=(0.0, 0.0), goal=(30.0, 0.0))), max_solves=1000)
+    chains = [budget._Chain(dict(risk), k, None, guided=k >= 6) for k in range(8)]
+    solves = []
+    for weight in (1.0, 10.0, 100.0, 1000.0):  # one rung at a time, to count who climbs each
+        before = search.solves
+        search.climb(chains, (weight,), search.scene, lambda plan: plan.k != 3, lambda chain: False,
+                     halve_from=0 if weight >= 100.0 else None)
+        solves.append(search.solves - before)
+    # rungs 1, 10: all 8; rung 100: the best 3 of the 6 unguided (0, 1, 2: chain 3 misses the
+    # budget) and the 2 guided; rung 1000: the best 2 of those 3 (0, 1) and the 2 guided
+    assert solves == [8, 8, 5, 4]
+    assert [chain.stopped for chain in chains] == [False, False, True, True, True, True, False, False]
+    assert all(chain.plan.settings["risk"]["weight"] == 1000.0 for chain in chains if not chain.stopped)
+    assert not any(chain.merged for chain in chains)
+
+
+def test_a_second_guide_is_seeded_with_the_best_plan_of_the_ladder(planner, scene, monkeypatch):
+    """After the ladder the quick limit search runs again, seeded with the best plan so far, and is
+    never worse than it; when it finds a safer path, one more guided chain per variant climbs from it."""
+    calls, guides = [], []
+    safest_path, guided = budget._Search.safest_path, budget._Search.guided
+
+    def spy_safest(self, budget_s, seeds=()):
+        within = [p for p in self.candidates if p.travel_time <= budget_s * (1.0 + 1e-9)]
+        calls.append((list(seeds), min(within, key=lambda p: p.collision_probability, default=None),
+                      safest_path(self, budget_s, seeds)))
+        return calls[-1][2]
+
+    def spy_guided(self, guide):
+        guides.append(guide)
+        return guided(self, guide)
+
+    monkeypatch.setattr(budget._Search, "safest_path", spy_safest)
+    monkeypatch.setattr(budget._Search, "guided", spy_guided)
+    found = plan_within_budget(planner, scene, time_budget=1.1)
+    assert found.status == "solved" and len(calls) == 2 and calls[0][0] == []
+    (seed_t, seed_xy), = calls[1][0]
+    best, second = calls[1][1], calls[1][2]
+    np.testing.assert_array_equal(seed_t, best.t)
+    np.testing.assert_array_equal(seed_xy, best.positions)
+    # on this layout it finds one (0.105 against 0.109)
+    assert second.collision_probability < best.collision_probability * (1.0 - budget.REGUIDE_GAIN)
+    assert len(guides) == 2
+    np.testing.assert_allclose(guides[1].x, path_guess(scene, planner.settings.intervals, second.xy).x)
+    assert found.plan.collision_probability <= best.collision_probability

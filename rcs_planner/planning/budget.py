@@ -8,9 +8,10 @@ either side of the start-goal line at 2, 4 and 6 safe distances
 (:func:`rcs_planner.planning.guesses.swing_guesses`, the shape of the best open-loop paths on
 crossing-obstacle layouts: homotopy classes the multi-start's continuation does not reach). A time
 budget adds a guided chain: from the safest open-loop path that a quick exact-P_c search finds
-within the budget (:meth:`_Search.guide`), which may pass each obstacle on another side. There
-is one set of chains for each variant of the penalty (:func:`variants`: the scene's own first),
-and a chain that reaches the path of another of its set is dropped. The variants are each
+within the budget (:meth:`_Search.guide`), which may pass each obstacle on another side, and after
+the ladder a second guide: the same search seeded with the best plan so far. There is one set of
+chains for each variant of the penalty (:func:`variants`: the scene's own first), and a chain that
+reaches the path of another of its set is dropped. The variants are each
 per-obstacle weighting (``risk.obstacle_weights``) with and without the track relevance
 (``risk.track_relevance``, which counts an obstacle's sensitivity where the path is near the
 obstacle's track, the line its uncertain speed moves it along: where a collision can happen).
@@ -21,7 +22,10 @@ Every solved plan is priced by its exact collision probability
 - ``time_budget`` F: the plan of lowest P_c with t_f <= F * T_nominal. The budget is a constraint
   of the problem (``risk.travel_time_bound``), so each chain climbs :data:`BOUNDED_LADDER` and
   spends the whole budget on risk; a chain that still leaves time unspent at the top rung climbs
-  on by factors of 10, up to :data:`MAX_WEIGHT`. From the best plan, a coordinate search on a log
+  on by factors of 10, up to :data:`MAX_WEIGHT`. From rung :data:`HALVE_FROM` on, only the better
+  half of the unguided chains climbs each rung (successive halving), and the solves saved go to the
+  searches that follow. (Halving from alpha = 10 on lost the best chain in 2 of 18 layouts and
+  budgets tried; from alpha = 100 on, in none.) From the best plan, a coordinate search on a log
   scale sets one weight factor per obstacle (``risk.obstacle_weight_factors``): each factor in turn
   is multiplied and divided by a step (first :data:`FACTOR_STEP`), a change is kept when the exact
   P_c falls, and the step shrinks to its square root after a pass that kept nothing. It runs from
@@ -37,11 +41,11 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Callable
+from typing import Callable, Sequence
 
 import numpy as np
 
-from rcs_planner.planning.exact_risk import exactly_computable, risk_limit
+from rcs_planner.planning.exact_risk import RiskLimit, exactly_computable, risk_limit
 from rcs_planner.planning.guesses import path_guess, swing_guesses
 from rcs_planner.planning.plan import Plan
 from rcs_planner.planning.planner import ScenePlanner, attach_risk
@@ -67,6 +71,12 @@ BISECTIONS = 4
 #: the quick search for the safest open-loop path within a time budget that guides the guided
 #: chains (:func:`rcs_planner.planning.exact_risk.risk_limit` on a coarse grid)
 GUIDE_SEARCH = {"offsets": 21, "fractions": 5, "waypoints": (9, 17), "refine": 5}
+#: from this rung of :data:`BOUNDED_LADDER` on (alpha = 100), only the better half of a time budget's
+#: unguided chains still climbing, by exact P_c within the budget, climbs each rung (successive
+#: halving): the solves saved go to the second guide and the factor searches
+HALVE_FROM = 2
+#: the second guide's chains run when its path's P_c is below the best plan's by this share
+REGUIDE_GAIN = 1e-3
 
 
 def check_time_budget(value: float, name: str = "time_budget") -> float:
@@ -230,27 +240,39 @@ class _Search:
                                                                   d * scene.safe_distance)]
         out = [_Chain(v, None if k == 0 else swings[k - 1], nominal if k == 0 else None)
                for v in variants(scene) for k in range(len(swings) + 1)]
-        if guide is not None:
-            out += [_Chain(v, guide, None, guided=True) for v in variants(scene)]
-        return out
+        return out + ([] if guide is None else self.guided(guide))
 
-    def guide(self, budget_s: float) -> object:
-        """The guess along the safest open-loop path found quickly within ``budget_s`` (exact P_c,
-        :data:`GUIDE_SEARCH`), or None when the exact P_c does not apply or the agent keeps to a line."""
+    def guided(self, guide: object) -> list["_Chain"]:
+        """One guided chain from the ``guide`` guess for each penalty variant."""
+        return [_Chain(v, guide, None, guided=True) for v in variants(self.scene)]
+
+    def safest_path(self, budget_s: float, seeds: Sequence[tuple[np.ndarray, np.ndarray]] = ()) -> RiskLimit | None:
+        """The safest open-loop path found quickly within ``budget_s`` (exact P_c, :data:`GUIDE_SEARCH`;
+        never worse than the straight line or the ``seeds``), or None when the exact P_c does not
+        apply or the agent keeps to a line."""
         obstacles = self.scene.obstacles
         if not obstacles or not exactly_computable(obstacles) or self.scene.agent.model == "line":
             return None  # a line agent cannot leave its line
-        safest = risk_limit(self.scene, budget_s, **GUIDE_SEARCH)
-        return path_guess(self.scene, self.planner.settings.intervals, safest.xy)
+        return risk_limit(self.scene, budget_s, seeds=seeds, **GUIDE_SEARCH)
+
+    def guide(self, budget_s: float) -> object:
+        """The guess along :meth:`safest_path` within ``budget_s``, or None where it has none."""
+        safest = self.safest_path(budget_s)
+        return None if safest is None else path_guess(self.scene, self.planner.settings.intervals, safest.xy)
 
     def climb(self, chains: list["_Chain"], ladder, scene: Scene, meets: Callable[[Plan], bool],
-              done: Callable[["_Chain"], bool]) -> None:
+              done: Callable[["_Chain"], bool], halve_from: int | None = None) -> None:
         """Each chain up ``ladder`` (weights of ``scene``), warm-started along it; a chain that is
-        ``done`` stops, and one that joins another of its weighting is merged."""
-        for weight in ladder:
+        ``done`` stops, and one that joins another of its weighting is merged. From rung
+        ``halve_from`` on, only the better half of the unguided chains still climbing climbs each
+        rung (:func:`_halve`)."""
+        for k, weight in enumerate(ladder):
+            if halve_from is not None and k >= halve_from:
+                _halve([chain for chain in chains if not chain.guided and not chain.merged
+                        and not chain.stopped and chain.plan is not None and not done(chain)], meets)
             reached: list[tuple[dict, Plan]] = []
             for chain in chains:
-                if self.spent or chain.merged or done(chain):
+                if self.spent or chain.merged or chain.stopped or done(chain):
                     continue
                 plan = self.solve(scene.with_risk(weight=weight), chain.variant, chain.plan,
                                   chain.guess if chain.plan is None else None)
@@ -265,9 +287,12 @@ class _Search:
                     reached.append((chain.variant, plan))
 
     def lowest_risk(self, nominal: Plan, bound: float, meets: Callable[[Plan], bool]) -> Plan | None:
-        """The time budget: chains with the travel time bounded by ``bound``, then the per-obstacle
-        factors' coordinate search from the best plan, and from the guided chains' best when that
-        is another path (the solves left are shared between the two)."""
+        """The time budget: chains with the travel time bounded by ``bound`` (halved from rung
+        :data:`HALVE_FROM`), then a second guide, then the per-obstacle factors' coordinate search
+        from the best plan, and from the guided chains' best when that is another path (the solves
+        left are shared between the two). The second guide is the quick limit search again, seeded
+        with the best plan: when it finds a safer path, one more guided chain per variant climbs
+        from that path."""
         def best(plans: list[Plan]) -> Plan | None:
             within = [plan for plan in plans if meets(plan)]
             return min(within, key=lambda plan: (plan.collision_probability, plan.travel_time), default=None)
@@ -276,21 +301,17 @@ class _Search:
             return best(self.candidates)
         bounded = self.scene.with_risk(travel_time_bound=bound)
         chains = self.chains(nominal, self.guide(bound))
-        self.climb(chains, BOUNDED_LADDER, bounded, meets, lambda chain: False)
-        # a chain that leaves time unspent at the top of the ladder climbs on: a penalty whose
-        # relevance fades fast off the obstacles' tracks needs a larger alpha to spend the budget
-        weight = BOUNDED_LADDER[-1]
-        while weight < MAX_WEIGHT and not self.spent:
-            weight *= 10.0
-            unspent = [chain for chain in chains if not chain.merged and chain.plan is not None
-                       and chain.plan.settings["risk"]["weight"] == weight / 10.0
-                       and chain.plan.travel_time < bound * (1.0 - UNSPENT)]
-            if not unspent:
-                break
-            self.climb(unspent, (weight,), bounded, meets, lambda chain: False)
+        self.ascend(chains, bounded, meets, bound)
         found = best(self.candidates)
         if found is None or found.settings["risk"]["weight"] <= 0.0 or not self.scene.obstacles:
             return found
+        safer = self.safest_path(bound, seeds=[(found.t, found.positions)])
+        if safer is not None and not self.spent \
+                and safer.collision_probability < found.collision_probability * (1.0 - REGUIDE_GAIN):
+            again = self.guided(path_guess(self.scene, self.planner.settings.intervals, safer.xy))
+            self.ascend(again, bounded, meets, bound)
+            chains += again
+            found = best(self.candidates)
         starts = [found]
         guided = best([plan for chain in chains if chain.guided for _w, plan in chain.met])
         if guided is not None and not _same_path(guided, found):  # guided plans have alpha >= 1
@@ -299,6 +320,21 @@ class _Search:
             share = (self.max_solves - self.solves) // (len(starts) - k)
             self.factor_search(start, bounded, meets, self.solves + share)
         return best(self.candidates)
+
+    def ascend(self, chains: list["_Chain"], bounded: Scene, meets: Callable[[Plan], bool], bound: float) -> None:
+        """A time budget's ``chains`` up :data:`BOUNDED_LADDER` (halved from rung :data:`HALVE_FROM`),
+        and on by factors of 10 for a chain that leaves time unspent at the top: a penalty whose
+        relevance fades fast off the obstacles' tracks needs a larger alpha to spend the budget."""
+        self.climb(chains, BOUNDED_LADDER, bounded, meets, lambda chain: False, HALVE_FROM)
+        weight = BOUNDED_LADDER[-1]
+        while weight < MAX_WEIGHT and not self.spent:
+            weight *= 10.0
+            unspent = [chain for chain in chains if not chain.merged and not chain.stopped and chain.plan is not None
+                       and chain.plan.settings["risk"]["weight"] == weight / 10.0
+                       and chain.plan.travel_time < bound * (1.0 - UNSPENT)]
+            if not unspent:
+                break
+            self.climb(unspent, (weight,), bounded, meets, lambda chain: False)
 
     def factor_search(self, found: Plan, bounded: Scene, meets: Callable[[Plan], bool], cap: int) -> Plan:
         """The per-obstacle factors' coordinate search from ``found`` (a solve of ``bounded``), within
@@ -365,6 +401,16 @@ class _Chain:
     merged: bool = False
     #: it starts from the guide, the safest open-loop path found quickly
     guided: bool = False
+    #: it fell into the worse half of a halving (:func:`_halve`) and climbs no further
+    stopped: bool = False
+
+
+def _halve(chains: list[_Chain], meets: Callable[[Plan], bool]) -> None:
+    """Stop the worse half of ``chains`` (fewer when their count is odd): the plans that miss the
+    budget first, then by exact P_c."""
+    ranked = sorted(chains, key=lambda chain: (not meets(chain.plan), chain.plan.collision_probability))
+    for chain in ranked[math.ceil(len(ranked) / 2):]:
+        chain.stopped = True
 
 
 #: the penalty variants a budget search tries, by the risk settings that make them
