@@ -305,9 +305,9 @@ class _Search:
         found = best(self.candidates)
         if found is None or found.settings["risk"]["weight"] <= 0.0 or not self.scene.obstacles:
             return found
-        safer = self.safest_path(bound, seeds=[(found.t, found.positions)])
-        if safer is not None and not self.spent \
-                and safer.collision_probability < found.collision_probability * (1.0 - REGUIDE_GAIN):
+        # (no solve is left for its chains once the bound is reached)
+        safer = None if self.spent else self.safest_path(bound, seeds=[(found.t, found.positions)])
+        if safer is not None and safer.collision_probability < found.collision_probability * (1.0 - REGUIDE_GAIN):
             again = self.guided(path_guess(self.scene, self.planner.settings.intervals, safer.xy))
             self.ascend(again, bounded, meets, bound)
             chains += again
