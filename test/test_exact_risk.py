@@ -7,6 +7,7 @@ import math
 import numpy as np
 import pytest
 
+from rcs_planner.planning import exact_risk
 from rcs_planner.planning.exact_risk import (
     exact_collision_probability,
     exactly_computable,
@@ -129,3 +130,26 @@ def test_a_quick_limit_is_priced_on_the_default_grid():
         quick.collision_probability, abs=0.01)
     with pytest.raises(ValueError, match="waypoints"):
         risk_limit(scene, budget, waypoints=())
+
+
+def test_a_memo_prices_each_path_once_and_changes_nothing(monkeypatch):
+    """With a memo shared by two searches of one scene, the second prices only paths the first did not
+    (none when it repeats it), and both answers are the ones without a memo."""
+    scene = load_scene(scenario_dir() / "multi_n3.yaml")
+    quick = {"offsets": 5, "fractions": 3, "waypoints": (5,), "refine": 3}
+    plain = risk_limit(scene, 33.0, **quick)
+    calls = []
+    price = exact_risk.exact_collision_probability
+    monkeypatch.setattr(exact_risk, "exact_collision_probability", lambda *a, **k: calls.append(1) or price(*a, **k))
+    memo: dict = {}
+    first = risk_limit(scene, 33.0, memo=memo, **quick)
+    priced = len(calls)
+    again = risk_limit(scene, 33.0, memo=memo, **quick)
+    assert priced == len(memo) > 0 and len(calls) == priced  # the repeat priced nothing
+    seeded = risk_limit(scene, 33.0, seeds=[(first.t, first.xy + np.array([0.0, 0.5]))], memo=memo, **quick)
+    assert len(calls) > priced
+    for found, expected in ((first, plain), (again, plain),
+                            (seeded, risk_limit(scene, 33.0, seeds=[(first.t, first.xy + np.array([0.0, 0.5]))],
+                                                **quick))):
+        assert found.collision_probability == expected.collision_probability
+        np.testing.assert_array_equal(found.xy, expected.xy)

@@ -206,6 +206,9 @@ class _Search:
         self.planner, self.scene, self.max_solves = planner, scene, max_solves
         self.solves = 0
         self.candidates: list[Plan] = []
+        #: the exact prices of the paths the quick limit searches have priced (the second guide
+        #: repeats the first one's scan, and prices only its seed's paths anew)
+        self._priced: dict = {}
 
     @property
     def spent(self) -> bool:
@@ -253,7 +256,7 @@ class _Search:
         obstacles = self.scene.obstacles
         if not obstacles or not exactly_computable(obstacles) or self.scene.agent.model == "line":
             return None  # a line agent cannot leave its line
-        return risk_limit(self.scene, budget_s, seeds=seeds, **GUIDE_SEARCH)
+        return risk_limit(self.scene, budget_s, seeds=seeds, memo=self._priced, **GUIDE_SEARCH)
 
     def guide(self, budget_s: float) -> object:
         """The guess along :meth:`safest_path` within ``budget_s``, or None where it has none."""

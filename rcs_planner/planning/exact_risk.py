@@ -242,7 +242,7 @@ def _swing_path(start: np.ndarray, goal: np.ndarray, speed: float, offset: float
 
 def risk_limit(scene: Scene, budget_s: float, offsets: int = 41, fractions: int = 9,
                seeds: Sequence[tuple[np.ndarray, np.ndarray]] = (), waypoints: Sequence[int] = _WAYPOINTS,
-               refine: int = _REFINE) -> RiskLimit:
+               refine: int = _REFINE, memo: dict | None = None) -> RiskLimit:
     """The lowest exact P_c of full-speed paths from start to goal within ``budget_s`` seconds.
 
     The search follows what the best paths do on crossing-obstacle layouts (waiting never helps:
@@ -258,7 +258,8 @@ def risk_limit(scene: Scene, budget_s: float, offsets: int = 41, fractions: int 
     :func:`risk_lower_bound` is returned with it. ``waypoints`` are the numbers of free waypoints of
     the polish stages, and ``refine`` the time grid of the pricing (see
     :func:`exact_collision_probability`): fewer and coarser make a quick search, whose result is
-    priced again on the default grid.
+    priced again on the default grid. ``memo`` keeps the prices of the paths priced, for another
+    search of the same scene: a search that repeats part of an earlier one prices nothing twice.
     """
     if not waypoints or any(int(w) < 1 for w in waypoints):
         raise ValueError(f"waypoints: expected numbers >= 1 of free waypoints, got {waypoints!r}")
@@ -268,12 +269,20 @@ def risk_limit(scene: Scene, budget_s: float, offsets: int = 41, fractions: int 
     radii = [scene.safe_distance_of(o) for o in obstacles]
     length = float(np.hypot(*(goal - start)))
     speed = float(ag.max_speed)
+    memo = {} if memo is None else memo
+
+    def exact(t: np.ndarray, xy: np.ndarray, grid: int = refine) -> float:
+        """The exact P_c of one path on the time grid ``grid`` (from ``memo`` when priced before)."""
+        key = (grid, t.tobytes(), xy.tobytes())
+        if key not in memo:
+            memo[key] = exact_collision_probability(t, xy, obstacles, radii, grid)
+        return memo[key]
 
     def price(offset: float, a: float, b: float) -> tuple[float, tuple | None]:
         path = _swing_path(start, goal, speed, offset, a, b, budget_s)
         if path is None:
             return math.inf, None
-        return exact_collision_probability(path[0], path[1], obstacles, radii, refine), path
+        return exact(path[0], path[1]), path
 
     # the largest offset the budget allows with the shortest swing (a = b = 0.5)
     reach = 0.5 * math.sqrt(max((speed * budget_s) ** 2 - length**2, 0.0))
@@ -351,7 +360,7 @@ def risk_limit(scene: Scene, budget_s: float, offsets: int = 41, fractions: int 
         path = fitted(fractions_w, shape)
         if path is None:
             return math.inf, None
-        return exact_collision_probability(path[0], path[1], obstacles, radii, refine), path
+        return exact(path[0], path[1]), path
 
     def polished(y: np.ndarray, fractions_w: np.ndarray) -> tuple[float, tuple | None]:
         """The free path from lateral offsets ``y``, improved one waypoint at a time."""
@@ -380,7 +389,7 @@ def risk_limit(scene: Scene, budget_s: float, offsets: int = 41, fractions: int 
         starts = [best[2][1]]
         if k == len(stages) - 1:
             for seed in in_budget:
-                p = exact_collision_probability(seed[0], seed[1], obstacles, radii, refine)
+                p = exact(seed[0], seed[1])
                 if p < best[0]:
                     best = (p, best[1], seed)
             starts += [xy_seed for _t, xy_seed in seeds]
@@ -390,10 +399,9 @@ def risk_limit(scene: Scene, budget_s: float, offsets: int = 41, fractions: int 
                 best = (p, best[1], path)
     p, _params, path = best
     if refine != _REFINE:  # priced again on the default grid, with the candidates it must not be worse than
-        straight_p = exact_collision_probability(straight_path[0], straight_path[1], obstacles, radii)
-        priced_paths = [(exact_collision_probability(path[0], path[1], obstacles, radii), path),
-                        (straight_p, straight_path)]
-        priced_paths += [(exact_collision_probability(c[0], c[1], obstacles, radii), c) for c in in_budget]
+        straight_p = exact(straight_path[0], straight_path[1], _REFINE)
+        priced_paths = [(exact(path[0], path[1], _REFINE), path), (straight_p, straight_path)]
+        priced_paths += [(exact(c[0], c[1], _REFINE), c) for c in in_budget]
         p, path = min(priced_paths, key=lambda priced_path: priced_path[0])
     return RiskLimit(budget_s, float(p), path[0], path[1], risk_lower_bound(scene, budget_s), float(straight_p))
 
