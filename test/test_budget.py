@@ -16,6 +16,7 @@ from rcs_planner.planning.planner import PlannerSettings, ScenePlanner, time_bou
 from rcs_planner.planning.scene import Agent, Obstacle, Scene, SceneError, load_scene, scenario_dir
 from rcs_planner.ros.scheduler import Ticket
 from rcs_planner.ros.worker import PlanJob, budget_risk
+from rcs_planner.tools.experiments.budget_study import unseen_layouts
 
 
 @pytest.fixture(scope="module")
@@ -239,3 +240,41 @@ def test_a_second_guide_is_seeded_with_the_best_plan_of_the_ladder(planner, scen
     assert len(guides) == 2
     np.testing.assert_allclose(guides[1].x, path_guess(scene, planner.settings.intervals, second.xy).x)
     assert found.plan.collision_probability <= best.collision_probability
+
+
+def test_the_factor_search_also_runs_from_the_other_track_setting_with_the_solves_left(planner, monkeypatch):
+    """After the factor searches from the best plan (and the guided chains' best), one runs from the
+    best plan of the other track-relevance setting, within the solves left; the best plan of all wins.
+    On the unseen layout ``fast`` at +10% that search finds the safer plan."""
+    scene = {layout.name: layout for layout in unseen_layouts()}["fast"]
+    calls = []
+    factor_search = budget._Search.factor_search
+
+    def spy(self, found, bounded, meets, cap):
+        calls.append({"start": found, "cap": cap, "before": self.solves,
+                      "candidates": [p for p in self.candidates if meets(p) and p.settings["risk"]["weight"] > 0]})
+        calls[-1]["got"] = factor_search(self, found, bounded, meets, cap)
+        calls[-1]["after"] = self.solves
+        return calls[-1]["got"]
+
+    monkeypatch.setattr(budget._Search, "factor_search", spy)
+    found = plan_within_budget(planner, scene, time_budget=1.1)
+    assert found.status == "solved" and len(calls) >= 2
+    first = calls[0]
+    # the first search starts from the best plan of the ladder
+    assert first["start"] is min(first["candidates"], key=lambda p: (p.collision_probability, p.travel_time))
+    track = first["start"].settings["risk"]["track_relevance"]
+    other = [p for p in first["candidates"] if p.settings["risk"]["track_relevance"] != track]
+    last = calls[-1]
+    assert last["start"] is min(other, key=lambda p: (p.collision_probability, p.travel_time))
+    assert last["start"].settings["risk"]["track_relevance"] != track
+    # each search keeps to its share of the bound, and the last one takes what the others left
+    assert all(c["after"] <= c["cap"] <= 200 for c in calls)
+    assert last["cap"] == 200 and last["before"] == calls[-2]["after"]
+    assert found.solves <= 200
+    assert found.plan.collision_probability == min(c["got"].collision_probability for c in calls)
+    assert found.track_relevance == calls[int(np.argmin([c["got"].collision_probability for c in calls]))][
+        "got"].settings["risk"]["track_relevance"]
+    # here the other setting's search wins: 0.145 against 0.152 from the best plan of the ladder
+    assert last["got"].collision_probability < first["got"].collision_probability * 0.97
+    assert found.plan is last["got"] and found.track_relevance != track

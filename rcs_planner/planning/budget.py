@@ -29,9 +29,11 @@ Every solved plan is priced by its exact collision probability
   scale sets one weight factor per obstacle (``risk.obstacle_weight_factors``): each factor in turn
   is multiplied and divided by a step (first :data:`FACTOR_STEP`), a change is kept when the exact
   P_c falls, and the step shrinks to its square root after a pass that kept nothing. It runs from
-  the best plan, and also from the guided chains' best when that is another path. Which
-  obstacle deserves how much of the penalty depends on when and how near the path passes it,
-  which no fixed weighting captures on every layout.
+  the best plan, and also from the guided chains' best when that is another path; then, with the
+  solves those leave, from the best plan of the other track-relevance setting (the factors reshape
+  the two penalties differently, and the better start before the search need not be the better
+  one after it). Which obstacle deserves how much of the penalty depends on when and how near the
+  path passes it, which no fixed weighting captures on every layout.
 - ``risk_budget`` P: the fastest plan with P_c <= P, or the status ``risk_unattainable`` with the
   safest plan found. Each chain climbs :data:`LADDER` with a free final time, and between the last
   rung below the budget and the first within it the weight is refined by bisection on a log scale.
@@ -293,9 +295,10 @@ class _Search:
         """The time budget: chains with the travel time bounded by ``bound`` (halved from rung
         :data:`HALVE_FROM`), then a second guide, then the per-obstacle factors' coordinate search
         from the best plan, and from the guided chains' best when that is another path (the solves
-        left are shared between the two). The second guide is the quick limit search again, seeded
-        with the best plan: when it finds a safer path, one more guided chain per variant climbs
-        from that path."""
+        left are shared between the two), then from the best plan of each track-relevance setting
+        that is another path still, with the solves those leave. The second guide is the quick
+        limit search again, seeded with the best plan: when it finds a safer path, one more guided
+        chain per variant climbs from that path."""
         def best(plans: list[Plan]) -> Plan | None:
             within = [plan for plan in plans if meets(plan)]
             return min(within, key=lambda plan: (plan.collision_probability, plan.travel_time), default=None)
@@ -319,9 +322,15 @@ class _Search:
         guided = best([plan for chain in chains if chain.guided for _w, plan in chain.met])
         if guided is not None and not _same_path(guided, found):  # guided plans have alpha >= 1
             starts.append(guided)
-        for k, start in enumerate(starts):
-            share = (self.max_solves - self.solves) // (len(starts) - k)
-            self.factor_search(start, bounded, meets, self.solves + share)
+        # then, with the solves left, from the best plan of each track-relevance setting that is
+        # another path: the factors reshape the two penalties differently
+        penalized = [plan for plan in self.candidates if plan.settings["risk"]["weight"] > 0.0]
+        more = [best([plan for plan in penalized if plan.settings["risk"]["track_relevance"] == track])
+                for track in TRACK_RELEVANCE]
+        for group in (starts, _other_paths(more, starts)):
+            for k, start in enumerate(group):
+                share = (self.max_solves - self.solves) // (len(group) - k)
+                self.factor_search(start, bounded, meets, self.solves + share)
         return best(self.candidates)
 
     def ascend(self, chains: list["_Chain"], bounded: Scene, meets: Callable[[Plan], bool], bound: float) -> None:
@@ -438,6 +447,15 @@ def _variant_of(plan: Plan) -> dict:
     """The penalty variant a plan was solved with, from its risk settings."""
     r = plan.settings["risk"]
     return {k: r[k] for k in VARIANT_KEYS}
+
+
+def _other_paths(plans: Sequence[Plan | None], known: Sequence[Plan]) -> list[Plan]:
+    """The ``plans`` (None skipped) that follow no path of ``known`` nor an earlier one of them."""
+    out: list[Plan] = []
+    for plan in plans:
+        if plan is not None and not any(_same_path(plan, other) for other in [*known, *out]):
+            out.append(plan)
+    return out
 
 
 def _same_path(a: Plan, b: Plan, tol: float = 1e-3) -> bool:

@@ -97,8 +97,11 @@ def prose_limits(h: dict) -> str:
         "again, seeded with the best plan, and when it finds a safer path one more guided chain per weighting "
         "starts from it. From the best plan, and from the best plan of the guided chains when that is another "
         "path (the two share the solves left), a coordinate search then sets a weight factor per obstacle (the variant "
-        "`risk.obstacle_weight_factors`, Q = alpha diag(w_i f_i)), keeping a change when the exact P_c falls. "
-        "Each weighting is searched with and without the track relevance (the variant `risk.track_relevance`): "
+        "`risk.obstacle_weight_factors`, Q = alpha diag(w_i f_i)), keeping a change when the exact P_c falls; "
+        "with the solves those searches leave, the same search runs from the best plan with the other setting of "
+        "the track relevance (below), since the better start before the search is not always the better one "
+        "after it. Each weighting is searched with and without the track relevance (the variant "
+        "`risk.track_relevance`): "
         "S_r = diag(w rho(g)) S_g, where w = exp(-(d / 2r)^4) falls off with the distance d of the path from the "
         "obstacle's track, the line its uncertain speed moves it along, so that an obstacle's sensitivity counts "
         "where a collision can happen and not where the path is merely near the obstacle's nominal position.",
