@@ -318,10 +318,8 @@ class _Search:
             self.ascend(again, bounded, meets, bound)
             chains += again
             found = best(self.candidates)
-        starts = [found]
-        guided = best([plan for chain in chains if chain.guided for _w, plan in chain.met])
-        if guided is not None and not _same_path(guided, found):  # guided plans have alpha >= 1
-            starts.append(guided)
+        guided = best([plan for chain in chains if chain.guided for _w, plan in chain.met])  # alpha >= 1
+        starts = [found, *_other_paths([guided], [found])]
         # then, with the solves left, from the best plan of each track-relevance setting that is
         # another path: the factors reshape the two penalties differently
         penalized = [plan for plan in self.candidates if plan.settings["risk"]["weight"] > 0.0]
