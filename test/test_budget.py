@@ -10,8 +10,9 @@ import pytest
 
 from rcs_planner.planning import budget
 from rcs_planner.planning.budget import BudgetResult, plan_within_budget
-from rcs_planner.planning.exact_risk import exact_collision_probability, risk_limit, risk_lower_bound
+from rcs_planner.planning.exact_risk import exact_collision_probability
 from rcs_planner.planning.guesses import path_guess
+from rcs_planner.planning.limit import risk_limit, risk_lower_bound
 from rcs_planner.planning.planner import PlannerSettings, ScenePlanner, time_bounds
 from rcs_planner.planning.scene import Agent, Obstacle, Scene, SceneError, load_scene, scenario_dir
 from rcs_planner.ros.scheduler import Ticket

@@ -1,4 +1,4 @@
-"""The exact collision probability against Monte Carlo, and the risk limit against its bounds."""
+"""The exact collision probability against Monte Carlo and the evaluator's figures."""
 
 from __future__ import annotations
 
@@ -7,14 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from rcs_planner.planning import exact_risk
-from rcs_planner.planning.exact_risk import (
-    exact_collision_probability,
-    exactly_computable,
-    plan_collision_risk,
-    risk_limit,
-    risk_lower_bound,
-)
+from rcs_planner.planning.exact_risk import exact_collision_probability, exactly_computable, plan_collision_risk
 from rcs_planner.planning.risk import collision_probability
 from rcs_planner.planning.scene import Agent, Obstacle, RiskConfig, Scene, load_scene, scenario_dir
 
@@ -75,81 +68,3 @@ def test_two_uncertain_components_fall_back_to_monte_carlo_with_its_error():
     assert est.standard_error == pytest.approx(math.sqrt(est.value * (1 - est.value) / 2000))
     with pytest.raises(ValueError, match="two uncertain"):
         exact_collision_probability(t, xy, scene.obstacles, [1.0])
-
-
-@pytest.mark.parametrize("name", ["multi_n2", "multi_n3"])
-def test_the_limit_is_between_the_lower_bound_and_the_straight_line(name: str):
-    scene = load_scene(scenario_dir() / f"{name}.yaml")
-    budget = 1.1 * 30.0
-    limit = risk_limit(scene, budget, offsets=11, fractions=5)
-    radii = [scene.safe_distance_of(o) for o in scene.obstacles]
-    # the path found keeps the budget at full speed and its P_c is what it reports
-    assert limit.t[-1] <= budget * (1 + 1e-9)
-    assert np.all(np.hypot(*np.diff(limit.xy, axis=0).T) <= np.diff(limit.t) * scene.agent.max_speed * (1 + 1e-9))
-    np.testing.assert_allclose(limit.xy[[0, -1]], [scene.agent.start, scene.agent.goal], atol=1e-9)
-    assert limit.collision_probability == pytest.approx(
-        exact_collision_probability(limit.t, limit.xy, scene.obstacles, radii), abs=1e-12)
-    assert limit.lower_bound <= limit.collision_probability <= limit.straight
-    assert limit.lower_bound == risk_lower_bound(scene, budget)
-    # more time can only help the bound
-    assert risk_lower_bound(scene, 1.3 * 30.0) <= limit.lower_bound
-
-
-def test_a_seed_path_is_a_candidate_of_the_limit():
-    """A seed within the budget bounds the limit from above; one beyond it is never returned."""
-    scene = load_scene(scenario_dir() / "multi_n3.yaml")
-    budget = 1.1 * 30.0
-    fine = risk_limit(scene, budget, offsets=11, fractions=5)
-    # an edited copy of the fine path: worse than it, and not where a coarse scan starts
-    seed_xy = fine.xy + np.column_stack([np.zeros(fine.t.size), 0.3 * np.sin(np.linspace(0, np.pi, fine.t.size))])
-    seed_t = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(seed_xy, axis=0).T))]) / scene.agent.max_speed
-    radii = [scene.safe_distance_of(o) for o in scene.obstacles]
-    seed_p = exact_collision_probability(seed_t, seed_xy, scene.obstacles, radii)
-    seeded = risk_limit(scene, max(budget, seed_t[-1]), offsets=3, fractions=2, seeds=[(seed_t, seed_xy)])
-    assert seeded.collision_probability <= seed_p
-    # too slow for the budget: not a candidate as it is, and the path returned keeps the budget
-    tight = risk_limit(scene, 30.5, offsets=3, fractions=2, seeds=[(seed_t, seed_xy)])
-    assert tight.t[-1] <= 30.5 * (1 + 1e-9) < seed_t[-1]
-
-
-def test_a_quick_limit_is_priced_on_the_default_grid():
-    """Fewer waypoints and a coarse pricing grid make a quick search: its answer is priced again on
-    the default grid and is still never worse than the straight line, nor better than the bound."""
-    scene = load_scene(scenario_dir() / "multi_n3.yaml")
-    budget = 1.1 * 30.0
-    quick = risk_limit(scene, budget, offsets=5, fractions=3, waypoints=(5,), refine=3)
-    radii = [scene.safe_distance_of(o) for o in scene.obstacles]
-    assert quick.t[-1] <= budget * (1 + 1e-9)
-    assert quick.collision_probability == pytest.approx(
-        exact_collision_probability(quick.t, quick.xy, scene.obstacles, radii), abs=1e-12)
-    straight = exact_collision_probability([0.0, 30.0], [scene.agent.start, scene.agent.goal], scene.obstacles, radii)
-    assert quick.straight == pytest.approx(straight, abs=1e-6)  # the same line on other knots
-    assert quick.lower_bound <= quick.collision_probability <= quick.straight
-    # the coarse grid prices close to the default one
-    assert exact_collision_probability(quick.t, quick.xy, scene.obstacles, radii, refine=3) == pytest.approx(
-        quick.collision_probability, abs=0.01)
-    with pytest.raises(ValueError, match="waypoints"):
-        risk_limit(scene, budget, waypoints=())
-
-
-def test_a_memo_prices_each_path_once_and_changes_nothing(monkeypatch):
-    """With a memo shared by two searches of one scene, the second prices only paths the first did not
-    (none when it repeats it), and both answers are the ones without a memo."""
-    scene = load_scene(scenario_dir() / "multi_n3.yaml")
-    quick = {"offsets": 5, "fractions": 3, "waypoints": (5,), "refine": 3}
-    plain = risk_limit(scene, 33.0, **quick)
-    calls = []
-    price = exact_risk.exact_collision_probability
-    monkeypatch.setattr(exact_risk, "exact_collision_probability", lambda *a, **k: calls.append(1) or price(*a, **k))
-    memo: dict = {}
-    first = risk_limit(scene, 33.0, memo=memo, **quick)
-    priced = len(calls)
-    again = risk_limit(scene, 33.0, memo=memo, **quick)
-    assert priced == len(memo) > 0 and len(calls) == priced  # the repeat priced nothing
-    seeded = risk_limit(scene, 33.0, seeds=[(first.t, first.xy + np.array([0.0, 0.5]))], memo=memo, **quick)
-    assert len(calls) > priced
-    for found, expected in ((first, plain), (again, plain),
-                            (seeded, risk_limit(scene, 33.0, seeds=[(first.t, first.xy + np.array([0.0, 0.5]))],
-                                                **quick))):
-        assert found.collision_probability == expected.collision_probability
-        np.testing.assert_array_equal(found.xy, expected.xy)

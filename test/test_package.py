@@ -73,6 +73,7 @@ PURE_CORE = [
     "rcs_planner.core.codegen",
     "rcs_planner.planning.obstacles",
     "rcs_planner.planning.exact_risk",
+    "rcs_planner.planning.limit",
     "rcs_planner.planning.budget",
     "rcs_planner.core.sqp",
     "rcs_planner.core.sqp_calls",

@@ -47,8 +47,9 @@ from typing import Callable, Sequence
 
 import numpy as np
 
-from rcs_planner.planning.exact_risk import RiskLimit, exactly_computable, risk_limit
+from rcs_planner.planning.exact_risk import exactly_computable
 from rcs_planner.planning.guesses import path_guess, swing_guesses
+from rcs_planner.planning.limit import RiskLimit, risk_limit
 from rcs_planner.planning.plan import Plan
 from rcs_planner.planning.planner import ScenePlanner, attach_risk
 from rcs_planner.planning.scene import OBSTACLE_WEIGHTS, Scene
@@ -71,8 +72,10 @@ SWING_OFFSETS = (2.0, 4.0, 6.0)
 #: bisection steps of the weight after the ladder
 BISECTIONS = 4
 #: the quick search for the safest open-loop path within a time budget that guides the guided
-#: chains (:func:`rcs_planner.planning.exact_risk.risk_limit` on a coarse grid)
-GUIDE_SEARCH = {"offsets": 21, "fractions": 5, "waypoints": (9, 17), "refine": 5}
+#: chains (:func:`rcs_planner.planning.limit.risk_limit` on a coarse grid, without its
+#: strip-crossing search and stochastic polish: their safer paths guided no safer plan on N = 5 and
+#: 10 and cost time)
+GUIDE_SEARCH = {"offsets": 21, "fractions": 5, "waypoints": (9, 17), "refine": 5, "crossings": None, "trials": 0}
 #: from this rung of :data:`BOUNDED_LADDER` on (alpha = 100), only the better half of a time budget's
 #: unguided chains still climbing, by exact P_c within the budget, climbs each rung (successive
 #: halving): the solves saved go to the second guide and the factor searches

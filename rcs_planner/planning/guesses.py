@@ -88,7 +88,7 @@ def swing_guesses(scene: Scene, intervals: int, offset: float | None = None) -> 
 
 def path_guess(scene: Scene, intervals: int, xy: np.ndarray) -> Guess:
     """A guess that follows the path through the points ``xy`` (start to goal) at full speed, for
-    example the safest open-loop path of :func:`rcs_planner.planning.exact_risk.risk_limit`."""
+    example the safest open-loop path of :func:`rcs_planner.planning.limit.risk_limit`."""
     return _guess_from_polyline(scene, intervals, np.asarray(xy, float))
 
 

@@ -7,7 +7,7 @@ import math
 from typing import Sequence
 
 from rcs_planner.planning.budget import plan_within_budget
-from rcs_planner.planning.exact_risk import risk_limit
+from rcs_planner.planning.limit import risk_limit
 from rcs_planner.planning.planner import ScenePlanner, plan_risk
 from rcs_planner.planning.scene import Agent, MonteCarloConfig, Obstacle, RiskConfig, Scene
 from rcs_planner.tools.experiments.common import Context, Progress, scenario, write_table

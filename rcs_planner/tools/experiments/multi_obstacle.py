@@ -12,7 +12,7 @@ import math
 import numpy as np
 
 from rcs_planner.planning.budget import plan_within_budget
-from rcs_planner.planning.exact_risk import risk_limit
+from rcs_planner.planning.limit import risk_limit
 from rcs_planner.planning.plan import Plan
 from rcs_planner.planning.planner import ScenePlanner
 from rcs_planner.planning.scene import Scene, SceneError

@@ -1,0 +1,567 @@
+"""The best collision probability an open-loop path can reach within a time budget.
+
+:func:`risk_limit` searches the paths that reach the goal within a time budget for the lowest exact
+P_c (:func:`rcs_planner.planning.exact_risk.exact_collision_probability`): one lateral swing at full
+speed, the strip crossings of :func:`crossing_corners` and a stochastic polish, see its docstring.
+:func:`risk_lower_bound` bounds from below what any path can reach. Pure numpy.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from rcs_planner.planning.exact_risk import _REFINE, _phi, _uncertain_axis, exact_collision_probability
+from rcs_planner.planning.scene import Obstacle, Scene
+
+__all__ = ["RiskLimit", "crossing_corners", "crossing_path", "risk_limit", "risk_lower_bound"]
+
+#: free waypoints of the limit search's polish: first coarse, then fine
+_WAYPOINTS = (9, 17)
+#: the lateral grid of the limit search's strip-crossing search, m
+_CROSSING_STEP = 0.25
+#: the limit search's stochastic polish: its trials, free waypoints, first step (m), share of the
+#: waypoints each trial changes, and the time grid of its pricing
+_TRIALS, _TRIAL_WAYPOINTS, _TRIAL_STEP, _TRIAL_SHARE, _TRIAL_REFINE = 1500, 29, 0.1, 0.3, 10
+
+
+@dataclass(frozen=True)
+class RiskLimit:
+    """The lowest exact P_c found within a time budget, the path that reaches it, and a lower bound
+    that no path within the budget can beat."""
+
+    budget_s: float
+    collision_probability: float
+    t: np.ndarray
+    xy: np.ndarray
+    lower_bound: float
+    straight: float
+
+
+def _swing_path(start: np.ndarray, goal: np.ndarray, speed: float, offset: float, a: float, b: float,
+                budget: float, knots: int = 81) -> tuple[np.ndarray, np.ndarray] | None:
+    """A full-speed path that leaves the start-goal line, runs at lateral ``offset`` between the
+    fractions ``a`` and ``b`` of the way, and comes back; None when it takes longer than ``budget``."""
+    axis = goal - start
+    length = float(np.hypot(*axis))
+    u = axis / length
+    n = np.array([-u[1], u[0]])
+    way = [start, start + a * axis + offset * n, start + b * axis + offset * n, goal]
+    pts = np.array(way)
+    seg = np.hypot(*np.diff(pts, axis=0).T)
+    total = float(np.sum(seg))
+    if total / speed > budget * (1 + 1e-12):
+        return None
+    s = np.linspace(0.0, total, knots)
+    cum = np.concatenate([[0.0], np.cumsum(seg)])
+    xy = np.column_stack([np.interp(s, cum, pts[:, 0]), np.interp(s, cum, pts[:, 1])])
+    return s / speed, xy
+
+
+def risk_limit(scene: Scene, budget_s: float, offsets: int = 41, fractions: int = 9,
+               seeds: Sequence[tuple[np.ndarray, np.ndarray]] = (), waypoints: Sequence[int] = _WAYPOINTS,
+               refine: int = _REFINE, memo: dict | None = None,
+               crossings: float | None = _CROSSING_STEP, trials: int = _TRIALS) -> RiskLimit:
+    """The lowest exact P_c of full-speed paths from start to goal within ``budget_s`` seconds.
+
+    The search follows what the best paths do on crossing-obstacle layouts (waiting never helps:
+    the spread of an obstacle's position grows with time): leave the start-goal line, run at one
+    lateral offset, return. It scans offsets on both sides and the fractions of the way where
+    the swing starts and ends (each candidate priced exactly), then polishes the best by a
+    coordinate search, and then frees the path: lateral offsets at 9 evenly spaced fractions of
+    the way, improved one at a time by a shrinking step, the profile always scaled to use the
+    whole budget at full speed, and then the same at 17 fractions. ``seeds`` are other paths (knot
+    times and positions, for example plans): each one within the budget is a candidate as it is,
+    and the 17-waypoint path is polished from its lateral profile as well. The straight line and
+    the seeds are candidates, so the result is never worse than any of them;
+    :func:`risk_lower_bound` is returned with it. ``waypoints`` are the numbers of free waypoints of
+    the polish stages, and ``refine`` the time grid of the pricing (see
+    :func:`exact_collision_probability`): fewer and coarser make a quick search, whose result is
+    priced again on the default grid. ``memo`` keeps the prices of the paths priced, for another
+    search of the same scene: a search that repeats part of an earlier one prices nothing twice.
+    Where every obstacle keeps to a track across the axis, the search over strip crossings
+    (:func:`crossing_corners`, on a lateral grid of ``crossings`` metres; None: not run) gives one
+    more path, polished with its corners as the free waypoints. Last, a stochastic polish: a (1+1)
+    evolution strategy on :data:`_TRIAL_WAYPOINTS` free waypoints from the best path, ``trials``
+    random changes of a few waypoints each (seeded, so the search is deterministic), priced on a
+    coarser grid and the result again on ``refine``'s: it leaves the local optima of the coordinate
+    searches.
+    """
+    if not waypoints or any(int(w) < 1 for w in waypoints):
+        raise ValueError(f"waypoints: expected numbers >= 1 of free waypoints, got {waypoints!r}")
+    ag = scene.agent
+    start, goal = np.asarray(ag.start, float), np.asarray(ag.goal, float)
+    obstacles = list(scene.obstacles)
+    radii = [scene.safe_distance_of(o) for o in obstacles]
+    length = float(np.hypot(*(goal - start)))
+    speed = float(ag.max_speed)
+    memo = {} if memo is None else memo
+
+    def exact(t: np.ndarray, xy: np.ndarray, grid: int = refine) -> float:
+        """The exact P_c of one path on the time grid ``grid`` (from ``memo`` when priced before)."""
+        key = (grid, t.tobytes(), xy.tobytes())
+        if key not in memo:
+            memo[key] = exact_collision_probability(t, xy, obstacles, radii, grid)
+        return memo[key]
+
+    def price(offset: float, a: float, b: float) -> tuple[float, tuple | None]:
+        path = _swing_path(start, goal, speed, offset, a, b, budget_s)
+        if path is None:
+            return math.inf, None
+        return exact(path[0], path[1]), path
+
+    # the largest offset the budget allows with the shortest swing (a = b = 0.5)
+    reach = 0.5 * math.sqrt(max((speed * budget_s) ** 2 - length**2, 0.0))
+    straight_p, straight_path = price(0.0, 0.5, 0.5)
+    best = (straight_p, (0.0, 0.5, 0.5), straight_path)
+    for offset in np.linspace(-reach, reach, offsets):
+        for a in np.linspace(0.02, 0.5, fractions):
+            for b in np.linspace(0.5, 0.98, fractions):
+                p, path = price(float(offset), float(a), float(b))
+                if p < best[0]:
+                    best = (p, (float(offset), float(a), float(b)), path)
+    step = np.array([reach / (offsets - 1) if reach > 0 else 0.0, 0.48 / (fractions - 1), 0.48 / (fractions - 1)])
+    x = np.array(best[1])
+    for _ in range(30):
+        improved = False
+        for k in range(3):
+            for sign in (1.0, -1.0):
+                y = x.copy()
+                y[k] += sign * step[k]
+                if not (0.0 <= y[1] <= y[2] <= 1.0):
+                    continue
+                p, path = price(*y)
+                if p < best[0]:
+                    best, x, improved = (p, tuple(y), path), y, True
+        if not improved:
+            step = step / 2.0
+            if np.all(step < np.array([1e-3, 1e-4, 1e-4])):
+                break
+    # polish: the swing's corners become free waypoints (lateral offsets at fixed fractions of the
+    # way), improved by a coordinate search at full speed within the budget
+    axis = goal - start
+    u = axis / length
+    normal = np.array([-u[1], u[0]])
+
+    def corners(fractions_w: np.ndarray, offsets: np.ndarray) -> tuple[np.ndarray, np.ndarray, bool]:
+        """The polyline through the waypoints, its segment lengths, and whether it keeps the budget
+        at full speed."""
+        pts = np.vstack([start, start[None, :] + fractions_w[:, None] * axis[None, :] + offsets[:, None] * normal,
+                         goal])
+        seg = np.hypot(*np.diff(pts, axis=0).T)
+        return pts, seg, float(np.sum(seg)) / speed <= budget_s * (1 + 1e-12)
+
+    def waypoint_path(fractions_w: np.ndarray, offsets: np.ndarray) -> tuple | None:
+        pts, seg, keeps = corners(fractions_w, offsets)
+        if not keeps:
+            return None
+        s_knots = np.linspace(0.0, float(np.sum(seg)), 121)
+        cum = np.concatenate([[0.0], np.cumsum(seg)])
+        xy = np.column_stack([np.interp(s_knots, cum, pts[:, 0]), np.interp(s_knots, cum, pts[:, 1])])
+        return s_knots / speed, xy
+
+    def fitted(fractions_w: np.ndarray, shape: np.ndarray) -> tuple | None:
+        """The path of lateral profile ``shape`` scaled to use the whole budget at full speed (the
+        scale bisected on the polyline alone, the path built once)."""
+        if not np.any(shape):
+            return waypoint_path(fractions_w, shape)
+
+        def fits(scale: float) -> bool:
+            return corners(fractions_w, scale * shape)[2]
+
+        lo, hi = 0.0, 1.0
+        while fits(hi) and hi < 1e6:
+            lo, hi = hi, 2.0 * hi
+        for _ in range(40):
+            mid = 0.5 * (lo + hi)
+            lo, hi = (mid, hi) if fits(mid) else (lo, mid)
+        return waypoint_path(fractions_w, lo * shape)
+
+    def lateral(xy: np.ndarray, fractions_w: np.ndarray) -> np.ndarray:
+        """The lateral offsets of the path ``xy`` at the fractions of the way."""
+        along = xy - start
+        return np.interp(fractions_w * length, along @ u, along @ normal)
+
+    def priced(fractions_w: np.ndarray, shape: np.ndarray, grid: int = refine) -> tuple[float, tuple | None]:
+        path = fitted(fractions_w, shape)
+        if path is None:
+            return math.inf, None
+        return exact(path[0], path[1], grid), path
+
+    def polished(y: np.ndarray, fractions_w: np.ndarray) -> tuple[float, tuple | None]:
+        """The free path from lateral offsets ``y``, improved one waypoint at a time."""
+        shape = y / (float(np.max(np.abs(y))) or 1.0)
+        p_cur, path = priced(fractions_w, shape)
+        step_y = 0.25
+        while step_y > 2e-3:
+            improved = False
+            for k in range(shape.size):
+                for sign in (1.0, -1.0):
+                    trial = shape.copy()
+                    trial[k] += sign * step_y
+                    p, trial_path = priced(fractions_w, trial)
+                    if p < p_cur:
+                        p_cur, path, shape, improved = p, trial_path, trial, True
+            if not improved:
+                step_y /= 2.0
+        return p_cur, path
+
+    stages = [np.linspace(0.0, 1.0, int(w) + 2)[1:-1] for w in waypoints]
+    seeds = [(np.asarray(t_seed, float), np.asarray(xy_seed, float)) for t_seed, xy_seed in seeds]
+    in_budget = [seed for seed in seeds if seed[0][-1] <= budget_s * (1 + 1e-9)]
+    # the swing, polished on the first stage's waypoints; the seeds within the budget are candidates
+    # as they are, and the last stage is polished from the best path so far and from every seed
+    for k, fractions_w in enumerate(stages):
+        starts = [best[2][1]]
+        if k == len(stages) - 1:
+            for seed in in_budget:
+                p = exact(seed[0], seed[1])
+                if p < best[0]:
+                    best = (p, best[1], seed)
+            starts += [xy_seed for _t, xy_seed in seeds]
+        for xy_start in starts:
+            p, path = polished(lateral(xy_start, fractions_w), fractions_w)
+            if p < best[0]:
+                best = (p, best[1], path)
+    found = None if crossings is None else crossing_corners(scene, budget_s, crossings)
+    if found is not None:
+        along, offsets_c = found
+        inner = (along > 1e-9 * length) & (along < length * (1.0 - 1e-9))
+        fractions_c, first = np.unique(along[inner] / length, return_index=True)
+        if fractions_c.size:
+            p, path = polished(offsets_c[inner][first], fractions_c)
+            if p < best[0]:
+                best = (p, best[1], path)
+    if trials > 0:
+        fractions_w = np.linspace(0.0, 1.0, _TRIAL_WAYPOINTS + 2)[1:-1]
+        grid = min(refine, _TRIAL_REFINE)
+        shape = lateral(best[2][1], fractions_w)
+        p_cur, path = priced(fractions_w, shape, grid)
+        rng = np.random.default_rng(0)
+        sigma = _TRIAL_STEP
+        for _ in range(trials):
+            trial = shape + sigma * rng.standard_normal(shape.size) * (rng.random(shape.size) < _TRIAL_SHARE)
+            p, trial_path = priced(fractions_w, trial, grid)
+            if p < p_cur:
+                p_cur, path, shape, sigma = p, trial_path, trial, sigma * 1.5
+            else:
+                sigma *= 0.97
+                if sigma < _TRIAL_STEP / 20.0:
+                    sigma = _TRIAL_STEP  # restart the step: the search has converged locally
+        if path is not None:
+            p = exact(path[0], path[1])
+            if p < best[0]:
+                best = (p, best[1], path)
+    p, _params, path = best
+    if refine != _REFINE:  # priced again on the default grid, with the candidates it must not be worse than
+        straight_p = exact(straight_path[0], straight_path[1], _REFINE)
+        priced_paths = [(exact(path[0], path[1], _REFINE), path), (straight_p, straight_path)]
+        priced_paths += [(exact(c[0], c[1], _REFINE), c) for c in in_budget]
+        p, path = min(priced_paths, key=lambda priced_path: priced_path[0])
+    return RiskLimit(budget_s, float(p), path[0], path[1], risk_lower_bound(scene, budget_s), float(straight_p))
+
+
+def risk_lower_bound(scene: Scene, budget_s: float, grid: int = 400) -> float:
+    """A P_c that no path from start to goal within ``budget_s`` at ``max_speed`` can beat.
+
+    An obstacle that moves only along its uncertain direction e stays on its track, the line
+    through its start along e. When start and goal lie on opposite sides of the track, every path
+    crosses it: at some time t at some point q = p0 + s e, and there the obstacle collides for
+    every deviation u in (s / t - v0.e - r / t, s / t - v0.e + r / t). So P_i is at least the
+    smallest N(0, sigma^2) mass of that interval over the crossings (q, t) the agent can reach at
+    t and still make the goal by the budget (scanned, then refined around the smallest);
+    obstacles are independent, so P_c >= 1 - prod_i (1 - bound_i). Other obstacles bound nothing.
+    """
+    ag = scene.agent
+    start, goal = np.asarray(ag.start, float), np.asarray(ag.goal, float)
+    speed, budget = float(ag.max_speed), float(budget_s)
+    free = 1.0
+    for ob in scene.obstacles:
+        try:
+            e, sigma = _uncertain_axis(ob)
+        except ValueError:
+            continue
+        if sigma <= 0.0:
+            continue
+        r = scene.safe_distance_of(ob)
+        p0, v0 = np.asarray(ob.position, float), np.asarray(ob.velocity, float)
+        # the track: the line through p0 along e, moving with the certain part of v0 across it
+        perp = np.array([-e[1], e[0]])
+        if abs(float(v0 @ perp)) > 1e-12:
+            continue  # the track itself moves sideways: no simple crossing argument
+        side_s = float((start - p0) @ perp)
+        side_g = float((goal - p0) @ perp)
+        if side_s * side_g > 0.0 or abs(side_s) < r or abs(side_g) < r:
+            continue  # start and goal on the same side: the track need not be crossed
+        # crossing points q = p0 + s e on the track, reachable at time t with time left for the goal
+        s_vals = np.linspace(-speed * budget, speed * budget, grid) + float((start - p0) @ e)
+        q = p0[None, :] + s_vals[:, None] * e[None, :]
+        t_min = np.hypot(*(q - start).T) / speed
+        t_max = budget - np.hypot(*(q - goal).T) / speed
+        ok = t_max >= t_min
+        if not ok.any():
+            free = 0.0
+            break
+        along = float(v0 @ e)
+
+        def mass(sq: np.ndarray, ts: np.ndarray, along: float = along, r: float = r,
+                 sigma: float = sigma) -> np.ndarray:
+            c = sq / ts - along  # the deviation that puts the obstacle centre at the crossing point then
+            return _phi((c + r / ts) / sigma) - _phi((c - r / ts) / sigma)
+
+        # a coarse scan of the reachable crossings, then a finer one around the smallest mass (the
+        # mass is smooth in both; the finer scan keeps the bound from exceeding the true infimum)
+        sq = np.repeat(s_vals[ok], 32)
+        frac = np.tile(np.linspace(0.0, 1.0, 32), int(ok.sum()))
+        lo_t, hi_t = np.repeat(np.maximum(t_min[ok], 1e-9), 32), np.repeat(t_max[ok], 32)
+        ts = lo_t + frac * (hi_t - lo_t)
+        m = mass(sq, ts)
+        k = int(np.argmin(m))
+        ds = 2.0 * (s_vals[1] - s_vals[0])
+        fine_s = np.linspace(sq[k] - ds, sq[k] + ds, 41)
+        fine_lo = np.maximum(np.hypot(*(p0[None, :] + fine_s[:, None] * e[None, :] - start).T) / speed, 1e-9)
+        fine_hi = budget - np.hypot(*(p0[None, :] + fine_s[:, None] * e[None, :] - goal).T) / speed
+        keep = fine_hi >= fine_lo
+        best = float(m[k])
+        if keep.any():
+            fs = np.repeat(fine_s[keep], 65)
+            ft = np.repeat(fine_lo[keep], 65) + np.tile(np.linspace(0.0, 1.0, 65), int(keep.sum())) * \
+                np.repeat(fine_hi[keep] - fine_lo[keep], 65)
+            best = min(best, float(np.min(mass(fs, ft))))
+        free *= 1.0 - best
+    return float(1.0 - free)
+
+
+# ----------------------------------------------------------------------------- strip crossings
+#: the stage cost's samples along each straight segment of the crossing search
+_STAGE_SAMPLES = 17
+#: the entry times at which a crossing is priced, over the budget's slack
+_COST_SLACKS = 25
+#: the steepest crossing of a band the search tries, lateral metres per metre of the way
+_STEEPEST = 2.0
+
+
+def _axis_tracks(scene: Scene) -> list[tuple[float, float, Obstacle, float]] | None:
+    """(start, end) along the start-goal axis of each obstacle's strip, the obstacle and its safe
+    distance, when every obstacle keeps to a track across the axis (its uncertain direction and its
+    velocity both normal to the axis, so that its strip is a fixed band of the axis); else None."""
+    start, goal = np.asarray(scene.agent.start, float), np.asarray(scene.agent.goal, float)
+    length = float(np.hypot(*(goal - start)))
+    if length <= 0.0:
+        return None
+    u = (goal - start) / length
+    out = []
+    for ob in scene.obstacles:
+        try:
+            e, _sigma = _uncertain_axis(ob)
+        except ValueError:
+            return None
+        if abs(float(e @ u)) > 1e-9 or abs(float(np.asarray(ob.velocity, float) @ u)) > 1e-9:
+            return None
+        r = scene.safe_distance_of(ob)
+        xi = float((np.asarray(ob.position, float) - start) @ u)
+        out.append((xi - r, xi + r, ob, r))
+    return out
+
+
+def crossing_path(scene: Scene, budget_s: float, lateral_step: float = 0.25,
+                  slack_steps: int = 120) -> tuple[np.ndarray, np.ndarray] | None:
+    """The full-speed path of lowest P_c through the strip crossings (knot times and positions), by
+    dynamic programming; see :func:`crossing_corners`, which gives its corners."""
+    found = crossing_corners(scene, budget_s, lateral_step, slack_steps)
+    if found is None:
+        return None
+    along, offsets = found
+    start, goal = np.asarray(scene.agent.start, float), np.asarray(scene.agent.goal, float)
+    u = (goal - start) / float(np.hypot(*(goal - start)))
+    pts = start[None, :] + along[:, None] * u + offsets[:, None] * np.array([-u[1], u[0]])
+    return _full_speed(pts, float(scene.agent.max_speed))
+
+
+def crossing_corners(scene: Scene, budget_s: float, lateral_step: float = 0.25,
+                     slack_steps: int = 120) -> tuple[np.ndarray, np.ndarray] | None:
+    """The corners of the full-speed path of lowest P_c through the strip crossings, by dynamic
+    programming: their distances along the start-goal axis and lateral offsets from it.
+
+    Applies when every obstacle keeps to a track across the start-goal axis
+    (:func:`_axis_tracks`): then each obstacle's strip is a band of the axis, every path that goes
+    forwards crosses the bands in turn, and an obstacle's collision probability depends only on
+    how the path crosses its band. The path is a polyline with a corner at each end of each band
+    (overlapping bands merged), at lateral offsets on a grid of ``lateral_step`` within the reach of
+    the budget; the state at a corner is its offset and the time the path has spent beyond the
+    straight run (on a grid of ``slack_steps`` steps of the budget's slack, rounded to the nearest).
+    Between bands the path may also spend time by a detour, a corner halfway that meets no band: a
+    full-speed path that crosses the next band later, as waiting would. The corners include one on
+    each crossing at the obstacle's track, where a polish may bend the crossing away from it.
+    A crossing's cost is -log(1 - P) of the obstacles of its band, priced as
+    :func:`exact_collision_probability` does on samples of the straight crossing (on a coarser grid
+    of entry times, interpolated); obstacles are independent, so the costs add up and the path of
+    least cost is the path of least P_c on this grid. The path runs at full speed and may come out a
+    little over the budget by the rounding; None when the method does not apply or the budget
+    leaves no slack.
+    """
+    tracks = _axis_tracks(scene)
+    ag = scene.agent
+    start, goal = np.asarray(ag.start, float), np.asarray(ag.goal, float)
+    length = float(np.hypot(*(goal - start)))
+    speed = float(ag.max_speed)
+    slack = float(budget_s) - length / speed
+    if not tracks or slack <= 0.0 or not lateral_step > 0.0 or slack_steps < 1:
+        return None
+    u = (goal - start) / length
+    n = np.array([-u[1], u[0]])
+    # the bands clipped to the way and merged where they overlap: the stages with obstacles
+    stages: list[list] = []
+    for a, b, ob, r in sorted(tracks, key=lambda track: track[0]):
+        a, b = max(a, 0.0), min(b, length)
+        if b <= a:
+            continue
+        if stages and a <= stages[-1][1]:
+            stages[-1][1] = max(stages[-1][1], b)
+            stages[-1][2].append((ob, r))
+        else:
+            stages.append([a, b, [(ob, r)]])
+    reach = 0.5 * math.sqrt(max((speed * budget_s) ** 2 - length**2, 0.0))
+    m = int(math.floor(reach / lateral_step))
+    ys = lateral_step * np.arange(-m, m + 1)
+    ds = slack / slack_steps
+    slacks = ds * np.arange(slack_steps + 1)
+    ns = slacks.size
+    centre = m  # the index of offset 0
+
+    def steps(dx: float) -> np.ndarray:
+        """The slack steps each (entry, exit) pair of offsets spends over ``dx`` of the way."""
+        extra = (np.hypot(dx, ys[None, :] - ys[:, None]) - dx) / speed
+        return np.rint(extra / ds).astype(int)
+
+    def shifted(values: np.ndarray, k: np.ndarray, cost: np.ndarray | float = 0.0) -> np.ndarray:
+        """values[i, s - k[i, j]] + cost[i, j, s] for every entry i, exit j and slack s (inf where
+        s < k)."""
+        out = np.full((values.shape[0], k.shape[1], ns), np.inf)
+        for i in range(values.shape[0]):
+            for kk in np.unique(k[i]):
+                if kk >= ns:
+                    continue
+                cols = np.flatnonzero(k[i] == kk)
+                out[i, cols, kk:] = values[i, None, :ns - kk]
+        return out + cost
+
+    value = np.full((ys.size, ns), np.inf)
+    value[centre, 0] = 0.0
+    corners = [0.0]
+    legs: list[tuple] = []  # per leg: its ends, the best entry of each (exit, slack), its steps, its waits
+
+    def leg(value: np.ndarray, a: float, b: float, cost: np.ndarray | None = None,
+            centres: Sequence[float] = ()) -> np.ndarray:
+        """The least cost at each (exit, slack) after the leg from ``a`` to ``b`` of the way; a leg
+        without a band (``cost`` None) may also spend more slack, by a detour that meets no band."""
+        k = steps(b - a)
+        total = shifted(value, k, 0.0 if cost is None else cost)
+        entry = np.argmin(total, axis=0)
+        out = np.min(total, axis=0)
+        waits = None
+        if cost is None:
+            # the slack each (exit, slack) is reached from without the detour: the latest cheapest
+            least = np.minimum.accumulate(out, axis=1)
+            waits = np.maximum.accumulate(np.where(out <= least, np.arange(ns)[None, :], 0), axis=1)
+            out = least
+        legs.append((a, b, entry, k, waits, centres))
+        corners.append(b)
+        return out
+
+    tau = np.linspace(0.0, 1.0, _STAGE_SAMPLES)
+    # the crossing costs are smooth in the entry time: priced on a coarser grid of it, interpolated
+    coarse = np.linspace(0.0, slack, _COST_SLACKS)
+    where = np.interp(slacks, coarse, np.arange(coarse.size))
+    below = np.minimum(where.astype(int), coarse.size - 2)
+    frac = where - below
+    for a, b, members in stages:
+        if a > corners[-1]:
+            value = leg(value, corners[-1], a)
+        dx = b - a
+        window = max(1, int(math.ceil(_STEEPEST * dx / lateral_step)))  # the exits a crossing may reach
+        cost = np.full((ys.size, ys.size, ns), np.inf)
+        t_in = a / speed + coarse  # entry time at each coarse slack
+        for i in range(ys.size):
+            exits = np.arange(max(0, i - window), min(ys.size, i + window + 1))
+            seg = np.hypot(dx, ys[exits] - ys[i])
+            lat = ys[i] + tau[None, :] * (ys[exits] - ys[i])[:, None]  # (exit, sample)
+            pts = start + (a + tau * dx)[None, :, None] * u + lat[..., None] * n  # (exit, sample, 2)
+            tt = np.maximum(t_in[None, :, None] + tau[None, None, :] * seg[:, None, None] / speed, 1e-9)
+            c = np.zeros((exits.size, coarse.size))
+            for ob, r in members:
+                e, sigma = _uncertain_axis(ob)
+                perp = np.array([-e[1], e[0]])
+                p0, v0 = np.asarray(ob.position, float), np.asarray(ob.velocity, float)
+                d = pts[:, None, :, :] - p0 - tt[..., None] * v0  # (exit, slack, sample, 2)
+                d_e, d_p = d @ e, d @ perp
+                h = np.sqrt(np.maximum(r * r - d_p * d_p, 0.0))
+                inside = np.abs(d_p) < r
+                lo = np.min(np.where(inside, (d_e - h) / tt, np.inf), axis=-1)
+                hi = np.max(np.where(inside, (d_e + h) / tt, -np.inf), axis=-1)
+                hit = hi > lo
+                if sigma > 0.0:
+                    mass = np.where(hit, _phi(np.where(hit, hi, 0.0) / sigma) - _phi(np.where(hit, lo, 0.0) / sigma),
+                                    0.0)
+                else:
+                    mass = (hit & (lo < 0.0) & (hi > 0.0)).astype(float)
+                c += -np.log(np.maximum(1.0 - mass, 1e-300))
+            cost[i, exits] = c[:, below] * (1.0 - frac) + c[:, below + 1] * frac
+        centres = sorted({min(max(float((np.asarray(ob.position, float) - start) @ u), a), b) for ob, _r in members})
+        value = leg(value, a, b, cost, [c for c in centres if a < c < b])
+    if corners[-1] < length:
+        value = leg(value, corners[-1], length)
+    s_end = int(np.argmin(value[centre]))
+    if not np.isfinite(value[centre, s_end]):
+        return None
+    # back along the legs: each leg's best entry of the exit and slack reached, and its detour
+    along, lateral = [length], [0.0]
+    j, s = centre, s_end
+    for a, b, entry, k, waits, centres in reversed(legs):
+        extra = 0
+        if waits is not None:
+            extra, s = s - int(waits[j, s]), int(waits[j, s])
+        i = int(entry[j, s])
+        s -= int(k[i, j])
+        if extra > 0:
+            along.append(0.5 * (a + b))
+            lateral.append(_detour(a, b, float(ys[i]), float(ys[j]), extra * ds * speed))
+        for c in reversed(centres):  # corners where the crossing may bulge, on the straight crossing
+            along.append(c)
+            lateral.append(float(ys[i] + (c - a) / (b - a) * (ys[j] - ys[i])))
+        along.append(a)
+        lateral.append(float(ys[i]))
+        j = i
+    return np.asarray(along[::-1]), np.asarray(lateral[::-1])
+
+
+def _detour(a: float, b: float, y_a: float, y_b: float, extra: float) -> float:
+    """The lateral offset of a corner halfway from (a, y_a) to (b, y_b) that makes the way through it
+    ``extra`` longer than the straight one (away from the axis)."""
+    mid, half = 0.5 * (y_a + y_b), 0.5 * (b - a)
+    side = 1.0 if mid >= 0.0 else -1.0
+    target = math.hypot(b - a, y_b - y_a) + extra
+
+    def way(shift: float) -> float:
+        y = mid + side * shift
+        return math.hypot(half, y - y_a) + math.hypot(half, y_b - y)
+
+    lo, hi = 0.0, 1.0
+    while way(hi) < target:
+        lo, hi = hi, 2.0 * hi
+    for _ in range(50):
+        m = 0.5 * (lo + hi)
+        lo, hi = (m, hi) if way(m) < target else (lo, m)
+    return mid + side * lo
+
+
+def _full_speed(pts: np.ndarray, speed: float, knots: int = 241) -> tuple[np.ndarray, np.ndarray]:
+    """Knot times and positions of the polyline ``pts`` run at ``speed``."""
+    seg = np.hypot(*np.diff(pts, axis=0).T)
+    cum = np.concatenate([[0.0], np.cumsum(seg)])
+    s = np.linspace(0.0, float(cum[-1]), knots)
+    xy = np.column_stack([np.interp(s, cum, pts[:, 0]), np.interp(s, cum, pts[:, 1])])
+    return s / speed, xy

@@ -1,0 +1,161 @@
+"""The risk limit: against its bounds, its candidates and, for the strip crossings, every polyline."""
+
+from __future__ import annotations
+
+import itertools
+import math
+
+import numpy as np
+import pytest
+
+from rcs_planner.planning import limit as limit_module
+from rcs_planner.planning.exact_risk import exact_collision_probability
+from rcs_planner.planning.limit import crossing_corners, crossing_path, risk_limit, risk_lower_bound
+from rcs_planner.planning.scene import Agent, Obstacle, Scene, load_scene, scenario_dir
+
+
+@pytest.mark.parametrize("name", ["multi_n2", "multi_n3"])
+def test_the_limit_is_between_the_lower_bound_and_the_straight_line(name: str):
+    scene = load_scene(scenario_dir() / f"{name}.yaml")
+    budget = 1.1 * 30.0
+    limit = risk_limit(scene, budget, offsets=11, fractions=5)
+    radii = [scene.safe_distance_of(o) for o in scene.obstacles]
+    # the path found keeps the budget at full speed and its P_c is what it reports
+    assert limit.t[-1] <= budget * (1 + 1e-9)
+    assert np.all(np.hypot(*np.diff(limit.xy, axis=0).T) <= np.diff(limit.t) * scene.agent.max_speed * (1 + 1e-9))
+    np.testing.assert_allclose(limit.xy[[0, -1]], [scene.agent.start, scene.agent.goal], atol=1e-9)
+    assert limit.collision_probability == pytest.approx(
+        exact_collision_probability(limit.t, limit.xy, scene.obstacles, radii), abs=1e-12)
+    assert limit.lower_bound <= limit.collision_probability <= limit.straight
+    assert limit.lower_bound == risk_lower_bound(scene, budget)
+    # more time can only help the bound
+    assert risk_lower_bound(scene, 1.3 * 30.0) <= limit.lower_bound
+
+
+def test_a_seed_path_is_a_candidate_of_the_limit():
+    """A seed within the budget bounds the limit from above; one beyond it is never returned."""
+    scene = load_scene(scenario_dir() / "multi_n3.yaml")
+    budget = 1.1 * 30.0
+    fine = risk_limit(scene, budget, offsets=11, fractions=5, crossings=None, trials=0)
+    # an edited copy of the fine path: worse than it, and not where a coarse scan starts
+    seed_xy = fine.xy + np.column_stack([np.zeros(fine.t.size), 0.3 * np.sin(np.linspace(0, np.pi, fine.t.size))])
+    seed_t = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(seed_xy, axis=0).T))]) / scene.agent.max_speed
+    radii = [scene.safe_distance_of(o) for o in scene.obstacles]
+    seed_p = exact_collision_probability(seed_t, seed_xy, scene.obstacles, radii)
+    seeded = risk_limit(scene, max(budget, seed_t[-1]), offsets=3, fractions=2, seeds=[(seed_t, seed_xy)],
+                        crossings=None, trials=0)
+    assert seeded.collision_probability <= seed_p
+    # too slow for the budget: not a candidate as it is, and the path returned keeps the budget
+    tight = risk_limit(scene, 30.5, offsets=3, fractions=2, seeds=[(seed_t, seed_xy)], crossings=None, trials=0)
+    assert tight.t[-1] <= 30.5 * (1 + 1e-9) < seed_t[-1]
+
+
+def test_a_quick_limit_is_priced_on_the_default_grid():
+    """Fewer waypoints and a coarse pricing grid make a quick search: its answer is priced again on
+    the default grid and is still never worse than the straight line, nor better than the bound."""
+    scene = load_scene(scenario_dir() / "multi_n3.yaml")
+    budget = 1.1 * 30.0
+    quick = risk_limit(scene, budget, offsets=5, fractions=3, waypoints=(5,), refine=3)
+    radii = [scene.safe_distance_of(o) for o in scene.obstacles]
+    assert quick.t[-1] <= budget * (1 + 1e-9)
+    assert quick.collision_probability == pytest.approx(
+        exact_collision_probability(quick.t, quick.xy, scene.obstacles, radii), abs=1e-12)
+    straight = exact_collision_probability([0.0, 30.0], [scene.agent.start, scene.agent.goal], scene.obstacles, radii)
+    assert quick.straight == pytest.approx(straight, abs=1e-6)  # the same line on other knots
+    assert quick.lower_bound <= quick.collision_probability <= quick.straight
+    # the coarse grid prices close to the default one
+    assert exact_collision_probability(quick.t, quick.xy, scene.obstacles, radii, refine=3) == pytest.approx(
+        quick.collision_probability, abs=0.01)
+    with pytest.raises(ValueError, match="waypoints"):
+        risk_limit(scene, budget, waypoints=())
+
+
+def test_a_memo_prices_each_path_once_and_changes_nothing(monkeypatch):
+    """With a memo shared by two searches of one scene, the second prices only paths the first did not
+    (none when it repeats it), and both answers are the ones without a memo."""
+    scene = load_scene(scenario_dir() / "multi_n3.yaml")
+    quick = {"offsets": 5, "fractions": 3, "waypoints": (5,), "refine": 3, "trials": 200}
+    plain = risk_limit(scene, 33.0, **quick)
+    calls = []
+    price = limit_module.exact_collision_probability
+    monkeypatch.setattr(limit_module, "exact_collision_probability", lambda *a, **k: calls.append(1) or price(*a, **k))
+    memo: dict = {}
+    first = risk_limit(scene, 33.0, memo=memo, **quick)
+    priced = len(calls)
+    again = risk_limit(scene, 33.0, memo=memo, **quick)
+    assert priced == len(memo) > 0 and len(calls) == priced  # the repeat priced nothing
+    seeded = risk_limit(scene, 33.0, seeds=[(first.t, first.xy + np.array([0.0, 0.5]))], memo=memo, **quick)
+    assert len(calls) > priced
+    for found, expected in ((first, plain), (again, plain),
+                            (seeded, risk_limit(scene, 33.0, seeds=[(first.t, first.xy + np.array([0.0, 0.5]))],
+                                                **quick))):
+        assert found.collision_probability == expected.collision_probability
+        np.testing.assert_array_equal(found.xy, expected.xy)
+
+
+def crossing_scene() -> Scene:
+    """Obstacles crossing the axis from (0, 0) to (20, 0) on tracks across it, as in the reference
+    layouts: the strip-crossing search applies."""
+    obstacles = [Obstacle((7.0, 4.0), (0.0, -0.4), (0.0, 0.05), id="a"),
+                 Obstacle((13.0, -4.0), (0.0, 0.3), (0.0, 0.08), id="b")]
+    return Scene(agent=Agent(start=(0.0, 0.0), goal=(20.0, 0.0), max_speed=1.0), obstacles=obstacles, safe_distance=1.0)
+
+
+def test_the_strip_crossing_search_finds_the_best_polyline_on_its_grid():
+    """On a coarse grid the dynamic programme's path is as safe as the best of all polylines through
+    the same corners, each priced exactly (with the rounding of the slack, a little time over)."""
+    scene = crossing_scene()
+    budget, step = 23.0, 1.0
+    along, lateral = crossing_corners(scene, budget, lateral_step=step, slack_steps=60)
+    t, xy = crossing_path(scene, budget, lateral_step=step, slack_steps=60)
+    radii = [1.0, 1.0]
+    found = exact_collision_probability(t, xy, scene.obstacles, radii)
+    assert along[0] == 0.0 and along[-1] == 20.0 and lateral[0] == lateral[-1] == 0.0
+    assert t[-1] <= budget * 1.01
+    # every polyline with corners at the bands' ends on the same lateral grid, within the budget
+    ends = [6.0, 8.0, 12.0, 14.0]
+    reach = 0.5 * math.sqrt(budget**2 - 20.0**2)
+    grid = step * np.arange(-math.floor(reach / step), math.floor(reach / step) + 1)
+    best = math.inf
+    for ys in itertools.product(grid, repeat=len(ends)):
+        pts = np.column_stack([[0.0, *ends, 20.0], [0.0, *ys, 0.0]])
+        seg = np.hypot(*np.diff(pts, axis=0).T)
+        if seg.sum() > budget:
+            continue
+        cum = np.concatenate([[0.0], np.cumsum(seg)])
+        s = np.linspace(0.0, cum[-1], 161)
+        path = np.column_stack([np.interp(s, cum, pts[:, 0]), np.interp(s, cum, pts[:, 1])])
+        best = min(best, exact_collision_probability(s, path, scene.obstacles, radii))
+    straight = exact_collision_probability([0.0, 20.0], [(0.0, 0.0), (20.0, 0.0)], scene.obstacles, radii)
+    assert best < 0.5 * straight  # the case is not trivial
+    assert found <= best + 0.05 * best
+
+
+def test_the_strip_crossing_search_applies_only_to_tracks_across_the_axis():
+    scene = crossing_scene()
+    diagonal = scene.with_(obstacles=(*scene.obstacles[:1], Obstacle((13.0, -4.0), (0.1, 0.3), (0.0, 0.08), id="b")))
+    assert crossing_corners(diagonal, 23.0) is None
+    along_axis = scene.with_(obstacles=(Obstacle((13.0, -4.0), (0.0, 0.3), (0.08, 0.0), id="b"),))
+    assert crossing_corners(along_axis, 23.0) is None
+    assert crossing_corners(scene, 20.0) is None  # no slack: nothing to search
+    assert crossing_corners(scene, 23.0) is not None
+
+
+def test_the_limit_searches_are_extra_candidates_and_deterministic():
+    """The strip crossings and the stochastic polish only add candidates: the limit with them is never
+    worse than without, and the same on every run. On the five-obstacle reference layout at +20% the
+    crossings find a safer path than a quick swing search; on three obstacles the polish does."""
+    quick = {"offsets": 5, "fractions": 3, "waypoints": (5,), "refine": 5}
+    five = load_scene(scenario_dir() / "multi_n5.yaml")
+    plain = risk_limit(five, 36.0, crossings=None, trials=0, **quick)
+    crossed = risk_limit(five, 36.0, trials=0, **quick)
+    assert crossed.collision_probability < 0.9 * plain.collision_probability
+    three = load_scene(scenario_dir() / "multi_n3.yaml")
+    crossed = risk_limit(three, 36.0, trials=0, **quick)
+    full = risk_limit(three, 36.0, trials=300, **quick)
+    again = risk_limit(three, 36.0, trials=300, **quick)
+    assert full.collision_probability < crossed.collision_probability
+    assert full.collision_probability == again.collision_probability
+    np.testing.assert_array_equal(full.xy, again.xy)
+    assert full.t[-1] <= 36.0 * (1 + 1e-9)
+    assert np.all(np.hypot(*np.diff(full.xy, axis=0).T) <= np.diff(full.t) * three.agent.max_speed * (1 + 1e-9))
