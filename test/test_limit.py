@@ -128,7 +128,7 @@ def test_the_strip_crossing_search_finds_the_best_polyline_on_its_grid():
         best = min(best, exact_collision_probability(s, path, scene.obstacles, radii))
     straight = exact_collision_probability([0.0, 20.0], [(0.0, 0.0), (20.0, 0.0)], scene.obstacles, radii)
     assert best < 0.5 * straight  # the case is not trivial
-    assert found <= best + 0.05 * best
+    assert found <= 1.01 * best
 
 
 def test_the_strip_crossing_search_applies_only_to_tracks_across_the_axis():

@@ -73,8 +73,8 @@ SWING_OFFSETS = (2.0, 4.0, 6.0)
 BISECTIONS = 4
 #: the quick search for the safest open-loop path within a time budget that guides the guided
 #: chains (:func:`rcs_planner.planning.limit.risk_limit` on a coarse grid, without its
-#: strip-crossing search and stochastic polish: their safer paths guided no safer plan on N = 5 and
-#: 10 and cost time)
+#: strip-crossing search and stochastic polish: their safer paths guided no safer plan on N = 5 at
+#: +10% nor on N = 10 at +20%, and cost time)
 GUIDE_SEARCH = {"offsets": 21, "fractions": 5, "waypoints": (9, 17), "refine": 5, "crossings": None, "trials": 0}
 #: from this rung of :data:`BOUNDED_LADDER` on (alpha = 100), only the better half of a time budget's
 #: unguided chains still climbing, by exact P_c within the budget, climbs each rung (successive

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from rcs_planner.planning.exact_risk import _REFINE, _phi, _uncertain_axis, exact_collision_probability
-from rcs_planner.planning.scene import Obstacle, Scene
+from rcs_planner.planning.scene import Scene
 
 __all__ = ["RiskLimit", "crossing_corners", "crossing_path", "risk_limit", "risk_lower_bound"]
 
@@ -51,14 +51,9 @@ def _swing_path(start: np.ndarray, goal: np.ndarray, speed: float, offset: float
     n = np.array([-u[1], u[0]])
     way = [start, start + a * axis + offset * n, start + b * axis + offset * n, goal]
     pts = np.array(way)
-    seg = np.hypot(*np.diff(pts, axis=0).T)
-    total = float(np.sum(seg))
-    if total / speed > budget * (1 + 1e-12):
+    if float(np.sum(np.hypot(*np.diff(pts, axis=0).T))) / speed > budget * (1 + 1e-12):
         return None
-    s = np.linspace(0.0, total, knots)
-    cum = np.concatenate([[0.0], np.cumsum(seg)])
-    xy = np.column_stack([np.interp(s, cum, pts[:, 0]), np.interp(s, cum, pts[:, 1])])
-    return s / speed, xy
+    return _full_speed(pts, speed, knots)
 
 
 def risk_limit(scene: Scene, budget_s: float, offsets: int = 41, fractions: int = 9,
@@ -155,13 +150,8 @@ def risk_limit(scene: Scene, budget_s: float, offsets: int = 41, fractions: int 
         return pts, seg, float(np.sum(seg)) / speed <= budget_s * (1 + 1e-12)
 
     def waypoint_path(fractions_w: np.ndarray, offsets: np.ndarray) -> tuple | None:
-        pts, seg, keeps = corners(fractions_w, offsets)
-        if not keeps:
-            return None
-        s_knots = np.linspace(0.0, float(np.sum(seg)), 121)
-        cum = np.concatenate([[0.0], np.cumsum(seg)])
-        xy = np.column_stack([np.interp(s_knots, cum, pts[:, 0]), np.interp(s_knots, cum, pts[:, 1])])
-        return s_knots / speed, xy
+        pts, _seg, keeps = corners(fractions_w, offsets)
+        return _full_speed(pts, speed, 121) if keeps else None
 
     def fitted(fractions_w: np.ndarray, shape: np.ndarray) -> tuple | None:
         """The path of lateral profile ``shape`` scaled to use the whole budget at full speed (the
@@ -344,10 +334,23 @@ _COST_SLACKS = 25
 _STEEPEST = 2.0
 
 
-def _axis_tracks(scene: Scene) -> list[tuple[float, float, Obstacle, float]] | None:
-    """(start, end) along the start-goal axis of each obstacle's strip, the obstacle and its safe
-    distance, when every obstacle keeps to a track across the axis (its uncertain direction and its
-    velocity both normal to the axis, so that its strip is a fixed band of the axis); else None."""
+@dataclass(frozen=True)
+class _Track:
+    """What a crossing's cost needs of one obstacle: its uncertain direction e and the normal to it,
+    the standard deviation of its speed along e, its start, velocity and safe distance."""
+
+    e: np.ndarray
+    perp: np.ndarray
+    sigma: float
+    p0: np.ndarray
+    v0: np.ndarray
+    r: float
+
+
+def _axis_tracks(scene: Scene) -> list[tuple[float, _Track]] | None:
+    """Where each obstacle's track meets the start-goal axis (its distance along it) and the track,
+    when every obstacle keeps to a track across the axis (its uncertain direction and its velocity
+    both normal to the axis, so that its strip is a fixed band of the axis); else None."""
     start, goal = np.asarray(scene.agent.start, float), np.asarray(scene.agent.goal, float)
     length = float(np.hypot(*(goal - start)))
     if length <= 0.0:
@@ -356,14 +359,14 @@ def _axis_tracks(scene: Scene) -> list[tuple[float, float, Obstacle, float]] | N
     out = []
     for ob in scene.obstacles:
         try:
-            e, _sigma = _uncertain_axis(ob)
+            e, sigma = _uncertain_axis(ob)
         except ValueError:
             return None
         if abs(float(e @ u)) > 1e-9 or abs(float(np.asarray(ob.velocity, float) @ u)) > 1e-9:
             return None
-        r = scene.safe_distance_of(ob)
         xi = float((np.asarray(ob.position, float) - start) @ u)
-        out.append((xi - r, xi + r, ob, r))
+        out.append((xi, _Track(e, np.array([-e[1], e[0]]), sigma, np.asarray(ob.position, float),
+                               np.asarray(ob.velocity, float), scene.safe_distance_of(ob))))
     return out
 
 
@@ -414,16 +417,16 @@ def crossing_corners(scene: Scene, budget_s: float, lateral_step: float = 0.25,
     u = (goal - start) / length
     n = np.array([-u[1], u[0]])
     # the bands clipped to the way and merged where they overlap: the stages with obstacles
-    stages: list[list] = []
-    for a, b, ob, r in sorted(tracks, key=lambda track: track[0]):
-        a, b = max(a, 0.0), min(b, length)
+    stages: list[list] = []  # [start, end, [(track's distance along the axis, track)]]
+    for xi, track in sorted(tracks, key=lambda along_track: along_track[0]):
+        a, b = max(xi - track.r, 0.0), min(xi + track.r, length)
         if b <= a:
             continue
         if stages and a <= stages[-1][1]:
             stages[-1][1] = max(stages[-1][1], b)
-            stages[-1][2].append((ob, r))
+            stages[-1][2].append((xi, track))
         else:
-            stages.append([a, b, [(ob, r)]])
+            stages.append([a, b, [(xi, track)]])
     reach = 0.5 * math.sqrt(max((speed * budget_s) ** 2 - length**2, 0.0))
     m = int(math.floor(reach / lateral_step))
     ys = lateral_step * np.arange(-m, m + 1)
@@ -492,26 +495,22 @@ def crossing_corners(scene: Scene, budget_s: float, lateral_step: float = 0.25,
             pts = start + (a + tau * dx)[None, :, None] * u + lat[..., None] * n  # (exit, sample, 2)
             tt = np.maximum(t_in[None, :, None] + tau[None, None, :] * seg[:, None, None] / speed, 1e-9)
             c = np.zeros((exits.size, coarse.size))
-            for ob, r in members:
-                e, sigma = _uncertain_axis(ob)
-                perp = np.array([-e[1], e[0]])
-                p0, v0 = np.asarray(ob.position, float), np.asarray(ob.velocity, float)
-                d = pts[:, None, :, :] - p0 - tt[..., None] * v0  # (exit, slack, sample, 2)
-                d_e, d_p = d @ e, d @ perp
-                h = np.sqrt(np.maximum(r * r - d_p * d_p, 0.0))
-                inside = np.abs(d_p) < r
+            for _xi, tr in members:
+                d = pts[:, None, :, :] - tr.p0 - tt[..., None] * tr.v0  # (exit, slack, sample, 2)
+                d_e, d_p = d @ tr.e, d @ tr.perp
+                h = np.sqrt(np.maximum(tr.r * tr.r - d_p * d_p, 0.0))
+                inside = np.abs(d_p) < tr.r
                 lo = np.min(np.where(inside, (d_e - h) / tt, np.inf), axis=-1)
                 hi = np.max(np.where(inside, (d_e + h) / tt, -np.inf), axis=-1)
                 hit = hi > lo
-                if sigma > 0.0:
-                    mass = np.where(hit, _phi(np.where(hit, hi, 0.0) / sigma) - _phi(np.where(hit, lo, 0.0) / sigma),
-                                    0.0)
+                if tr.sigma > 0.0:
+                    mass = np.where(hit, _phi(np.where(hit, hi, 0.0) / tr.sigma)
+                                    - _phi(np.where(hit, lo, 0.0) / tr.sigma), 0.0)
                 else:
                     mass = (hit & (lo < 0.0) & (hi > 0.0)).astype(float)
                 c += -np.log(np.maximum(1.0 - mass, 1e-300))
             cost[i, exits] = c[:, below] * (1.0 - frac) + c[:, below + 1] * frac
-        centres = sorted({min(max(float((np.asarray(ob.position, float) - start) @ u), a), b) for ob, _r in members})
-        value = leg(value, a, b, cost, [c for c in centres if a < c < b])
+        value = leg(value, a, b, cost, sorted({xi for xi, _tr in members if a < xi < b}))
     if corners[-1] < length:
         value = leg(value, corners[-1], length)
     s_end = int(np.argmin(value[centre]))
@@ -562,6 +561,6 @@ def _full_speed(pts: np.ndarray, speed: float, knots: int = 241) -> tuple[np.nda
     """Knot times and positions of the polyline ``pts`` run at ``speed``."""
     seg = np.hypot(*np.diff(pts, axis=0).T)
     cum = np.concatenate([[0.0], np.cumsum(seg)])
-    s = np.linspace(0.0, float(cum[-1]), knots)
+    s = np.linspace(0.0, float(np.sum(seg)), knots)
     xy = np.column_stack([np.interp(s, cum, pts[:, 0]), np.interp(s, cum, pts[:, 1])])
     return s / speed, xy
