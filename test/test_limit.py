@@ -159,3 +159,20 @@ def test_the_limit_searches_are_extra_candidates_and_deterministic():
     np.testing.assert_array_equal(full.xy, again.xy)
     assert full.t[-1] <= 36.0 * (1 + 1e-9)
     assert np.all(np.hypot(*np.diff(full.xy, axis=0).T) <= np.diff(full.t) * three.agent.max_speed * (1 + 1e-9))
+
+
+def test_the_fine_polish_stage_finds_safer_paths_than_the_coarse_one_alone(monkeypatch):
+    """The stochastic polish ends on a fine profile (119 free waypoints), which can cross each strip
+    level and move sideways between the strips. With the same trials, on the five-obstacle reference
+    layout at +20%, the staged polish finds a safer path than the coarse stage alone, and its knots
+    keep the budget at full speed."""
+    quick = {"offsets": 5, "fractions": 3, "waypoints": (5,), "refine": 5, "trials": 900}
+    five = load_scene(scenario_dir() / "multi_n5.yaml")
+    staged = risk_limit(five, 36.0, **quick)
+    monkeypatch.setattr(limit_module, "POLISH_STAGES", limit_module.POLISH_STAGES[:1])
+    coarse = risk_limit(five, 36.0, **quick)
+    assert staged.collision_probability < 0.99 * coarse.collision_probability
+    assert staged.collision_probability == pytest.approx(
+        exact_collision_probability(staged.t, staged.xy, five.obstacles, [1.0] * len(five.obstacles)), rel=1e-12)
+    assert staged.t[-1] <= 36.0 * (1 + 1e-9)
+    assert np.all(np.hypot(*np.diff(staged.xy, axis=0).T) <= np.diff(staged.t) * five.agent.max_speed * (1 + 1e-9))

@@ -17,15 +17,21 @@ import numpy as np
 from rcs_planner.planning.exact_risk import _REFINE, _phi, _uncertain_axis, exact_collision_probability
 from rcs_planner.planning.scene import Scene
 
-__all__ = ["RiskLimit", "crossing_corners", "crossing_path", "risk_limit", "risk_lower_bound"]
+__all__ = ["POLISH_STAGES", "POLISH_TRIALS", "RiskLimit", "crossing_corners", "crossing_path", "risk_limit",
+           "risk_lower_bound"]
 
 #: free waypoints of the limit search's polish: first coarse, then fine
 _WAYPOINTS = (9, 17)
 #: the lateral grid of the limit search's strip-crossing search, m
 _CROSSING_STEP = 0.25
-#: the limit search's stochastic polish: its trials, free waypoints, first step (m), share of the
-#: waypoints each trial changes, and the time grid of its pricing
-_TRIALS, _TRIAL_WAYPOINTS, _TRIAL_STEP, _TRIAL_SHARE, _TRIAL_REFINE = 1500, 29, 0.1, 0.3, 10
+#: the limit search's stochastic polish: its trials in all, first step (m) and the time grid of its
+#: pricing
+POLISH_TRIALS, _TRIAL_STEP, _TRIAL_REFINE = 4500, 0.1, 10
+#: its stages, each from the best path of the one before: the free waypoints, the share of them each
+#: trial changes (about nine) and the stage's part of the trials. The fine stage lets the path cross
+#: each strip level and move sideways between the strips, which a coarse profile cannot: the limit
+#: of multi_n10 at +20% is 0.460 after 1500 trials on 29 waypoints alone, 0.445 after both stages
+POLISH_STAGES = ((29, 0.3, 1), (119, 0.075, 2))
 
 
 @dataclass(frozen=True)
@@ -59,7 +65,7 @@ def _swing_path(start: np.ndarray, goal: np.ndarray, speed: float, offset: float
 def risk_limit(scene: Scene, budget_s: float, offsets: int = 41, fractions: int = 9,
                seeds: Sequence[tuple[np.ndarray, np.ndarray]] = (), waypoints: Sequence[int] = _WAYPOINTS,
                refine: int = _REFINE, memo: dict | None = None,
-               crossings: float | None = _CROSSING_STEP, trials: int = _TRIALS) -> RiskLimit:
+               crossings: float | None = _CROSSING_STEP, trials: int = POLISH_TRIALS) -> RiskLimit:
     """The lowest exact P_c of full-speed paths from start to goal within ``budget_s`` seconds.
 
     The search follows what the best paths do on crossing-obstacle layouts (waiting never helps:
@@ -80,10 +86,11 @@ def risk_limit(scene: Scene, budget_s: float, offsets: int = 41, fractions: int 
     Where every obstacle keeps to a track across the axis, the search over strip crossings
     (:func:`crossing_corners`, on a lateral grid of ``crossings`` metres; None: not run) gives one
     more path, polished with its corners as the free waypoints. Last, a stochastic polish: a (1+1)
-    evolution strategy on :data:`_TRIAL_WAYPOINTS` free waypoints from the best path, ``trials``
-    random changes of a few waypoints each (seeded, so the search is deterministic), priced on a
-    coarser grid and the result again on ``refine``'s: it leaves the local optima of the coordinate
-    searches.
+    evolution strategy from the best path, in the stages of :data:`POLISH_STAGES` (29 free
+    waypoints, then 119), ``trials`` random changes of a few waypoints each in all (seeded, so the
+    search is deterministic), priced on a coarser grid and the result again on ``refine``'s: it
+    leaves the local optima of the coordinate searches, and its fine stage finds the paths that
+    cross each strip level and move sideways between the strips.
     """
     if not waypoints or any(int(w) < 1 for w in waypoints):
         raise ValueError(f"waypoints: expected numbers >= 1 of free waypoints, got {waypoints!r}")
@@ -151,7 +158,8 @@ def risk_limit(scene: Scene, budget_s: float, offsets: int = 41, fractions: int 
 
     def waypoint_path(fractions_w: np.ndarray, offsets: np.ndarray) -> tuple | None:
         pts, _seg, keeps = corners(fractions_w, offsets)
-        return _full_speed(pts, speed, 121) if keeps else None
+        # two knots a waypoint at least, so that the knots keep the corners of a fine profile
+        return _full_speed(pts, speed, max(121, 2 * fractions_w.size + 3)) if keeps else None
 
     def fitted(fractions_w: np.ndarray, shape: np.ndarray) -> tuple | None:
         """The path of lateral profile ``shape`` scaled to use the whole budget at full speed (the
@@ -225,15 +233,19 @@ def risk_limit(scene: Scene, budget_s: float, offsets: int = 41, fractions: int 
             p, path = polished(offsets_c[inner][first], fractions_c)
             if p < best[0]:
                 best = (p, best[1], path)
-    if trials > 0:
-        fractions_w = np.linspace(0.0, 1.0, _TRIAL_WAYPOINTS + 2)[1:-1]
+    parts = sum(stage[2] for stage in POLISH_STAGES)
+    for k, (count, share, part) in enumerate(POLISH_STAGES):
+        stage_trials = trials * part // parts
+        if stage_trials <= 0:
+            continue
+        fractions_w = np.linspace(0.0, 1.0, count + 2)[1:-1]
         grid = min(refine, _TRIAL_REFINE)
         shape = lateral(best[2][1], fractions_w)
         p_cur, path = priced(fractions_w, shape, grid)
-        rng = np.random.default_rng(0)
+        rng = np.random.default_rng(k)
         sigma = _TRIAL_STEP
-        for _ in range(trials):
-            trial = shape + sigma * rng.standard_normal(shape.size) * (rng.random(shape.size) < _TRIAL_SHARE)
+        for _ in range(stage_trials):
+            trial = shape + sigma * rng.standard_normal(shape.size) * (rng.random(shape.size) < share)
             p, trial_path = priced(fractions_w, trial, grid)
             if p < p_cur:
                 p_cur, path, shape, sigma = p, trial_path, trial, sigma * 1.5

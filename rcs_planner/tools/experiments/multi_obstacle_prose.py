@@ -5,7 +5,15 @@ from __future__ import annotations
 
 import math
 
+from rcs_planner.planning.limit import POLISH_STAGES, POLISH_TRIALS
 from rcs_planner.tools.experiments.common import PAPER_REDUCTION, TIME_BUDGET, metres, pct, span
+
+
+def _polish_stages() -> str:
+    """The stages of the limit search's stochastic polish, in words."""
+    parts = sum(part for _count, _share, part in POLISH_STAGES)
+    return ", then ".join(f"{POLISH_TRIALS * part // parts} trials on {count} free waypoints"
+                          for count, _share, part in POLISH_STAGES)
 
 
 def prose(h: dict) -> str:
@@ -84,7 +92,8 @@ def prose_limits(h: dict) -> str:
         "that band, so dynamic programming over the lateral offset (0.25 m grid) and the time spent at each band's "
         "ends gives the safest polyline with straight crossings, optionally a detour between bands to cross later; "
         "it is polished with its corners and a corner on each track as free waypoints. Last, a seeded (1+1) "
-        "evolution strategy (1500 trials on 29 free waypoints) starts from the best path. The limit is the best "
+        f"evolution strategy ({_polish_stages()}) starts from the best path; its fine stage lets the path cross "
+        "each strip level and move sideways between the strips. The limit is the best "
         "path these searches find, so it is an upper estimate of the true limit, never above the budget plan's "
         "P_c. "
         "The *lower bound* holds for every path within the "
