@@ -17,8 +17,8 @@ import numpy as np
 from rcs_planner.planning.exact_risk import _REFINE, _phi, _uncertain_axis, exact_collision_probability
 from rcs_planner.planning.scene import Scene
 
-__all__ = ["POLISH_STAGES", "POLISH_TRIALS", "RiskLimit", "crossing_corners", "crossing_path", "risk_limit",
-           "risk_lower_bound"]
+__all__ = ["POLISH_STAGES", "POLISH_TRIALS", "RiskLimit", "crossing_corners", "crossing_path", "polish_stages",
+           "risk_limit", "risk_lower_bound"]
 
 #: free waypoints of the limit search's polish: first coarse, then fine
 _WAYPOINTS = (9, 17)
@@ -32,6 +32,13 @@ POLISH_TRIALS, _TRIAL_STEP, _TRIAL_REFINE = 4500, 0.1, 10
 #: each strip level and move sideways between the strips, which a coarse profile cannot: the limit
 #: of multi_n10 at +20% is 0.460 after 1500 trials on 29 waypoints alone, 0.445 after both stages
 POLISH_STAGES = ((29, 0.3, 1), (119, 0.075, 2))
+
+
+def polish_stages(trials: int = POLISH_TRIALS) -> list[tuple[int, float, int]]:
+    """The stages of the stochastic polish with ``trials`` trials in all: (free waypoints, share of
+    them each trial changes, trials of the stage) for each of :data:`POLISH_STAGES`."""
+    parts = sum(part for _count, _share, part in POLISH_STAGES)
+    return [(count, share, trials * part // parts) for count, share, part in POLISH_STAGES]
 
 
 @dataclass(frozen=True)
@@ -233,9 +240,7 @@ def risk_limit(scene: Scene, budget_s: float, offsets: int = 41, fractions: int 
             p, path = polished(offsets_c[inner][first], fractions_c)
             if p < best[0]:
                 best = (p, best[1], path)
-    parts = sum(stage[2] for stage in POLISH_STAGES)
-    for k, (count, share, part) in enumerate(POLISH_STAGES):
-        stage_trials = trials * part // parts
+    for k, (count, share, stage_trials) in enumerate(polish_stages(trials)):
         if stage_trials <= 0:
             continue
         fractions_w = np.linspace(0.0, 1.0, count + 2)[1:-1]

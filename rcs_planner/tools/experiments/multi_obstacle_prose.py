@@ -5,15 +5,13 @@ from __future__ import annotations
 
 import math
 
-from rcs_planner.planning.limit import POLISH_STAGES, POLISH_TRIALS
+from rcs_planner.planning.limit import polish_stages
 from rcs_planner.tools.experiments.common import PAPER_REDUCTION, TIME_BUDGET, metres, pct, span
 
 
 def _polish_stages() -> str:
     """The stages of the limit search's stochastic polish, in words."""
-    parts = sum(part for _count, _share, part in POLISH_STAGES)
-    return ", then ".join(f"{POLISH_TRIALS * part // parts} trials on {count} free waypoints"
-                          for count, _share, part in POLISH_STAGES)
+    return ", then ".join(f"{trials} trials on {count} free waypoints" for count, _share, trials in polish_stages())
 
 
 def prose(h: dict) -> str:
