@@ -14,6 +14,12 @@ from rcs_planner.planning.limit import crossing_corners, crossing_path, risk_lim
 from rcs_planner.planning.scene import Agent, Obstacle, Scene, load_scene, scenario_dir
 
 
+def _assert_keeps_budget_at_full_speed(limit, budget: float, scene: Scene) -> None:
+    """The limit's path ends within ``budget`` and no step of it is faster than the agent's speed."""
+    assert limit.t[-1] <= budget * (1 + 1e-9)
+    assert np.all(np.hypot(*np.diff(limit.xy, axis=0).T) <= np.diff(limit.t) * scene.agent.max_speed * (1 + 1e-9))
+
+
 @pytest.mark.parametrize("name", ["multi_n2", "multi_n3"])
 def test_the_limit_is_between_the_lower_bound_and_the_straight_line(name: str):
     scene = load_scene(scenario_dir() / f"{name}.yaml")
@@ -21,8 +27,7 @@ def test_the_limit_is_between_the_lower_bound_and_the_straight_line(name: str):
     limit = risk_limit(scene, budget, offsets=11, fractions=5)
     radii = [scene.safe_distance_of(o) for o in scene.obstacles]
     # the path found keeps the budget at full speed and its P_c is what it reports
-    assert limit.t[-1] <= budget * (1 + 1e-9)
-    assert np.all(np.hypot(*np.diff(limit.xy, axis=0).T) <= np.diff(limit.t) * scene.agent.max_speed * (1 + 1e-9))
+    _assert_keeps_budget_at_full_speed(limit, budget, scene)
     np.testing.assert_allclose(limit.xy[[0, -1]], [scene.agent.start, scene.agent.goal], atol=1e-9)
     assert limit.collision_probability == pytest.approx(
         exact_collision_probability(limit.t, limit.xy, scene.obstacles, radii), abs=1e-12)
@@ -157,8 +162,7 @@ def test_the_limit_searches_are_extra_candidates_and_deterministic():
     assert full.collision_probability < crossed.collision_probability
     assert full.collision_probability == again.collision_probability
     np.testing.assert_array_equal(full.xy, again.xy)
-    assert full.t[-1] <= 36.0 * (1 + 1e-9)
-    assert np.all(np.hypot(*np.diff(full.xy, axis=0).T) <= np.diff(full.t) * three.agent.max_speed * (1 + 1e-9))
+    _assert_keeps_budget_at_full_speed(full, 36.0, three)
 
 
 def test_the_fine_polish_stage_finds_safer_paths_than_the_coarse_one_alone(monkeypatch):
@@ -174,5 +178,4 @@ def test_the_fine_polish_stage_finds_safer_paths_than_the_coarse_one_alone(monke
     assert staged.collision_probability < 0.99 * coarse.collision_probability
     assert staged.collision_probability == pytest.approx(
         exact_collision_probability(staged.t, staged.xy, five.obstacles, [1.0] * len(five.obstacles)), rel=1e-12)
-    assert staged.t[-1] <= 36.0 * (1 + 1e-9)
-    assert np.all(np.hypot(*np.diff(staged.xy, axis=0).T) <= np.diff(staged.t) * five.agent.max_speed * (1 + 1e-9))
+    _assert_keeps_budget_at_full_speed(staged, 36.0, five)
