@@ -234,15 +234,20 @@ def test_a_new_goal_preempts_and_plans_say_which_goal_they_answer(node_with):
 
 
 def test_sim_time_stamps_plans_and_a_paused_clock_pauses_replanning_and_expiry(node_with):
-    """With use_sim_time the node's clock is /clock: plans are stamped in sim time, and while the
-    clock stands still neither a goal change is planned nor a track expires."""
-    client, _proc = node_with("-p", "use_sim_time:=true", "-p", "obstacle_timeout_s:=1.0")
+    """With use_sim_time the node's clock is /clock: plans are stamped in sim time, the rate cap
+    counts sim time, and while the clock stands still no track expires."""
+    period = 1.0  # the rate cap, s of sim time
+    client, _proc = node_with("-p", "use_sim_time:=true", "-p", "obstacle_timeout_s:=5.0",
+                              "-p", f"replan_rate_hz:={1.0 / period}")
     sim = [1000.0]
 
     def tick(step: float = 0.01) -> bool:
         sim[0] += step
         client.clock_pub.publish(Clock(clock=Time(sec=int(sim[0]), nanosec=int(1e9 * (sim[0] % 1.0)))))
         return True
+
+    def last_goal() -> list[float]:
+        return path_xy(client.probe.plans[-1])[1][-1].tolist() if client.probe.plans else []
 
     assert spin_until(client.executor, lambda: client.clock_pub.get_subscription_count() > 0
                       and client.probe.goal_pub.get_subscription_count() > 0
@@ -255,16 +260,26 @@ def test_sim_time_stamps_plans_and_a_paused_clock_pauses_replanning_and_expiry(n
     assert spin_until(client.executor, lambda: tick() and len(client.probe.plans) > 0, START_S)
     stamp = stamp_to_seconds(client.probe.plans[-1].header.stamp)
     assert 1000.0 < stamp <= sim[0]  # sim time, not the wall clock
-    assert spin_until(client.executor, lambda: tick() and client.values().get("obstacles") == "1", WAIT_S)
-    # the clock stands still: a new goal is not planned and the cloud (timeout 1 s) does not expire
-    count = len(client.probe.plans)
+    # past the rate cap (and 0.2 s more, for /clock messages still on their way), then the clock stops
+    assert spin_until(client.executor, lambda: tick() and sim[0] > stamp + period + 0.2
+                      and client.values().get("obstacles") == "1", WAIT_S)
+    paused = sim[0]
+    # a goal is planned at once while the clock stands still: the rate cap has passed
     client.probe.goal_pub.publish(pose(14.0, 1.0))
-    spin_for(client.executor, 2.0)  # wall time passes, sim time does not
+    assert spin_until(client.executor, lambda: last_goal() == [14.0, 1.0], WAIT_S)
+    planned = stamp_to_seconds(client.probe.plans[-1].header.stamp)
+    assert stamp + period <= planned <= paused
+    # the next goal waits for the rate cap in sim time: wall time passes, sim time does not
+    count = len(client.probe.plans)
+    client.probe.goal_pub.publish(pose(14.0, -1.0))
+    spin_for(client.executor, 2.0 * period)
     assert len(client.probe.plans) == count
-    # the clock moves on: the goal is planned, and after 1 s of sim time the cloud expires
-    assert spin_until(client.executor, lambda: tick(0.05) and len(client.probe.plans) > count, WAIT_S)
+    assert client.values().get("obstacles") == "1"  # and the cloud (timeout 5 s) has not expired
+    # the clock moves on: the goal is planned one period of sim time after the last start, and
+    # 5 s of sim time after it was published the cloud expires
+    assert spin_until(client.executor, lambda: tick(0.05) and last_goal() == [14.0, -1.0], WAIT_S)
+    assert stamp_to_seconds(client.probe.plans[-1].header.stamp) >= planned + period - 1e-6
     assert spin_until(client.executor, lambda: tick(0.05) and client.values().get("obstacles") == "0", WAIT_S)
-    assert stamp_to_seconds(client.probe.plans[-1].header.stamp) > stamp + 0.5
 
 
 def test_both_pose_types_and_a_frame_offset_set_the_start(node_with):

@@ -85,6 +85,30 @@ def test_plan_starts_are_at_least_one_period_apart():
     assert second.started - first.started >= s.period - 1e-12
 
 
+def test_a_start_with_nothing_to_plan_does_not_count_against_the_rate_cap():
+    clock = Clock()
+    s = scheduler(clock)
+    s.changed("obstacles", complete=True, obstacles=True)
+    first = s.start()
+    s.finish(first, "solved")
+    clock.t += 0.15
+    s.changed("activated", complete=True)
+    idle = s.start()  # no goal yet
+    s.finish(idle, "idle")
+    clock.t += 0.01
+    s.changed("goal", complete=True)
+    assert s.due() == clock.t  # the idle start does not hold the goal back for a period
+    refused = s.start()  # a goal inside an obstacle's safe distance, say: reported, not planned
+    s.finish(refused, "skipped")
+    s.changed("goal", complete=True)
+    assert s.due() == pytest.approx(refused.started + 0.1)  # such reports stay rate-capped
+    clock.t = refused.started + 0.1
+    second = s.start()
+    s.finish(second, "solved")
+    s.changed("goal", complete=True)
+    assert s.due() == pytest.approx(second.started + 0.1)  # a real start does
+
+
 def test_newest_data_wins_while_busy_and_marks_the_running_plan_superseded():
     clock = Clock()
     s = scheduler(clock)

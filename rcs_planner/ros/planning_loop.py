@@ -80,7 +80,8 @@ class PlanningLoop:
                 if self.last_plan is None or job.warm is None:
                     self._report_state(OK, NodeStatus.PLANNING.value, f"{what} ({ticket.trigger})", now)
                 return
-            self._scheduler.finish(ticket, "skipped")
+            # without a goal there was nothing to plan: the goal, when it comes, is planned at once
+            self._scheduler.finish(ticket, "idle" if self._goal is None else "skipped")
 
     def _on_wake(self) -> None:
         self._wake.cancel()

@@ -9,7 +9,9 @@ planning worker is free, and reports the end (:meth:`~ReplanScheduler.finish`). 
   update) waits ``settle_s`` for the next one; every message restarts the wait, up to
   ``2 settle_s`` after the first. A complete input (a goal, a cloud snapshot, a parameter,
   a drift, an expiry) is due at once.
-- **rate cap**: two plans start at least ``1 / rate_hz`` apart.
+- **rate cap**: two plans start at least ``1 / rate_hz`` apart. A start that had nothing to plan
+  (no goal yet: ``finish(ticket, "idle")``) does not count; one that could not plan (a problem
+  reported: ``"skipped"``) does, so such reports stay rate-capped.
 - **one at a time, newest data wins**: while a plan runs, changes only accumulate; the next
   plan starts from the newest data after it, and no request is ever queued. Every change
   advances a generation counter, so a running plan knows when newer data has superseded it.
@@ -54,6 +56,8 @@ class ReplanScheduler:
     _last_change: float = -math.inf
     _complete: bool = False
     _last_start: float = -math.inf
+    #: the start before the running one, restored when the running one was idle
+    _start_before: float = -math.inf
     _running: Ticket | None = None
     _ready: bool = False
     _created: float = field(default=math.nan)
@@ -157,14 +161,17 @@ class ReplanScheduler:
         self._cold = False
         self.clear()
         if kind == "warm" or trigger != "warm re-solve failed":
-            self._last_start = now
+            self._start_before, self._last_start = self._last_start, now
         return ticket
 
     def finish(self, ticket: Ticket, outcome: str) -> None:
         """The plan of ``ticket`` ended: ``solved``, ``failed`` (a cold plan follows when it was a
-        warm one) or ``kept`` (failed, but the last plan stays; a cold plan follows)."""
+        warm one), ``kept`` (failed, but the last plan stays; a cold plan follows), ``skipped`` (not planned, a
+        problem reported) or ``idle`` (nothing to plan: the start does not count against the rate cap)."""
         if self._running is ticket:
             self._running = None
+        if outcome == "idle" and self._last_start == ticket.started:
+            self._last_start = self._start_before
         if outcome == "solved":
             self._cold = False
         elif ticket.kind == "warm" and outcome in ("failed", "kept"):
