@@ -336,18 +336,31 @@ def test_a_flood_at_1_khz_keeps_plans_coming_and_memory_bounded(hostile: Hostile
 def test_stale_and_future_stamps_are_rejected(hostile: Hostile):
     h = hostile
     h.begin()
+    h.probe.repeat_cloud(None)
     stale = h.counter("stale_messages")
     now = h.probe.now_s()
-    h.probe.obstacles_pub.publish(odometry(Obstacle((9.0, 0.5), (0.0, 0.01), (0.0, 0.05), id="old"), now - 3600.0))
-    h.probe.obstacles_pub.publish(odometry(Obstacle((9.0, 0.5), (0.0, 0.01), (0.0, 0.05), id="ahead"),
-                                           now + 3600.0))
-    h.probe.repeat_cloud(None)
-    h.probe.cloud_pub.publish(pointcloud_from_obstacles(list(SCENE), now - 3600.0, "map"))
-    assert h.wait_counter("stale_messages", stale + 3), h.values()
-    # throttled per topic: the first names its track and its age (an hour, and however long the
-    # message took to be read)
-    named = re.search(r"track 'old': stamped (\d+\.\d+) s ago", h.log())
-    assert named and float(named.group(1)) >= 3600.0, h.log()
+    # one at a time, each counted and named (its track and its age: an hour, and however long the
+    # message took to be read) in the diagnostics, which no throttled warning hides
+    sends = [(h.probe.obstacles_pub, odometry(Obstacle((9.0, 0.5), (0.0, 0.01), (0.0, 0.05), id="old"), now - 3600.0),
+              r"obstacles: track 'old': stamped (\d+\.\d+) s ago, more than obstacle_timeout_s", +1),
+             (h.probe.obstacles_pub, odometry(Obstacle((9.0, 0.5), (0.0, 0.01), (0.0, 0.05), id="ahead"), now + 3600.0),
+              r"obstacles: track 'ahead': stamped (\d+\.\d+) s ahead of the node's clock, more than max_future_s",
+              -1),
+             (h.probe.cloud_pub, pointcloud_from_obstacles(list(SCENE), now - 3600.0, "map"),
+              r"obstacles_cloud \(2 points\): stamped (\d+\.\d+) s ago, more than obstacle_timeout_s", +1)]
+    for k, (publisher, message, reason, sign) in enumerate(sends, start=1):
+        seen = len(h.probe.statuses("rcs_planner"))
+        publisher.publish(message)
+
+        def named(reason: str = reason, seen: int = seen) -> re.Match | None:
+            # any status since: a late message of an earlier test may be named after it
+            return next((m for st in h.probe.statuses("rcs_planner")[seen:]
+                         if (m := re.search(reason, status_values(st).get("last_rejection", "")))), None)
+
+        assert spin_until(h.executor, lambda named=named: named() is not None, 5.0), (reason, h.values())
+        late = sign * (float(named().group(1)) - 3600.0)  # how long the message took to be read
+        assert -2e-3 <= late < 60.0, (reason, named().group(0))
+        assert h.counter("stale_messages") >= stale + k
     h.probe.repeat_cloud(lambda t: h.valid_cloud())
     h.recovers("stale and future stamps")
 

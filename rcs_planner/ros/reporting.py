@@ -125,7 +125,8 @@ class Reporter:
     def stale(self, topic: str, who: str, stamp: float, now: float, timeout: float, max_future: float) -> bool:
         """True (counted, warned) when an estimate on ``topic`` (``who``: the message or track) is stamped
         more than ``timeout`` before or ``max_future`` after ``now``; an unstamped message (0) is seen now.
-        The warnings are throttled per topic, so that a stale cloud hides no stale track."""
+        The warnings are throttled per topic, so that a stale cloud hides no stale track; the reason is
+        also the diagnostics' ``last_rejection``."""
         if stamp <= 0.0:
             return False
         age = now - stamp
@@ -136,7 +137,9 @@ class Reporter:
         else:
             return False
         self.stale_messages += 1
-        self.warn(f"stale_stamp_{topic}", f"{who}: {why}; rejected")
+        # the diagnostics keep the reason: the warning may be throttled behind an earlier one
+        self.last_rejection = f"{who}: {why}; rejected"
+        self.warn(f"stale_stamp_{topic}", self.last_rejection)
         return True
 
     def guarded(self, name: str, callback: Callable) -> Callable:
