@@ -84,7 +84,7 @@ def _stays(dperp: np.ndarray, grid: np.ndarray, r: float) -> list[tuple[int, int
     inside = np.abs(dperp) < r
     if not inside.any():
         return []
-    edges = np.flatnonzero(np.diff(inside.astype(np.int8)))
+    edges = np.flatnonzero(inside[1:] != inside[:-1])
     starts = [0] if inside[0] else []
     ends = []
     for k in edges:
@@ -100,11 +100,18 @@ def _stays(dperp: np.ndarray, grid: np.ndarray, r: float) -> list[tuple[int, int
 def _obstacle_intervals(grid: np.ndarray, agent: np.ndarray, ob: Obstacle, r: float) -> list[tuple[float, float]]:
     """The intervals of colliding deviations u of one obstacle (one per stay in its strip)."""
     e, _s = _uncertain_axis(ob)
-    perp = np.array([-e[1], e[0]])
-    d = agent - (np.asarray(ob.position, float)[None, :] + grid[:, None] * np.asarray(ob.velocity, float)[None, :])
-    d_e, d_perp = d @ e, d @ perp
+    # d = a - p0 - v0 t along e and across it (perp = (-e_y, e_x)); e is a coordinate axis
+    k = 0 if e[0] else 1
+    p0, v0 = ob.position, ob.velocity
+    d_perp = agent[:, 1 - k] - (float(p0[1 - k]) + grid * float(v0[1 - k]))
+    if k == 1:
+        d_perp = -d_perp
+    stays = _stays(d_perp, grid, r)
+    if not stays:
+        return []
+    d_e = agent[:, k] - (float(p0[k]) + grid * float(v0[k]))
     out = []
-    for i, j in _stays(d_perp, grid, r):
+    for i, j in stays:
         # the stay's ends, where |d_perp| = r exactly (h = 0), by linear interpolation on the grid
         lo_i, hi_j = i, j
         ts, des, dps = [grid[i:j + 1]], [d_e[i:j + 1]], [d_perp[i:j + 1]]

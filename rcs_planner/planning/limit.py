@@ -158,9 +158,11 @@ def risk_limit(scene: Scene, budget_s: float, offsets: int = 41, fractions: int 
     def corners(fractions_w: np.ndarray, offsets: np.ndarray) -> tuple[np.ndarray, np.ndarray, bool]:
         """The polyline through the waypoints, its segment lengths, and whether it keeps the budget
         at full speed."""
-        pts = np.vstack([start, start[None, :] + fractions_w[:, None] * axis[None, :] + offsets[:, None] * normal,
-                         goal])
-        seg = np.hypot(*np.diff(pts, axis=0).T)
+        pts = np.empty((fractions_w.size + 2, 2))
+        pts[0], pts[-1] = start, goal
+        pts[1:-1] = start[None, :] + fractions_w[:, None] * axis[None, :] + offsets[:, None] * normal
+        step = pts[1:] - pts[:-1]
+        seg = np.hypot(step[:, 0], step[:, 1])
         return pts, seg, float(np.sum(seg)) / speed <= budget_s * (1 + 1e-12)
 
     def waypoint_path(fractions_w: np.ndarray, offsets: np.ndarray) -> tuple | None:
