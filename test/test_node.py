@@ -22,9 +22,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import rclpy
 import yaml
 from diagnostic_msgs.msg import DiagnosticStatus
 from nav_msgs.msg import Odometry
+from nav_msgs.msg import Path as PathMsg
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.lifecycle import TransitionCallbackReturn
@@ -697,6 +699,26 @@ def test_a_parameter_set_while_unconfigured_applies_at_the_next_configure(contex
         assert node._settings().time_budget == pytest.approx(1.2)
     finally:
         node.destroy_node()
+
+
+def test_a_result_that_meets_the_shutdown_is_no_internal_error():
+    """rclpy's signal handler shuts the context down at any moment, also between the check that it is
+    up and a publish: the publish that fails then is the shutdown asked for, not an internal error."""
+    with private_context(discovery="OFF") as ctx:
+        node = RcsPlannerNode(context=ctx, namespace="down", cli_args=PARAMS_ARGS, parameter_overrides=FAST)
+        try:
+            def shut_down_then_publish(_event) -> None:
+                rclpy.shutdown(context=ctx)  # SIGINT arrives here
+                node._plan_pub.publish(PathMsg())  # raises: the publisher's context is invalid
+
+            node._on_plan_event = shut_down_then_publish
+            errors = node.report.internal_errors
+            node._events.put(object())
+            node._on_events()
+            assert node.report.internal_errors == errors
+            assert not rclpy.ok(context=ctx)
+        finally:
+            node.destroy_node()
 
 
 # ============================================================================= static planners in namespaces
