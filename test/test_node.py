@@ -701,7 +701,7 @@ def test_a_parameter_set_while_unconfigured_applies_at_the_next_configure(contex
         node.destroy_node()
 
 
-def test_a_result_that_meets_the_shutdown_is_no_internal_error():
+def test_a_result_or_callback_that_meets_the_shutdown_is_no_internal_error():
     """rclpy's signal handler shuts the context down at any moment, also between the check that it is
     up and a publish: the publish that fails then is the shutdown asked for, not an internal error."""
     with private_context(discovery="OFF") as ctx:
@@ -717,6 +717,9 @@ def test_a_result_that_meets_the_shutdown_is_no_internal_error():
             node._on_events()
             assert node.report.internal_errors == errors
             assert not rclpy.ok(context=ctx)
+            # nor in any other callback (all are guarded): after the shutdown, a publish that fails
+            node.report.guarded("heartbeat", lambda: node._plan_pub.publish(PathMsg()))()
+            assert node.report.internal_errors == errors
         finally:
             node.destroy_node()
 

@@ -233,8 +233,8 @@ class PlanningLoop:
                 else:
                     self._on_plan_event(event)
             except Exception as exc:  # one bad event must not lose the others or leave the plan running
-                if isinstance(exc, RuntimeError) and not rclpy.ok(context=self.context):
-                    return  # the context was shut down meanwhile (SIGINT, SIGTERM): not an error
+                if self.report.shutting_down(exc):
+                    return
                 self.report.internal_errors += 1
                 self.report.warn("internal_error", f"plan results: {type(exc).__name__}: {exc}; keeping the last plan")
                 if isinstance(event, PlanEvent) and event.final:

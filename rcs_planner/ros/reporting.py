@@ -14,6 +14,7 @@ from collections import deque
 from collections.abc import Callable
 from enum import Enum
 
+import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rclpy.impl.rcutils_logger import RcutilsLogger
 from rclpy.node import Node
@@ -142,15 +143,23 @@ class Reporter:
         self.warn(f"stale_stamp_{topic}", self.last_rejection)
         return True
 
+    def shutting_down(self, exc: Exception) -> bool:
+        """Whether ``exc`` is the context's shutdown (SIGINT, SIGTERM) and not an error: rclpy's signal
+        handler shuts it down at any moment, also between a check that it is up and a publish, which
+        then raises RCLError (a RuntimeError)."""
+        return isinstance(exc, RuntimeError) and not rclpy.ok(context=self._node.context)
+
     def guarded(self, name: str, callback: Callable) -> Callable:
         """``callback`` that reports an exception (throttled warning, ERROR on /diagnostics, the
         ``internal_errors`` counter) instead of raising it into the executor, which would end the
-        process; the last good plan stays."""
+        process; the last good plan stays. The shutdown is no error (:meth:`shutting_down`)."""
 
         def run(*args) -> None:
             try:
                 callback(*args)
             except Exception as exc:  # the process must survive any input
+                if self.shutting_down(exc):
+                    return
                 self.internal_errors += 1
                 text = f"{name}: {type(exc).__name__}: {exc}"
                 self.warn("internal_error", f"{text}; keeping the last plan")
