@@ -55,9 +55,8 @@ class ReplanScheduler:
     _dirty_since: float = math.inf
     _last_change: float = -math.inf
     _complete: bool = False
+    #: the start of the last plan that counts against the rate cap (set when the plan ends)
     _last_start: float = -math.inf
-    #: the start before the running one, restored when the running one was idle
-    _start_before: float = -math.inf
     _running: Ticket | None = None
     _ready: bool = False
     _created: float = field(default=math.nan)
@@ -160,8 +159,6 @@ class ReplanScheduler:
         self._running = ticket
         self._cold = False
         self.clear()
-        if kind == "warm" or trigger != "warm re-solve failed":
-            self._start_before, self._last_start = self._last_start, now
         return ticket
 
     def finish(self, ticket: Ticket, outcome: str) -> None:
@@ -170,8 +167,10 @@ class ReplanScheduler:
         problem reported) or ``idle`` (nothing to plan: the start does not count against the rate cap)."""
         if self._running is ticket:
             self._running = None
-        if outcome == "idle" and self._last_start == ticket.started:
-            self._last_start = self._start_before
+        # while a plan runs nothing is due, so its start need count only from its end; a background
+        # cold plan after a failed warm one does not count either
+        if outcome != "idle" and (ticket.kind == "warm" or ticket.trigger != "warm re-solve failed"):
+            self._last_start = max(self._last_start, ticket.started)
         if outcome == "solved":
             self._cold = False
         elif ticket.kind == "warm" and outcome in ("failed", "kept"):
