@@ -358,8 +358,9 @@ def test_stale_and_future_stamps_are_rejected(hostile: Hostile):
                          if (m := re.search(reason, status_values(st).get("last_rejection", "")))), None)
 
         assert spin_until(h.executor, lambda named=named: named() is not None, 5.0), (reason, h.values())
-        late = sign * (float(named().group(1)) - 3600.0)  # how long the message took to be read
-        assert -2e-3 <= late < 60.0, (reason, named().group(0))
+        match = named()
+        late = sign * (float(match.group(1)) - 3600.0)  # how long the message took to be read
+        assert -2e-3 <= late < 60.0, (reason, match.group(0))
         assert h.counter("stale_messages") >= stale + k
     h.probe.repeat_cloud(lambda t: h.valid_cloud())
     h.recovers("stale and future stamps")
