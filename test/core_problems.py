@@ -17,12 +17,14 @@ RADIUS = 0.6
 VARIANCE = 0.1
 
 
-def single_obstacle_problem(obstacle_as_state: bool = False, relevance_weight=None) -> OptimalControlProblem:
+def single_obstacle_problem(obstacle_as_state: bool = False, relevance_weight=None,
+                            relevance_scale=None) -> OptimalControlProblem:
     """The paper's single-obstacle problem: constant-speed agent, heading control, free time.
 
     With ``obstacle_as_state`` the obstacle's y is a state with y_o' = -v_o, so its
     sensitivity is propagated by S' = A S + B; otherwise its motion enters g directly.
-    ``relevance_weight(xa, ya, t)`` gives the constraint's relevance weight (None: 1).
+    ``relevance_weight(xa, ya, t)`` and ``relevance_scale(xa, ya, t)`` give the constraint's
+    relevance weight and scale (None: 1).
     """
     ocp = OptimalControlProblem(FreeTime(guess=12.0, lower=1.0, upper=100.0), name="single_obstacle")
     xa = ocp.state("xa")
@@ -44,7 +46,8 @@ def single_obstacle_problem(obstacle_as_state: bool = False, relevance_weight=No
     ocp.add_terminal_cost(ocp.T)
     ocp.add_terminal_constraint(ca.vertcat(xa, ya) - goal)
     ocp.add_path_constraint(RADIUS - ca.sqrt((xa - OBSTACLE[0]) ** 2 + (ya - yo) ** 2), "obstacle",
-                            relevance_weight=None if relevance_weight is None else relevance_weight(xa, ya, ocp.t))
+                            relevance_weight=None if relevance_weight is None else relevance_weight(xa, ya, ocp.t),
+                            relevance_scale=None if relevance_scale is None else relevance_scale(xa, ya, ocp.t))
     return ocp
 
 
@@ -69,9 +72,10 @@ def distance_to_obstacle(result) -> np.ndarray:
     return np.hypot(result.state("xa") - OBSTACLE[0], result.state("ya") - yo)
 
 
-def family_obstacle_problem(count: int, relevance_weight=None) -> OptimalControlProblem:
+def family_obstacle_problem(count: int, relevance_weight=None, relevance_scale=None) -> OptimalControlProblem:
     """The single-obstacle problem with the obstacle as a member of a family of ``count`` slots;
-    ``relevance_weight(xa, ya, centre, t)`` gives the member's relevance weight (None: 1)."""
+    ``relevance_weight(xa, ya, centre, t)`` and ``relevance_scale(xa, ya, centre, t)`` give the
+    member's relevance weight and scale (None: 1)."""
     ocp = OptimalControlProblem(FreeTime(guess=12.0, lower=1.0, upper=100.0), name=f"family_{count}")
     xa = ocp.state("xa")
     ya = ocp.state("ya")
@@ -91,7 +95,9 @@ def family_obstacle_problem(count: int, relevance_weight=None) -> OptimalControl
     centre = position + velocity * ocp.t
     obstacle.add_path_constraint(radius - ca.sqrt((xa - centre[0]) ** 2 + (ya - centre[1]) ** 2 + 1e-12),
                                  relevance_weight=None if relevance_weight is None
-                                 else relevance_weight(xa, ya, centre, ocp.t))
+                                 else relevance_weight(xa, ya, centre, ocp.t),
+                                 relevance_scale=None if relevance_scale is None
+                                 else relevance_scale(xa, ya, centre, ocp.t))
     return ocp
 
 

@@ -77,7 +77,7 @@ def test_time_budget_plan_is_the_rcs_optimum_of_its_settings(planner, scene):
     bound of any path, and is what the RCS problem of the settings it reports solves to."""
     found = plan_within_budget(planner, scene, time_budget=1.1)
     plan, budget_s = found.plan, 1.1 * found.nominal_travel_time
-    assert found.status == "solved" and 1 <= found.solves <= 200
+    assert found.status == "solved" and 1 <= found.solves <= budget.MAX_SOLVES
     assert plan.travel_time <= budget_s
     assert found.travel_time_bound == pytest.approx(budget_s, rel=1e-5)
     radii = [scene.safe_distance_of(o) for o in scene.obstacles]
@@ -89,6 +89,7 @@ def test_time_budget_plan_is_the_rcs_optimum_of_its_settings(planner, scene):
     settings = found.risk_settings(scene)
     assert settings["weight"] == found.weight_used and settings["travel_time_bound"] == found.travel_time_bound
     assert settings["track_relevance"] == found.track_relevance == plan.settings["risk"]["track_relevance"]
+    assert settings["relevance_spread"] == found.relevance_spread == plan.settings["risk"]["relevance_spread"]
     again = planner.plan(scene.with_risk(**settings), warm_start=plan)
     assert again.solved and again.iterations <= 3
     assert again.travel_time == pytest.approx(plan.travel_time, rel=1e-5)
@@ -130,7 +131,7 @@ def test_a_chain_with_time_unspent_at_the_top_rung_climbs_on(planner, monkeypatc
     """With the track relevance alone, alpha = 1000 leaves part of the budget unspent on a crossing
     of one obstacle: the chains climb on by factors of 10, the chosen plan spends the budget (or has
     reached the largest weight) and is safer than every plan of the ladder."""
-    monkeypatch.setattr(budget, "TRACK_RELEVANCE", (True,))
+    monkeypatch.setattr(budget, "RELEVANCES", ((True, 0.0),))
     obstacle = Obstacle((8.0, 13.0), (0.25, 0.0), (0.1, 0.0), id="a")  # a horizontal track, y = 13
     scene = Scene(agent=Agent(start=(0.0, 0.0), goal=(21.0, 21.0)), obstacles=(obstacle,)).with_risk(
         track_relevance=True)
@@ -243,10 +244,10 @@ def test_a_second_guide_is_seeded_with_the_best_plan_of_the_ladder(planner, scen
     assert found.plan.collision_probability <= best.collision_probability
 
 
-def test_the_factor_search_also_runs_from_the_other_track_setting_with_the_solves_left(planner, monkeypatch):
+def test_the_factor_search_also_runs_from_each_other_relevance_with_the_solves_left(planner, monkeypatch):
     """After the factor searches from the best plan (and the guided chains' best), one runs from the
-    best plan of the other track-relevance setting, within the solves left; the best plan of all wins.
-    On the unseen layout ``fast`` at +10% that search finds the safer plan."""
+    best plan of each other relevance (track and spread relevance), within the solves left; the best
+    plan of all wins. On the unseen layout ``fast`` at +10% such a search finds the safer plan."""
     scene = {layout.name: layout for layout in unseen_layouts()}["fast"]
     calls = []
     factor_search = budget._Search.factor_search
@@ -264,18 +265,18 @@ def test_the_factor_search_also_runs_from_the_other_track_setting_with_the_solve
     first = calls[0]
     # the first search starts from the best plan of the ladder
     assert first["start"] is min(first["candidates"], key=lambda p: (p.collision_probability, p.travel_time))
-    track = first["start"].settings["risk"]["track_relevance"]
-    other = [p for p in first["candidates"] if p.settings["risk"]["track_relevance"] != track]
+    relevance = budget._relevance_of(first["start"])
     last = calls[-1]
-    assert last["start"] is min(other, key=lambda p: (p.collision_probability, p.travel_time))
-    assert last["start"].settings["risk"]["track_relevance"] != track
+    assert budget._relevance_of(last["start"]) != relevance
+    same = [p for p in first["candidates"] if budget._relevance_of(p) == budget._relevance_of(last["start"])]
+    assert last["start"] is min(same, key=lambda p: (p.collision_probability, p.travel_time))
     # each search keeps to its share of the bound, and the last one takes what the others left
-    assert all(c["after"] <= c["cap"] <= 200 for c in calls)
-    assert last["cap"] == 200 and last["before"] == calls[-2]["after"]
-    assert found.solves <= 200
+    assert all(c["after"] <= c["cap"] <= budget.MAX_SOLVES for c in calls)
+    assert last["cap"] == budget.MAX_SOLVES and last["before"] == calls[-2]["after"]
+    assert found.solves <= budget.MAX_SOLVES
     assert found.plan.collision_probability == min(c["got"].collision_probability for c in calls)
-    assert found.track_relevance == calls[int(np.argmin([c["got"].collision_probability for c in calls]))][
-        "got"].settings["risk"]["track_relevance"]
-    # here the other setting's search wins: 0.145 against 0.152 from the best plan of the ladder
+    winner = calls[int(np.argmin([c["got"].collision_probability for c in calls]))]["got"]
+    assert (found.track_relevance, found.relevance_spread) == budget._relevance_of(winner)
+    # here another relevance's search wins: 0.145 against 0.152 from the best plan of the ladder
     assert last["got"].collision_probability < first["got"].collision_probability * 0.97
-    assert found.plan is last["got"] and found.track_relevance != track
+    assert found.plan is last["got"] and budget._relevance_of(found.plan) != relevance

@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 import yaml
 
+from rcs_planner.planning.budget import MAX_SOLVES
 from rcs_planner.planning.exact_risk import exact_collision_probability
 from rcs_planner.planning.risk import collision_probability
 from rcs_planner.planning.scene import load_scene, scenario_dir
@@ -24,7 +25,8 @@ def test_json_round_trip(tmp_path, capsys):
     out = tmp_path / "plan.json"
     png = tmp_path / "plan.png"
     code = main(["--scenario", str(scenario_dir() / "multi_n2.yaml"), "--weight", "0.5", "--samples", "300",
-                 "--seed", "3", "--track-relevance", "--json", str(out), "--plot", str(png)])
+                 "--seed", "3", "--track-relevance", "--relevance-spread", "0.25", "--json", str(out),
+                 "--plot", str(png)])
     assert code == 0
     printed = capsys.readouterr().out
     for word in ("solved", "travel time", "collision prob.", "solve time", "starts"):
@@ -35,6 +37,7 @@ def test_json_round_trip(tmp_path, capsys):
     assert len(data["t"]) == len(data["x"]) == len(data["y"]) == len(data["heading"]) == len(data["speed"]) == 41
     assert data["t"][0] == 0.0 and data["t"][-1] == pytest.approx(data["travel_time"])
     assert data["settings"]["risk"]["weight"] == 0.5 and data["settings"]["risk"]["track_relevance"] is True
+    assert data["settings"]["risk"]["relevance_spread"] == 0.25
     assert data["settings"]["monte_carlo"] == {"samples": 300, "seed": 3}
     assert data["settings"]["intervals"] == 40 and "solver" in data["settings"]
     assert data["starts"] >= 1 and data["iterations"] >= 1 and data["solve_time_s"] > 0
@@ -107,7 +110,7 @@ def test_time_budget_gives_the_lowest_risk_plan_within_it(tmp_path):
     data = json.loads(out.read_text())
     assert set(data) == KEYS | {"weight_used", "nominal_travel_time", "budget"}
     assert data["budget"]["kind"] == "time" and data["budget"]["value"] == 1.1
-    assert 1 <= data["budget"]["solves"] <= 200
+    assert 1 <= data["budget"]["solves"] <= MAX_SOLVES
     assert data["travel_time"] <= 1.1 * data["nominal_travel_time"] * (1 + 1e-9)
     assert data["weight_used"] > 0.0 and data["settings"]["risk"]["weight"] == data["weight_used"]
     # the budget is the plan's travel time bound; weight factors, if any, in the obstacles' order
@@ -116,6 +119,7 @@ def test_time_budget_gives_the_lowest_risk_plan_within_it(tmp_path):
     factors = data["budget"]["obstacle_weight_factors"]
     assert factors == data["settings"]["risk"]["obstacle_weight_factors"]
     assert data["budget"]["track_relevance"] == data["settings"]["risk"]["track_relevance"]
+    assert data["budget"]["relevance_spread"] == data["settings"]["risk"]["relevance_spread"]
     assert factors is None or (len(factors) == 2 and min(factors) > 0.0)
     # lower than the nominal plan's exact P_c
     scene = load_scene(scenario_dir() / "multi_n2.yaml")
@@ -131,7 +135,8 @@ def test_risk_budget_is_met_or_reported_unattainable(tmp_path):
     assert data["budget"] == {"kind": "risk", "value": 0.2, "solves": data["budget"]["solves"],
                               "obstacle_weights": data["settings"]["risk"]["obstacle_weights"],
                               "obstacle_weight_factors": None, "travel_time_bound": None,
-                              "track_relevance": data["settings"]["risk"]["track_relevance"]}
+                              "track_relevance": data["settings"]["risk"]["track_relevance"],
+                              "relevance_spread": data["settings"]["risk"]["relevance_spread"]}
     assert data["budget"]["obstacle_weights"] in ("uniform", "crossing_time")
     assert data["collision_probability"] <= 0.2 and data["status"] == "solved"
     assert main(["--scenario", "multi_n2", "--risk-budget", "1e-6", "--json", str(out)]) == 1

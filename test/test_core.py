@@ -652,6 +652,47 @@ def test_a_relevance_weight_multiplies_the_relevance(method):
     assert np.allclose(fam.S_r[:, 0, :], expected, rtol=1e-9, atol=1e-12)
 
 
+@pytest.mark.parametrize("method", ["ipopt", "sqp"])
+def test_a_relevance_scale_divides_the_constraint_inside_the_relevance(method):
+    """S_r = diag(w rho(g / s)) S_g with a time-dependent s, for a problem's row and a family
+    member's, with both solvers; the plan differs from the unscaled one, and a scale of 1 is none."""
+    from core_problems import family_obstacle_problem, single_obstacle_members
+
+    from rcs_planner.core.sqp import SqpSolver
+
+    def w(xa):
+        return 1.0 + 0.1 * xa
+
+    def s(t):
+        return 1.0 + 0.2 * t
+
+    solver_of = SqpSolver if method == "sqp" else RcsSolver
+    settings, tr = RiskSettings(weight=1.0), MultipleShooting(40, 4)
+    guesses = swing_guesses(40, sides=(3.0,))
+    plain = solver_of(single_obstacle_problem(relevance_weight=lambda xa, ya, t: w(xa)), settings, tr).solve(
+        guess=guesses)
+    res = solver_of(single_obstacle_problem(relevance_weight=lambda xa, ya, t: w(xa),
+                                            relevance_scale=lambda xa, ya, t: s(t)), settings, tr).solve(guess=guesses)
+    assert plain.status is Status.SOLVED and res.status is Status.SOLVED
+    expected = w(res.state("xa")) * _logistic_derivative(res.g[:, 0] / s(res.t)) * res.S_g[:, 0, 0]
+    assert np.max(np.abs(expected)) > 1e-3
+    assert np.allclose(res.S_r[:, 0, 0], expected, rtol=1e-9, atol=1e-12)
+    # the constraint itself is not scaled
+    assert np.allclose(res.g[:, 0], RADIUS - distance_to_obstacle(res), atol=1e-9)
+    assert abs(res.T - plain.T) > 1e-4
+    fam = solver_of(family_obstacle_problem(2, relevance_weight=lambda xa, ya, c, t: w(xa),
+                                            relevance_scale=lambda xa, ya, c, t: s(t)), settings, tr).solve(
+        guess=guesses, members={"obstacle": single_obstacle_members()})
+    assert fam.status is Status.SOLVED
+    assert fam.T == pytest.approx(res.T, rel=1e-6)
+    expected = (w(fam.state("xa")) * _logistic_derivative(fam.g[:, 0] / s(fam.t)))[:, None] * fam.S_g[:, 0, :]
+    assert np.allclose(fam.S_r[:, 0, :], expected, rtol=1e-9, atol=1e-12)
+    assert single_obstacle_problem(relevance_scale=lambda xa, ya, t: 1.0).finalize().s is None
+    assert family_obstacle_problem(1, relevance_scale=lambda xa, ya, c, t: 1.0).finalize().families[0].s is None
+    with pytest.raises(ValueError, match="relevance_scale"):
+        single_obstacle_problem(relevance_scale=lambda xa, ya, t: ca.vertcat(1.0, 2.0))
+
+
 def test_a_constant_relevance_weight_is_the_weight_squared():
     """A constant relevance weight c scales S_r by c, so the penalty by c^2: c = 2 at alpha 1 is the
     problem at alpha 4; c = 1 is no weight at all."""

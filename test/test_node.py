@@ -58,6 +58,7 @@ from msg_adapters import (
     stamp_to_seconds,
 )
 from rcs_planner.core.solver import Status
+from rcs_planner.planning.budget import MAX_SOLVES, SEARCH_SPREAD
 from rcs_planner.planning.obstacles import (
     ObstacleArrays,
     drift,
@@ -955,9 +956,10 @@ def test_a_time_budget_plans_the_lowest_risk_path_within_it(static: Static):
         values = status_values(status)
         assert values["budget"] == "time 1.1" and float(values["weight"]) > 0.0
         assert float(values["travel_time_s"]) <= 1.1 * float(values["nominal_travel_time_s"]) * (1 + 1e-9)
-        assert 1 <= int(values["budget_solves"]) <= 200
+        assert 1 <= int(values["budget_solves"]) <= MAX_SOLVES
         assert values["obstacle_weights"] in ("uniform", "crossing_time")
         assert values["track_relevance"] in ("true", "false")
+        assert float(values["relevance_spread"]) in (0.0, SEARCH_SPREAD)
         # the budget is a bound of the problem, and the plan keeps it (to the 6 digits of each value)
         assert float(values["travel_time_s"]) <= float(values["travel_time_bound_s"]) * (1 + 1e-5)
         assert float(values["travel_time_bound_s"]) <= 1.1 * float(values["nominal_travel_time_s"]) * (1 + 1e-5)

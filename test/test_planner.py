@@ -11,7 +11,7 @@ import pytest
 from rcs_planner.core.solver import Guess, Status
 from rcs_planner.core.sqp import SqpOptions
 from rcs_planner.planning.guesses import initial_guesses
-from rcs_planner.planning.obstacles import crossing_weights, track_normals
+from rcs_planner.planning.obstacles import crossing_weights, spread_rates, track_normals
 from rcs_planner.planning.planner import PlannerSettings, ScenePlanner, plan_risk, time_bounds
 from rcs_planner.planning.risk import clearance_profile
 from rcs_planner.planning.scene import Agent, Obstacle, RiskConfig, Scene, load_scene, scenario_dir
@@ -171,12 +171,36 @@ def test_track_relevance_is_data_with_its_closed_form_and_changes_the_plan(plann
     for normal, expected in (((1.0, 0.0), math.exp(-((2.0 / 3.0) ** 2) ** 2)),
                              ((0.0, 1.0), math.exp(-((2.0 / 3.0) ** 2) ** 2)),
                              ((0.0, 0.0), 1.0)):
-        w = fam.w([3.0, 2.0], [], 4.0, [0.0, 0.0, 30.0, 0.0, 1.0], [5.0, 5.0, 1.5, *normal], [0.0, -0.25])
+        w = fam.w([3.0, 2.0], [], 4.0, [0.0, 0.0, 30.0, 0.0, 1.0], [5.0, 5.0, 1.5, *normal, 0.0], [0.0, -0.25])
         assert float(w) == pytest.approx(expected, rel=1e-12)
     both = scene.with_(obstacles=tuple(o.__class__(o.position, o.velocity, (0.1, 0.1), id=o.id)
                                        for o in scene.obstacles))
     c, d = planner.plan(both), planner.plan(both.with_risk(track_relevance=True))
     np.testing.assert_array_equal(c.positions, d.positions)
+
+
+def test_the_spread_relevance_is_data_with_its_closed_form_and_changes_the_plan(planner):
+    """risk.relevance_spread k needs no rebuild; the member's relevance scale is
+    s = sqrt(1 + (k sigma t)^2) with sigma the obstacle's speed deviation (1 with k = 0), and on
+    multi_n3 with the track relevance it changes the plan."""
+    scene = load_scene(scenario_dir() / "multi_n3.yaml").with_risk(weight=1.0, track_relevance=True)
+    a = planner.plan(scene)
+    n_problems = len(planner._problems)
+    b = planner.plan(scene.with_risk(relevance_spread=0.25))
+    assert len(planner._problems) == n_problems
+    assert a.solved and b.solved
+    assert a.settings["risk"]["relevance_spread"] == 0.0 and b.settings["risk"]["relevance_spread"] == 0.25
+    assert np.max(np.abs(b.y - a.y)) > 0.1
+    np.testing.assert_allclose(spread_rates(scene.obstacles), [math.sqrt(0.1)] * 3)
+    problem = planner.problem(scene)
+    data, members = problem.data(scene.with_risk(relevance_spread=0.25))
+    np.testing.assert_allclose(members["obstacle"].data["spread_rate"], 0.25 * math.sqrt(0.1) * np.ones((3, 1)))
+    fam = problem.ocp.finalize().families[0]
+    # at t = 4 s, for the spread rate 0.5: s = sqrt(1 + 2^2)
+    md = [5.0, 5.0, 1.5, 0.0, 1.0, 0.5]
+    assert float(fam.s([3.0, 2.0], [], 4.0, [0.0, 0.0, 30.0, 0.0, 1.0], md, [0.0, -0.25])) \
+        == pytest.approx(math.sqrt(5.0), rel=1e-12)
+    assert float(fam.s([3.0, 2.0], [], 4.0, [0.0, 0.0, 30.0, 0.0, 1.0], md[:-1] + [0.0], [0.0, -0.25])) == 1.0
 
 
 def test_warm_replan_uses_fewer_iterations(planner):

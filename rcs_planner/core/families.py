@@ -33,6 +33,8 @@ class Family:
     path_names: list[str] = field(default_factory=list)
     #: the relevance weight of each block of ``path`` (rows of 1 when none was given)
     relevance_weights: list[ca.SX] = field(default_factory=list)
+    #: the relevance scale of each block of ``path`` (rows of 1 when none was given)
+    relevance_scales: list[ca.SX] = field(default_factory=list)
 
     def _declare(self, kind: str, name: str, size: int) -> ca.SX:
         if not isinstance(name, str) or not name.isidentifier():
@@ -53,15 +55,17 @@ class Family:
         """Declare a per-member uncertain parameter; nominal values and variances come per solve."""
         return self._declare("parameter", name, size)
 
-    def add_path_constraint(self, expr, name: str = "", relevance_weight=None) -> None:
+    def add_path_constraint(self, expr, name: str = "", relevance_weight=None, relevance_scale=None) -> None:
         """Add member path inequalities g(x, p, t, member) <= 0.
 
-        ``relevance_weight`` (an expression of the same symbols, one row or one per row of
-        ``expr``; default 1) multiplies each row's relevance: S_r = diag(w rho(g)) S_g.
+        ``relevance_weight`` w and ``relevance_scale`` s (expressions of the same symbols, one row
+        or one per row of ``expr``; default 1; s > 0) shape each row's relevance:
+        S_r = diag(w rho(g / s)) S_g.
         """
         label = f"family {self.name}: add_path_constraint"
         g = as_column(expr, label)
         self.relevance_weights.append(relevance_weight_rows(relevance_weight, g.numel(), label))
+        self.relevance_scales.append(relevance_weight_rows(relevance_scale, g.numel(), label, "relevance_scale"))
         self.path.append(g)
         base = name or f"g{len(self.path_names)}"
         self.path_names.extend([base] if g.numel() == 1 else [f"{base}[{i}]" for i in range(g.numel())])
@@ -85,15 +89,16 @@ class Family:
         return ca.vertcat(*syms) if syms else ca.SX(0, 1)
 
 
-def relevance_weight_rows(weight, rows: int, label: str) -> ca.SX:
-    """The relevance weight of ``rows`` constraint rows: ``weight`` (None: 1; one row is repeated)."""
+def relevance_weight_rows(weight, rows: int, label: str, what: str = "relevance_weight") -> ca.SX:
+    """The relevance weight (or scale, ``what``) of ``rows`` constraint rows: ``weight`` (None: 1;
+    one row is repeated)."""
     if weight is None:
         return ca.SX.ones(rows, 1)
-    w = as_column(weight, f"{label}: relevance_weight")
+    w = as_column(weight, f"{label}: {what}")
     if w.numel() == 1:
         return ca.repmat(w, rows, 1)
     if w.numel() != rows:
-        raise ValueError(f"{label}: relevance_weight: expected one row or one per constraint row ({rows}), "
+        raise ValueError(f"{label}: {what}: expected one row or one per constraint row ({rows}), "
                          f"got {w.numel()}")
     return w
 
@@ -114,6 +119,8 @@ class FamilyFunctions:
     family: Family
     #: w(x, p, t, d, md, mp): the relevance weight of each row (None: all 1)
     w: ca.Function | None = None
+    #: s(x, p, t, d, md, mp): the relevance scale of each row (None: all 1)
+    s: ca.Function | None = None
 
     @property
     def block(self) -> int:

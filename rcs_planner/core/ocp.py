@@ -108,6 +108,7 @@ class OptimalControlProblem:
         self._path: list[ca.SX] = []
         self._path_names: list[str] = []
         self._path_weights: list[ca.SX] = []
+        self._path_scales: list[ca.SX] = []
         self.families: dict[str, Family] = {}
 
     # ----------------------------------------------------------------- declarations
@@ -259,15 +260,17 @@ class OptimalControlProblem:
         """Add terminal equalities psi(x(T), T) = 0."""
         self._terminal_eq.append(as_column(expr, "add_terminal_constraint"))
 
-    def add_path_constraint(self, expr, name: str = "", relevance_weight=None) -> None:
+    def add_path_constraint(self, expr, name: str = "", relevance_weight=None, relevance_scale=None) -> None:
         """Add path inequalities g(x, p, t) <= 0 that hold for all t in [0, T].
 
-        ``relevance_weight`` (an expression of x, p, d and t, one row or one per row of ``expr``;
-        default 1) multiplies each row's relevance in the penalty: S_r = diag(w rho(g)) S_g.
+        ``relevance_weight`` w and ``relevance_scale`` s (expressions of x, p, d and t, one row or
+        one per row of ``expr``; default 1; s > 0) shape each row's relevance in the penalty:
+        S_r = diag(w rho(g / s)) S_g.
         """
         label = f"add_path_constraint({name})" if name else "add_path_constraint"
         g = as_column(expr, label)
         self._path_weights.append(relevance_weight_rows(relevance_weight, g.numel(), label))
+        self._path_scales.append(relevance_weight_rows(relevance_scale, g.numel(), label, "relevance_scale"))
         self._path.append(g)
         self._path_names.extend(
             [name or f"g{len(self._path_names) + i}" for i in range(g.numel())]
@@ -358,6 +361,7 @@ class OptimalControlProblem:
         psi = ca.vertcat(*self._terminal_eq) if self._terminal_eq else ca.SX(0, 1)
         g = ca.vertcat(*self._path) if self._path else ca.SX(0, 1)
         w = ca.vertcat(*self._path_weights) if self._path else ca.SX(0, 1)
+        s = ca.vertcat(*self._path_scales) if self._path else ca.SX(0, 1)
         allowed = {
             "dynamics": [x, u, p, d, t],
             "initial value": [d],
@@ -366,6 +370,7 @@ class OptimalControlProblem:
             "terminal constraint": [x, d, T],
             "path constraint": [x, p, d, t],
             "relevance weight": [x, p, d, t],
+            "relevance scale": [x, p, d, t],
         }
         exprs = {
             "dynamics": f,
@@ -375,6 +380,7 @@ class OptimalControlProblem:
             "terminal constraint": psi,
             "path constraint": g,
             "relevance weight": w,
+            "relevance scale": s,
         }
         for label, expr in exprs.items():
             _check_depends(expr, allowed[label], label, self)
@@ -383,8 +389,10 @@ class OptimalControlProblem:
             md, mp = fam.stack("data"), fam.stack("parameter")
             gf = ca.vertcat(*fam.path) if fam.path else ca.SX(0, 1)
             wf = ca.vertcat(*fam.relevance_weights) if fam.path else ca.SX(0, 1)
+            sf = ca.vertcat(*fam.relevance_scales) if fam.path else ca.SX(0, 1)
             _check_depends(gf, [x, p, d, t, md, mp], f"family {fam.name} path constraint", self)
             _check_depends(wf, [x, p, d, t, md, mp], f"family {fam.name} relevance weight", self)
+            _check_depends(sf, [x, p, d, t, md, mp], f"family {fam.name} relevance scale", self)
             families.append(FamilyFunctions(
                 name=fam.name,
                 count=fam.count,
@@ -394,6 +402,7 @@ class OptimalControlProblem:
                 ng=gf.numel(),
                 family=fam,
                 w=_weight_function(f"w_{fam.name}", wf, [x, p, t, d, md, mp], ["x", "p", "t", "d", "md", "mp"]),
+                s=_weight_function(f"s_{fam.name}", sf, [x, p, t, d, md, mp], ["x", "p", "t", "d", "md", "mp"], "s"),
             ))
         return ProblemFunctions(
             f=ca.Function("f", [x, u, p, t, d], [f], ["x", "u", "p", "t", "d"], ["xdot"]),
@@ -409,6 +418,7 @@ class OptimalControlProblem:
             ng=g.numel(),
             families=families,
             w=_weight_function("w", w, [x, p, t, d], ["x", "p", "t", "d"]),
+            s=_weight_function("s", s, [x, p, t, d], ["x", "p", "t", "d"], "s"),
         )
 
     def data_vector(self, values: dict | None) -> np.ndarray:
@@ -481,10 +491,13 @@ class ProblemFunctions:
     extra: dict = field(default_factory=dict)
     #: w(x, p, t, d): the relevance weight of each row of g (None: all 1)
     w: ca.Function | None = None
+    #: s(x, p, t, d): the relevance scale of each row of g (None: all 1)
+    s: ca.Function | None = None
 
 
-def _weight_function(name: str, w: ca.SX, inputs: list, names: list[str]) -> ca.Function | None:
-    """The relevance weights ``w`` as a Function of ``inputs``; None when every row is the constant 1."""
+def _weight_function(name: str, w: ca.SX, inputs: list, names: list[str], out: str = "w") -> ca.Function | None:
+    """The relevance weights (or scales) ``w`` as a Function of ``inputs``; None when every row is the
+    constant 1."""
     if w.numel() == 0 or (w.is_constant() and np.all(np.asarray(ca.DM(w)) == 1.0)):
         return None
-    return ca.Function(name, inputs, [w], names, ["w"])
+    return ca.Function(name, inputs, [w], names, [out])

@@ -14,8 +14,8 @@ with Q = alpha * diag(q_j) over the entries of column j (parameter j): q = 1 by 
 or the parameter variances. Only the structurally non-zero entries of S become states:
 a state whose dynamics do not depend on p, directly or through other states, has an
 identically zero sensitivity and costs nothing. A path constraint may carry a relevance weight
-w(x, p, t) per row (``add_path_constraint(..., relevance_weight=w)``, default 1), which
-multiplies its relevance: S_r = diag(w rho(g)) S_g.
+w(x, p, t) and a relevance scale s(x, p, t) > 0 per row (``add_path_constraint(...,
+relevance_weight=w, relevance_scale=s)``, default 1): S_r = diag(w rho(g / s)) S_g.
 
 A family's member (see :class:`~rcs_planner.core.ocp.Family`) adds its own rows: with member
 parameters m, S_g = [dg/dx S + dg/dp, dg/dm] and the penalty weights [q; q_m]. Its terms
@@ -99,7 +99,7 @@ class SensitivityModel:
         zdot = ca.vertcat(f, dS.nz[:]) if self.n_sens else f
         g = pf.g(x, p, t, d)
         Sg = ca.jacobian(g, x) @ S + ca.jacobian(g, p)
-        rho = self.rho(g) if pf.ng else ca.SX(0, 1)
+        rho = self.rho(g if pf.s is None else g / pf.s(x, p, t, d)) if pf.ng else ca.SX(0, 1)
         if pf.ng and pf.w is not None:
             rho = pf.w(x, p, t, d) * rho
         Sr = ca.diag(rho) @ Sg if pf.ng else ca.SX(0, pf.np_)
@@ -138,7 +138,7 @@ class SensitivityModel:
         mq = ca.SX.sym("mq", ff.nmp)
         g = ff.g(x, p, t, d, md, mp)
         Sg = ca.horzcat(ca.jacobian(g, x) @ S + ca.jacobian(g, p), ca.jacobian(g, mp))
-        rho = self.rho(g)
+        rho = self.rho(g if ff.s is None else g / ff.s(x, p, t, d, md, mp))
         if ff.ng and ff.w is not None:
             rho = ff.w(x, p, t, d, md, mp) * rho
         Sr = ca.diag(rho) @ Sg if ff.ng else ca.SX(0, Sg.size2())

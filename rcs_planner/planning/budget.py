@@ -12,12 +12,15 @@ within the budget (:meth:`_Search.guide`), which may pass each obstacle on anoth
 the ladder a second guide: the same search seeded with the best plan so far. There is one set of
 chains for each variant of the penalty (:func:`variants`: the scene's own first), and a chain that
 reaches the path of another of its set is dropped. The variants are each
-per-obstacle weighting (``risk.obstacle_weights``) with and without the track relevance
-(``risk.track_relevance``, which counts an obstacle's sensitivity where the path is near the
-obstacle's track, the line its uncertain speed moves it along: where a collision can happen).
+per-obstacle weighting (``risk.obstacle_weights``) with each of three relevances
+(:data:`RELEVANCES`): the paper's; the track relevance (``risk.track_relevance``, which counts an
+obstacle's sensitivity where the path is near the obstacle's track, the line its uncertain speed
+moves it along: where a collision can happen); and the track relevance with the spread relevance
+(``risk.relevance_spread``, which lets the relevance fade over a distance that grows with the
+spread sigma t of the obstacle's predicted position, as its collision probability does).
 Every solved plan is priced by its exact collision probability
 (:func:`rcs_planner.planning.planner.plan_risk_estimate`). The number of solves is bounded
-(``max_solves``) and reported.
+(``max_solves``, :data:`MAX_SOLVES` by default) and reported.
 
 - ``time_budget`` F: the plan of lowest P_c with t_f <= F * T_nominal. The budget is a constraint
   of the problem (``risk.travel_time_bound``), so each chain climbs :data:`BOUNDED_LADDER` and
@@ -30,9 +33,9 @@ Every solved plan is priced by its exact collision probability
   is multiplied and divided by a step (first :data:`FACTOR_STEP`), a change is kept when the exact
   P_c falls, and the step shrinks to its square root after a pass that kept nothing. It runs from
   the best plan, and also from the guided chains' best when that is another path; then, with the
-  solves those leave, from the best plan of the other track-relevance setting (the factors reshape
-  the two penalties differently, and the better start before the search need not be the better
-  one after it). Which obstacle deserves how much of the penalty depends on when and how near the
+  solves those leave, from the best plan of each other relevance (the factors reshape the
+  penalties differently, and the better start before the search need not be the better one after
+  it). Which obstacle deserves how much of the penalty depends on when and how near the
   path passes it, which no fixed weighting captures on every layout.
 - ``risk_budget`` P: the fastest plan with P_c <= P, or the status ``risk_unattainable`` with the
   safest plan found. Each chain climbs :data:`LADDER` with a free final time, and between the last
@@ -54,8 +57,13 @@ from rcs_planner.planning.plan import Plan
 from rcs_planner.planning.planner import ScenePlanner, attach_risk
 from rcs_planner.planning.scene import OBSTACLE_WEIGHTS, Scene
 
-__all__ = ["RISK_UNATTAINABLE", "BudgetResult", "check_risk_budget", "check_time_budget", "plan_within_budget"]
+__all__ = ["MAX_SOLVES", "RISK_UNATTAINABLE", "BudgetResult", "check_risk_budget", "check_time_budget",
+           "plan_within_budget"]
 
+#: the default bound on a search's solves: the chains of the six penalty variants take about half of
+#: it on N = 10 and the factor searches the rest (with 200, the unseen layout ``late`` at +10% lost
+#: its best plan: P_c 0.225 against 0.218)
+MAX_SOLVES = 300
 #: the weights tried in turn by a risk budget's chains, after the nominal plan
 LADDER = (0.03, 0.1, 0.3, 1.0, 3.0, 10.0, 30.0, 100.0, 300.0, 1000.0)
 #: the weights tried in turn by a time budget's chains, whose travel time is bounded by the budget
@@ -136,6 +144,8 @@ class BudgetResult:
     travel_time_bound: float | None = None
     #: whether the chosen plan's penalty has the track relevance (``risk.track_relevance``)
     track_relevance: bool = False
+    #: the chosen plan's spread relevance k (``risk.relevance_spread``; 0: none)
+    relevance_spread: float = 0.0
 
     def report(self) -> dict:
         """What the search reports with its plan (JSON types): the budget's kind and value, the
@@ -143,7 +153,8 @@ class BudgetResult:
         return dict(self.budget, solves=self.solves, obstacle_weights=self.obstacle_weights,
                     obstacle_weight_factors=None if self.obstacle_weight_factors is None
                     else list(self.obstacle_weight_factors),
-                    travel_time_bound=self.travel_time_bound, track_relevance=self.track_relevance)
+                    travel_time_bound=self.travel_time_bound, track_relevance=self.track_relevance,
+                    relevance_spread=self.relevance_spread)
 
     def risk_settings(self, scene: Scene) -> dict:
         """The chosen plan's risk settings for :meth:`Scene.with_risk` of ``scene``, a later scene of
@@ -151,7 +162,7 @@ class BudgetResult:
         obstacle), else the obstacle order when the count is the same; else they are dropped."""
         return {"weight": self.weight_used, "obstacle_weights": self.obstacle_weights,
                 "obstacle_weight_factors": self._factors_for(scene), "travel_time_bound": self.travel_time_bound,
-                "track_relevance": self.track_relevance}
+                "track_relevance": self.track_relevance, "relevance_spread": self.relevance_spread}
 
     def _factors_for(self, scene: Scene) -> tuple[float, ...] | None:
         factors = self.obstacle_weight_factors
@@ -170,7 +181,7 @@ def _unique_ids(ids) -> bool:
 
 
 def plan_within_budget(planner: ScenePlanner, scene: Scene, *, time_budget: float | None = None,
-                       risk_budget: float | None = None, max_solves: int = 200) -> BudgetResult:
+                       risk_budget: float | None = None, max_solves: int = MAX_SOLVES) -> BudgetResult:
     """The plan of ``scene`` that meets one budget; see the module docstring."""
     if (time_budget is None) == (risk_budget is None):
         raise ValueError("budget: give exactly one of time_budget and risk_budget")
@@ -186,7 +197,8 @@ def plan_within_budget(planner: ScenePlanner, scene: Scene, *, time_budget: floa
     nominal = search.solve(search.scene.with_risk(weight=0.0), variants(search.scene)[0])
     if not nominal.solved:
         return BudgetResult(nominal, nominal.status.value, 0.0, math.nan, budget, search.solves, search.tried(),
-                            scene.risk.obstacle_weights, track_relevance=scene.risk.track_relevance)
+                            scene.risk.obstacle_weights, track_relevance=scene.risk.track_relevance,
+                            relevance_spread=scene.risk.relevance_spread)
     t_nominal = float(nominal.travel_time)
     if time_budget is not None:
         bound = time_budget * t_nominal * (1.0 - BOUND_MARGIN)
@@ -200,7 +212,7 @@ def plan_within_budget(planner: ScenePlanner, scene: Scene, *, time_budget: floa
     r = found.settings["risk"]  # the risk settings the chosen plan was solved with
     return BudgetResult(found, status, float(r["weight"]), t_nominal, budget, search.solves, search.tried(),
                         r["obstacle_weights"], r["obstacle_weight_factors"], tuple(o.id for o in scene.obstacles),
-                        r["travel_time_bound"], r["track_relevance"])
+                        r["travel_time_bound"], r["track_relevance"], r["relevance_spread"])
 
 
 class _Search:
@@ -298,10 +310,10 @@ class _Search:
         """The time budget: chains with the travel time bounded by ``bound`` (halved from rung
         :data:`HALVE_FROM`), then a second guide, then the per-obstacle factors' coordinate search
         from the best plan, and from the guided chains' best when that is another path (the solves
-        left are shared between the two), then from the best plan of each track-relevance setting
-        that is another path still, with the solves those leave. The second guide is the quick
-        limit search again, seeded with the best plan: when it finds a safer path, one more guided
-        chain per variant climbs from that path."""
+        left are shared between the two), then from the best plan of each relevance
+        (:data:`RELEVANCES`) that is another path still, with the solves those leave. The second
+        guide is the quick limit search again, seeded with the best plan: when it finds a safer
+        path, one more guided chain per variant climbs from that path."""
         def best(plans: list[Plan]) -> Plan | None:
             within = [plan for plan in plans if meets(plan)]
             return min(within, key=lambda plan: (plan.collision_probability, plan.travel_time), default=None)
@@ -323,11 +335,10 @@ class _Search:
             found = best(self.candidates)
         guided = best([plan for chain in chains if chain.guided for _w, plan in chain.met])  # alpha >= 1
         starts = [found, *_other_paths([guided], [found])]
-        # then, with the solves left, from the best plan of each track-relevance setting that is
-        # another path: the factors reshape the two penalties differently
+        # then, with the solves left, from the best plan of each relevance that is another path:
+        # the factors reshape the penalties differently
         penalized = [plan for plan in self.candidates if plan.settings["risk"]["weight"] > 0.0]
-        more = [best([plan for plan in penalized if plan.settings["risk"]["track_relevance"] == track])
-                for track in TRACK_RELEVANCE]
+        more = [best([plan for plan in penalized if _relevance_of(plan) == relevance]) for relevance in RELEVANCES]
         for group in (starts, _other_paths(more, starts)):
             for k, start in enumerate(group):
                 share = (self.max_solves - self.solves) // (len(group) - k)
@@ -427,21 +438,30 @@ def _halve(chains: list[_Chain], meets: Callable[[Plan], bool]) -> None:
 
 
 #: the penalty variants a budget search tries, by the risk settings that make them
-VARIANT_KEYS = ("obstacle_weights", "track_relevance")
-#: whether the search also tries the track relevance (``risk.track_relevance``)
-TRACK_RELEVANCE = (False, True)
+VARIANT_KEYS = ("obstacle_weights", "track_relevance", "relevance_spread")
+#: the spread relevance's k (``risk.relevance_spread``) the search tries, with the track relevance
+SEARCH_SPREAD = 0.25
+#: the relevances the search tries, as (``risk.track_relevance``, ``risk.relevance_spread``): the
+#: paper's, the track relevance, and the track relevance with the spread relevance
+RELEVANCES = ((False, 0.0), (True, 0.0), (True, SEARCH_SPREAD))
 
 
 def variants(scene: Scene) -> list[dict]:
     """The penalty variants of a budget search of ``scene``, its own first: each per-obstacle
-    weighting (``risk.obstacle_weights``) with and without the track relevance."""
+    weighting (``risk.obstacle_weights``) with each of :data:`RELEVANCES`."""
     out = [{k: getattr(scene.risk, k) for k in VARIANT_KEYS}]
-    for track in TRACK_RELEVANCE:
+    for track, spread in RELEVANCES:
         for weighting in OBSTACLE_WEIGHTS:
-            v = {"obstacle_weights": weighting, "track_relevance": track}
+            v = {"obstacle_weights": weighting, "track_relevance": track, "relevance_spread": spread}
             if v not in out:
                 out.append(v)
     return out
+
+
+def _relevance_of(plan: Plan) -> tuple[bool, float]:
+    """The (track relevance, spread relevance) a plan was solved with."""
+    r = plan.settings["risk"]
+    return r["track_relevance"], r["relevance_spread"]
 
 
 def _variant_of(plan: Plan) -> dict:

@@ -28,6 +28,7 @@ __all__ = [
     "relevance_gaps",
     "select_relevant",
     "select_relevant_index",
+    "spread_rates",
     "track_normals",
 ]
 
@@ -226,6 +227,12 @@ def crossing_weights(obstacles: Sequence[Obstacle], start: Sequence[float], goal
     horizon = length / max_speed
     times = np.maximum(crossing_times(obstacles, start, goal, max_speed), CROSSING_TIME_FLOOR * horizon)
     return (0.5 * horizon / times) ** CROSSING_WEIGHT_POWER
+
+
+def spread_rates(obstacles: Sequence[Obstacle]) -> np.ndarray:
+    """(N,) growth rate sigma (m/s) of each obstacle's predicted position spread sigma t: the
+    standard deviation of its most uncertain velocity component (0 for a certain obstacle)."""
+    return np.array([math.sqrt(max(o.velocity_variance)) for o in obstacles], float)
 
 
 def track_normals(obstacles: Sequence[Obstacle]) -> np.ndarray:

@@ -48,7 +48,7 @@ from rcs_planner.core.sqp import SqpOptions, SqpSolver
 from rcs_planner.core.transcription import DirectCollocation, MultipleShooting
 from rcs_planner.planning.exact_risk import RiskEstimate, plan_collision_risk
 from rcs_planner.planning.guesses import initial_guesses
-from rcs_planner.planning.obstacles import crossing_weights, track_normals
+from rcs_planner.planning.obstacles import crossing_weights, spread_rates, track_normals
 from rcs_planner.planning.plan import Plan
 from rcs_planner.planning.risk import min_clearance
 from rcs_planner.planning.scene import Scene, validate_scene
@@ -162,7 +162,7 @@ def _freeze(value):
 
 #: risk settings that are data of a solve, not structure
 _RISK_DATA = frozenset({"weight", "obstacle_weights", "obstacle_weight_factors", "travel_time_bound",
-                        "track_relevance"})
+                        "track_relevance", "relevance_spread"})
 
 #: settings that do not change the problem (only how plans are made or checked)
 _RUN_SETTINGS = frozenset({"monte_carlo", "max_starts", "workers", "slots", "warm_tol", "warm_feasibility_tol",
@@ -205,11 +205,11 @@ def problem_key(scene: Scene, settings: PlannerSettings) -> tuple:
 class _SceneProblem:
     """The core problem of one structure and the mapping from a Scene to its data.
 
-    Obstacles are the members of the family ``obstacle``: data ``position``, ``radius`` and
-    ``track_normal`` (:func:`~rcs_planner.planning.obstacles.track_normals` with
-    ``risk.track_relevance``, else 0; ``track_half_width`` instead for the track form),
-    parameter ``velocity``. A velocity component with variance 0 is certain: its penalty weight
-    is 0.
+    Obstacles are the members of the family ``obstacle``: data ``position``, ``radius``,
+    ``track_normal`` (:func:`.track_normals` with ``risk.track_relevance``, else 0) and
+    ``spread_rate`` (``risk.relevance_spread`` times :func:`.spread_rates`), or ``track_half_width``
+    for the last two in the track form; parameter ``velocity``. A velocity component with variance
+    0 is certain: its penalty weight is 0.
     """
 
     def __init__(self, scene: Scene, settings: PlannerSettings, slots: int) -> None:
@@ -255,7 +255,7 @@ class _SceneProblem:
             ratio2 = ((x - centre[0]) / width) ** 2
             indicator = ca.exp(-(ratio2 ** (gamma / 2.0)))
             g = indicator * (radius**2 - (agent[1] - centre[1]) ** 2)
-            weight = None
+            weight = scale = None
         else:
             lam = float(risk.constraint_power)
             dist2 = ca.sumsqr(agent - centre) + 1e-12
@@ -265,7 +265,10 @@ class _SceneProblem:
             normal = obstacle.data("track_normal", 2)
             ratio2 = ca.dot(agent - centre, normal) ** 2 / (TRACK_WIDTH * radius) ** 2
             weight = ca.exp(-(ratio2**2))
-        obstacle.add_path_constraint(g, name="obstacle", relevance_weight=weight)
+            # the spread relevance (risk.relevance_spread k): rho(g / s), s = sqrt(1 + (k sigma t)^2)^lambda
+            # with sigma t the spread of the obstacle's predicted position; the rate k sigma 0 makes s 1
+            scale = ca.sqrt(1.0 + (obstacle.data("spread_rate") * ocp.t) ** 2) ** lam
+        obstacle.add_path_constraint(g, name="obstacle", relevance_weight=weight, relevance_scale=scale)
         self.ocp = ocp
         risk_settings = RiskSettings(mode=risk.mode, weight=risk.weight, relevance=risk.relevance,
                                      q_scaling=settings.q_scaling)
@@ -299,6 +302,7 @@ class _SceneProblem:
         else:
             member_data["track_normal"] = (track_normals(obs) if scene.risk.track_relevance
                                            else np.zeros((len(obs), 2)))
+            member_data["spread_rate"] = scene.risk.relevance_spread * spread_rates(obs).reshape(-1, 1)
         members = MemberValues(
             data=member_data,
             nominal={"velocity": np.array([o.velocity for o in obs], float).reshape(-1, 2)},
@@ -594,5 +598,3 @@ def shifted_guess(plan: Plan, shift: float, intervals: int, model: str) -> Guess
     vmax = plan.settings.get("max_speed", 1.0) if plan.settings else 1.0
     s = np.clip(plan.speed[idx] / vmax, 0.0, 1.0)
     return Guess(T=T, x=np.column_stack([x, y]), u=np.column_stack([heading, s]))
-
-

@@ -90,6 +90,10 @@ class RiskConfig:
     #: weight each obstacle's relevance by the agent's nearness to the obstacle's track, the line
     #: its one uncertain velocity component moves it along (an RCS variant; False: the paper's)
     track_relevance: bool = False
+    #: k: take each obstacle's relevance of g / s, s = sqrt(1 + (k sigma t)^2) with sigma t the
+    #: spread of its predicted position, so that it fades over a distance that grows with the
+    #: spread (an RCS variant, for the distance form; 0: the paper's)
+    relevance_spread: float = 0.0
 
     def __post_init__(self) -> None:
         if self.obstacle_weight_factors is not None:
@@ -138,7 +142,7 @@ _TOP_KEYS = {"name", "agent", "safe_distance", "obstacles", "risk", "monte_carlo
 _AGENT_KEYS = {"model", "start", "goal", "max_speed"}
 _OBSTACLE_KEYS = {"id", "position", "velocity", "velocity_variance", "track_half_width", "radius"}
 _RISK_KEYS = {"weight", "mode", "relevance", "constraint_power", "super_gaussian_order", "obstacle_weights",
-              "track_relevance"}
+              "track_relevance", "relevance_spread"}
 _MC_KEYS = {"samples", "seed"}
 
 
@@ -252,6 +256,7 @@ def scene_from_dict(data: Any, source: str | None = None) -> Scene:
                                      "risk.super_gaussian_order", source),
         obstacle_weights=r.get("obstacle_weights", dr.obstacle_weights),
         track_relevance=r.get("track_relevance", dr.track_relevance),
+        relevance_spread=_number(r.get("relevance_spread", dr.relevance_spread), "risk.relevance_spread", source),
     )
     m = _mapping(top.get("monte_carlo"), "monte_carlo", _MC_KEYS, source)
     dm = MonteCarloConfig()
@@ -288,6 +293,7 @@ def validate_scene(scene: Scene, source: str | None = None) -> None:
     if not isinstance(scene.risk.track_relevance, bool):
         raise _err("risk.track_relevance", f"expected true or false, got {scene.risk.track_relevance!r}", source)
     _number(scene.risk.weight, "risk.weight", source, minimum=0.0)
+    _number(scene.risk.relevance_spread, "risk.relevance_spread", source, minimum=0.0)
     _number(scene.risk.constraint_power, "risk.constraint_power", source, positive=True)
     _number(scene.risk.super_gaussian_order, "risk.super_gaussian_order", source, positive=True)
     if scene.risk.travel_time_bound is not None:

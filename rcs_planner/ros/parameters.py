@@ -126,6 +126,9 @@ PLANNER_PARAMETERS: tuple[ParameterSpec, ...] = (
     _P("risk.track_relevance", False, "weight each obstacle's relevance by the robot's nearness to the obstacle's "
        "track, the line its one uncertain velocity component moves it along (an RCS variant; a budget search "
        "tries both)", on_change="replan"),
+    _P("risk.relevance_spread", 0.0, "k: take each obstacle's relevance of g / s, s = sqrt(1 + (k sigma t)^2), "
+       "sigma t the spread of its predicted position (an RCS variant; 0: the paper's; a budget search also tries "
+       "it with the track relevance)", floats=(0.0, 100.0), on_change="replan"),
     _P("risk.constraint_power", 1.0, "distance power lambda of the collision constraint r^lambda - d^lambda <= 0",
        floats=(0.1, 10.0), read_only=True),
     _P("risk.time_budget", 0.0, "0: plan with risk.weight; a factor F >= 1: the lowest-risk plan with t_f <= F x "
@@ -311,6 +314,7 @@ class NodeSettings:
     constraint_power: float
     obstacle_weights: str
     track_relevance: bool
+    relevance_spread: float
     drift_tolerance: float
     timeout: float
     max_obstacles: int
@@ -336,6 +340,7 @@ class NodeSettings:
             goal_tolerance=get("goal_tolerance"), weight=get("risk.weight"), mode=get("risk.mode"),
             relevance=get("risk.relevance"), constraint_power=get("risk.constraint_power"),
             obstacle_weights=get("risk.obstacle_weights"), track_relevance=get("risk.track_relevance"),
+            relevance_spread=get("risk.relevance_spread"),
             drift_tolerance=get("replan.drift_tolerance"),
             timeout=get("obstacle_timeout_s"),
             max_obstacles=get("max_obstacles"), samples=get("monte_carlo.samples"), seed=get("monte_carlo.seed"),

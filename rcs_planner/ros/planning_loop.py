@@ -56,7 +56,7 @@ class PlanningLoop:
                      safe_distance=s.safe_distance, obstacles=(),
                      risk=RiskConfig(weight=s.weight, mode=s.mode, relevance=s.relevance,
                                      constraint_power=s.constraint_power, obstacle_weights=s.obstacle_weights,
-                                     track_relevance=s.track_relevance))
+                                     track_relevance=s.track_relevance, relevance_spread=s.relevance_spread))
 
     # ------------------------------------------------------------------ scheduling
     def _kick(self) -> None:
@@ -178,7 +178,8 @@ class PlanningLoop:
             safe_distance=s.safe_distance,
             obstacles=tuple(kept),
             risk=RiskConfig(weight=s.weight, mode=s.mode, relevance=s.relevance, constraint_power=s.constraint_power,
-                            obstacle_weights=s.obstacle_weights, track_relevance=s.track_relevance),
+                            obstacle_weights=s.obstacle_weights, track_relevance=s.track_relevance,
+                            relevance_spread=s.relevance_spread),
             monte_carlo=MonteCarloConfig(samples=max(s.samples, 1), seed=s.seed),
         )
         try:

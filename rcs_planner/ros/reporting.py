@@ -213,7 +213,8 @@ class Reporter:
             values.update(weight=f"{b['weight_used']:.6g}", budget=f"{b['kind']} {b['value']:g}",
                           budget_status=b["status"], nominal_travel_time_s=f"{b['nominal_travel_time']:.6g}",
                           budget_solves=str(b["solves"]), obstacle_weights=b["obstacle_weights"],
-                          track_relevance=str(b["track_relevance"]).lower())
+                          track_relevance=str(b["track_relevance"]).lower(),
+                          relevance_spread=f"{b['relevance_spread']:g}")
             if plan.travel_time_bound is not None:  # this plan's own: a warm re-solve keeps the arrival time
                 values["travel_time_bound_s"] = f"{plan.travel_time_bound:.6g}"
             if b["obstacle_weight_factors"] is not None:

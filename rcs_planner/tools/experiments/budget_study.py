@@ -29,7 +29,8 @@ def budget_rows(planner: ScenePlanner, scene: Scene, factors: Sequence[float], l
                     "limit_P_c": lim.collision_probability, "limit_reduction": lim_red,
                     "share": red / lim_red if lim_red and lim_red > 0 else math.nan,
                     "lower_bound": lim.lower_bound, "alpha": found.weight_used,
-                    "weights": found.obstacle_weights, "track": found.track_relevance, "solves": found.solves})
+                    "weights": found.obstacle_weights, "track": found.track_relevance,
+                    "spread": found.relevance_spread, "solves": found.solves})
     return out
 
 
@@ -82,10 +83,11 @@ def write_budget_table(ctx: Context, studies: Sequence[Sequence[dict]]) -> str:
     study_rows = [dict(r, layout=r["label"]) for rows_ in studies for r in rows_]
     return write_table(ctx, "multi_obstacle_budgets", study_rows,
                        ["layout", "budget", "nominal_P_c", "rcs_P_c", "rcs_reduction", "limit_P_c",
-                        "limit_reduction", "share", "lower_bound", "alpha", "weights", "track", "solves"],
+                        "limit_reduction", "share", "lower_bound", "alpha", "weights", "track", "spread", "solves"],
                        {"budget": "t_f budget [x nominal]", "nominal_P_c": "nominal P_c",
                         "rcs_P_c": "RCS P_c (time budget)", "rcs_reduction": "RCS reduction",
                         "limit_P_c": "limit P_c", "limit_reduction": "limit reduction",
                         "share": "RCS / limit reduction", "lower_bound": "lower bound P_c",
                         "alpha": "alpha chosen", "weights": "obstacle weights", "track": "track relevance",
+                        "spread": "spread relevance k",
                         "solves": "solves"})

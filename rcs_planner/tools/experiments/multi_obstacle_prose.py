@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import math
 
+from rcs_planner.planning.budget import SEARCH_SPREAD
 from rcs_planner.planning.limit import polish_stages
 from rcs_planner.tools.experiments.common import PAPER_REDUCTION, TIME_BUDGET, metres, pct, span
 
@@ -113,13 +114,17 @@ def prose_limits(h: dict) -> str:
         "starts from it. From the best plan, and from the best plan of the guided chains when that is another "
         "path (the two share the solves left), a coordinate search then sets a weight factor per obstacle (the variant "
         "`risk.obstacle_weight_factors`, Q = alpha diag(w_i f_i)), keeping a change when the exact P_c falls; "
-        "with the solves those searches leave, the same search runs from the best plan with the other setting of "
-        "the track relevance (below), since the better start before the search is not always the better one "
-        "after it. Each weighting is searched with and without the track relevance (the variant "
-        "`risk.track_relevance`): "
+        "with the solves those searches leave, the same search runs from the best plan of each other relevance "
+        "(below), since the better start before the search is not always the better one after it. Each "
+        "weighting is searched with three relevances. The paper's; the track relevance (the variant "
+        "`risk.track_relevance`), "
         "S_r = diag(w rho(g)) S_g, where w = exp(-(d / 2r)^4) falls off with the distance d of the path from the "
         "obstacle's track, the line its uncertain speed moves it along, so that an obstacle's sensitivity counts "
-        "where a collision can happen and not where the path is merely near the obstacle's nominal position.",
+        "where a collision can happen and not where the path is merely near the obstacle's nominal position; "
+        f"and the track relevance with the spread relevance (the variant `risk.relevance_spread` k = "
+        f"{SEARCH_SPREAD:g}), S_r = diag(w rho(g / s)) S_g with s = sqrt(1 + (k sigma t)^2), where sigma t is "
+        "the spread of the obstacle's predicted position, so that the relevance fades over a distance that "
+        "grows with the spread, as the obstacle's collision probability does.",
     ]
     for key in ("1.1", "1.2"):
         items = []
@@ -130,7 +135,8 @@ def prose_limits(h: dict) -> str:
             share = bud["reduction"] / lim["reduction"] if lim["reduction"] > 0 else math.nan
             items.append(f"N = {n}: RCS {pct(bud['reduction'])} against the limit's {pct(lim['reduction'])} "
                          f"({pct(share)} of it; no path beats {pct(lim['lb_reduction'])}; "
-                         f"{bud['weights']} weights{', track relevance' if bud['track'] else ''})")
+                         f"{bud['weights']} weights{', track relevance' if bud['track'] else ''}"
+                         f"{', spread relevance' if bud['spread'] else ''})")
         if items:
             out.append(f"Within +{(float(key) - 1) * 100:.0f}% t_f, the time-budget plans (`--time-budget`) "
                        "reach: " + "; ".join(items) + ".")
@@ -165,7 +171,8 @@ def prose_limits(h: dict) -> str:
         crossing = sum(b["weights"] == "crossing_time" for b in searches)
         out.append(f"The crossing-time weights give the chosen plan in {crossing} of the "
                    f"{len(searches)} budget searches of the tables of this section, the uniform weights in the "
-                   f"others; the track relevance is on in {sum(b['track'] for b in searches)} of them.")
+                   f"others; the track relevance is on in {sum(b['track'] for b in searches)} of them, and the "
+                   f"spread relevance in {sum(bool(b['spread']) for b in searches)}.")
     un = [r for rows in h.get("unseen", []) for r in rows if r["share"] == r["share"]]
     if un:
         ok = [r for r in un if r["budget"] in (1.1, 1.2)]
