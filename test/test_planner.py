@@ -171,7 +171,7 @@ def test_track_relevance_is_data_with_its_closed_form_and_changes_the_plan(plann
     for normal, expected in (((1.0, 0.0), math.exp(-((2.0 / 3.0) ** 2) ** 2)),
                              ((0.0, 1.0), math.exp(-((2.0 / 3.0) ** 2) ** 2)),
                              ((0.0, 0.0), 1.0)):
-        w = fam.w([3.0, 2.0], [], 4.0, [0.0, 0.0, 30.0, 0.0, 1.0], [5.0, 5.0, 1.5, *normal, 0.0], [0.0, -0.25])
+        w = fam.w([3.0, 2.0], [], 4.0, [0.0, 0.0, 30.0, 0.0, 1.0], [5.0, 5.0, 1.5, *normal], [0.0, -0.25])
         assert float(w) == pytest.approx(expected, rel=1e-12)
     both = scene.with_(obstacles=tuple(o.__class__(o.position, o.velocity, (0.1, 0.1), id=o.id)
                                        for o in scene.obstacles))
@@ -179,21 +179,24 @@ def test_track_relevance_is_data_with_its_closed_form_and_changes_the_plan(plann
     np.testing.assert_array_equal(c.positions, d.positions)
 
 
-def test_the_spread_relevance_is_data_with_its_closed_form_and_changes_the_plan(planner):
-    """risk.relevance_spread k needs no rebuild; the member's relevance scale is
-    s = sqrt(1 + (k sigma t)^2) with sigma the obstacle's speed deviation (1 with k = 0), and on
-    multi_n3 with the track relevance it changes the plan."""
+def test_the_spread_relevance_has_its_closed_form_and_changes_the_plan(planner):
+    """With risk.relevance_spread k > 0 the member's relevance scale is s = sqrt(1 + (k sigma t)^2),
+    sigma the obstacle's speed deviation; k is data (another k needs no rebuild), whether it is on
+    is structure (without it the problem has no scale); on multi_n3 with the track relevance it
+    changes the plan."""
     scene = load_scene(scenario_dir() / "multi_n3.yaml").with_risk(weight=1.0, track_relevance=True)
-    a = planner.plan(scene)
+    spread = scene.with_risk(relevance_spread=0.25)
+    a, b = planner.plan(scene), planner.plan(spread)
     n_problems = len(planner._problems)
-    b = planner.plan(scene.with_risk(relevance_spread=0.25))
-    assert len(planner._problems) == n_problems
+    assert planner.plan(scene.with_risk(relevance_spread=0.5)).solved and len(planner._problems) == n_problems
+    assert planner.problem(scene) is not planner.problem(spread)
+    assert planner.problem(scene).ocp.finalize().families[0].s is None
     assert a.solved and b.solved
     assert a.settings["risk"]["relevance_spread"] == 0.0 and b.settings["risk"]["relevance_spread"] == 0.25
     assert np.max(np.abs(b.y - a.y)) > 0.1
     np.testing.assert_allclose(spread_rates(scene.obstacles), [math.sqrt(0.1)] * 3)
-    problem = planner.problem(scene)
-    data, members = problem.data(scene.with_risk(relevance_spread=0.25))
+    problem = planner.problem(spread)
+    data, members = problem.data(spread)
     np.testing.assert_allclose(members["obstacle"].data["spread_rate"], 0.25 * math.sqrt(0.1) * np.ones((3, 1)))
     fam = problem.ocp.finalize().families[0]
     # at t = 4 s, for the spread rate 0.5: s = sqrt(1 + 2^2)

@@ -13,7 +13,8 @@ and keeps the best. They come from two sources:
   side, near and far.
 
 For speed-controlled line agents (car vs train) the classes are "go now" and "wait for
-the obstacle to pass".
+the obstacle to pass". A warm re-solve starts from the previous plan, shifted
+(:func:`shifted_guess`).
 """
 
 from __future__ import annotations
@@ -24,6 +25,7 @@ import numpy as np
 
 from rcs_planner.core.solver import Guess
 from rcs_planner.planning.obstacles import crossing_times
+from rcs_planner.planning.plan import Plan
 from rcs_planner.planning.scene import Obstacle, Scene
 
 
@@ -284,3 +286,24 @@ def _wait_guess(scene: Scene, intervals: int, critical: tuple) -> Guess:
     x = np.clip(x, min(start, goal), max(start, goal))
     u = np.clip(np.abs(np.diff(x)) / (T / intervals) / ag.max_speed, 0.0, 1.0)
     return Guess(T=T, x=x[:, None], u=u[:, None])
+
+
+def shifted_guess(plan: Plan, shift: float, intervals: int, model: str) -> Guess:
+    """The previous plan from ``shift`` seconds on, resampled onto a fresh grid."""
+    T_prev = plan.travel_time
+    shift = float(np.clip(shift, 0.0, 0.9 * T_prev))
+    T = T_prev - shift
+    t_new = shift + np.linspace(0.0, T, intervals + 1)
+    x = np.interp(t_new, plan.t, plan.x)
+    y = np.interp(t_new, plan.t, plan.y)
+    tc = shift + np.linspace(0.0, T, intervals + 1)[:-1]
+    idx = np.clip(np.searchsorted(plan.t, tc, side="right") - 1, 0, plan.t.size - 2)
+    if model == "line":
+        s = plan.speed[idx] / max(np.max(plan.speed), 1e-9) if plan.speed is not None else np.ones(intervals)
+        return Guess(T=T, x=x[:, None], u=np.clip(s, 0, 1)[:, None])
+    heading = plan.heading[idx]
+    if model == "constant_speed":
+        return Guess(T=T, x=np.column_stack([x, y]), u=heading[:, None])
+    vmax = plan.settings.get("max_speed", 1.0) if plan.settings else 1.0
+    s = np.clip(plan.speed[idx] / vmax, 0.0, 1.0)
+    return Guess(T=T, x=np.column_stack([x, y]), u=np.column_stack([heading, s]))

@@ -47,7 +47,7 @@ from rcs_planner.core.solver import (
 from rcs_planner.core.sqp import SqpOptions, SqpSolver
 from rcs_planner.core.transcription import DirectCollocation, MultipleShooting
 from rcs_planner.planning.exact_risk import RiskEstimate, plan_collision_risk
-from rcs_planner.planning.guesses import initial_guesses
+from rcs_planner.planning.guesses import initial_guesses, shifted_guess
 from rcs_planner.planning.obstacles import crossing_weights, spread_rates, track_normals
 from rcs_planner.planning.plan import Plan
 from rcs_planner.planning.risk import min_clearance
@@ -186,8 +186,9 @@ def problem_key(scene: Scene, settings: PlannerSettings) -> tuple:
     structure, the number of obstacle slots and every setting that shapes the NLP.
 
     Obstacle positions, velocities, variances (so which components are uncertain), safe
-    distances, start, goal, speed limit, weight, per-obstacle weights and the travel time bound
-    are data. The SQP problem has ``settings.slots`` obstacle slots (more when a scene has more
+    distances, start, goal, speed limit, weight, per-obstacle weights, the travel time bound and
+    the spread relevance's k are data (whether it is on is structure, so that a problem without it
+    does not pay for it). The SQP problem has ``settings.slots`` obstacle slots (more when a scene has more
     obstacles); an Ipopt problem has exactly the scene's obstacles.
     """
     r = scene.risk
@@ -199,7 +200,12 @@ def problem_key(scene: Scene, settings: PlannerSettings) -> tuple:
     # every risk setting but the weight (data) shapes the problem; the track order only the track form
     risk = tuple((f.name, getattr(r, f.name)) for f in fields(r)
                  if f.name not in _RISK_DATA and (f.name != "super_gaussian_order" or form == "track"))
-    return (scene.agent.model, form, slots, risk, shaping)
+    return (scene.agent.model, form, slots, risk, _spread_on(scene, form), shaping)
+
+
+def _spread_on(scene: Scene, form: str) -> bool:
+    """Whether the problem of ``scene`` has the spread relevance (``risk.relevance_spread`` > 0)."""
+    return form == "distance" and scene.risk.relevance_spread > 0.0
 
 
 class _SceneProblem:
@@ -207,8 +213,8 @@ class _SceneProblem:
 
     Obstacles are the members of the family ``obstacle``: data ``position``, ``radius``,
     ``track_normal`` (:func:`.track_normals` with ``risk.track_relevance``, else 0) and
-    ``spread_rate`` (``risk.relevance_spread`` times :func:`.spread_rates`), or ``track_half_width``
-    for the last two in the track form; parameter ``velocity``. A velocity component with variance
+    ``spread_rate`` (``risk.relevance_spread`` times :func:`.spread_rates`, when it is on), or
+    ``track_half_width`` for the last two in the track form; parameter ``velocity``. A velocity component with variance
     0 is certain: its penalty weight is 0.
     """
 
@@ -217,6 +223,7 @@ class _SceneProblem:
         self.form = constraint_form_of(scene, settings.constraint_form)
         self.slots = slots
         self.method = method_of(settings, self.form)
+        self.spread = _spread_on(scene, self.form)
         risk = scene.risk
         ocp = OptimalControlProblem(FreeTime(guess=10.0, lower=1e-2, upper=1e4), name=f"scene_{self.model}")
         line = self.model == "line"
@@ -266,8 +273,8 @@ class _SceneProblem:
             ratio2 = ca.dot(agent - centre, normal) ** 2 / (TRACK_WIDTH * radius) ** 2
             weight = ca.exp(-(ratio2**2))
             # the spread relevance (risk.relevance_spread k): rho(g / s), s = sqrt(1 + (k sigma t)^2)^lambda
-            # with sigma t the spread of the obstacle's predicted position; the rate k sigma 0 makes s 1
-            scale = ca.sqrt(1.0 + (obstacle.data("spread_rate") * ocp.t) ** 2) ** lam
+            # with sigma t the spread of the obstacle's predicted position (the rate k sigma 0 makes s 1)
+            scale = ca.sqrt(1.0 + (obstacle.data("spread_rate") * ocp.t) ** 2) ** lam if self.spread else None
         obstacle.add_path_constraint(g, name="obstacle", relevance_weight=weight, relevance_scale=scale)
         self.ocp = ocp
         risk_settings = RiskSettings(mode=risk.mode, weight=risk.weight, relevance=risk.relevance,
@@ -302,7 +309,8 @@ class _SceneProblem:
         else:
             member_data["track_normal"] = (track_normals(obs) if scene.risk.track_relevance
                                            else np.zeros((len(obs), 2)))
-            member_data["spread_rate"] = scene.risk.relevance_spread * spread_rates(obs).reshape(-1, 1)
+            if self.spread:
+                member_data["spread_rate"] = scene.risk.relevance_spread * spread_rates(obs).reshape(-1, 1)
         members = MemberValues(
             data=member_data,
             nominal={"velocity": np.array([o.velocity for o in obs], float).reshape(-1, 2)},
@@ -577,24 +585,3 @@ def attach_risk(scene: Scene, plan: Plan, samples: int | None = None, seed: int 
     plan.collision_probability_method = estimate.method
     plan.collision_probability_se = estimate.standard_error
     return plan
-
-
-def shifted_guess(plan: Plan, shift: float, intervals: int, model: str) -> Guess:
-    """The previous plan from ``shift`` seconds on, resampled onto a fresh grid."""
-    T_prev = plan.travel_time
-    shift = float(np.clip(shift, 0.0, 0.9 * T_prev))
-    T = T_prev - shift
-    t_new = shift + np.linspace(0.0, T, intervals + 1)
-    x = np.interp(t_new, plan.t, plan.x)
-    y = np.interp(t_new, plan.t, plan.y)
-    tc = shift + np.linspace(0.0, T, intervals + 1)[:-1]
-    idx = np.clip(np.searchsorted(plan.t, tc, side="right") - 1, 0, plan.t.size - 2)
-    if model == "line":
-        s = plan.speed[idx] / max(np.max(plan.speed), 1e-9) if plan.speed is not None else np.ones(intervals)
-        return Guess(T=T, x=x[:, None], u=np.clip(s, 0, 1)[:, None])
-    heading = plan.heading[idx]
-    if model == "constant_speed":
-        return Guess(T=T, x=np.column_stack([x, y]), u=heading[:, None])
-    vmax = plan.settings.get("max_speed", 1.0) if plan.settings else 1.0
-    s = np.clip(plan.speed[idx] / vmax, 0.0, 1.0)
-    return Guess(T=T, x=np.column_stack([x, y]), u=np.column_stack([heading, s]))

@@ -19,12 +19,11 @@ from typing import Any, Iterator
 import casadi as ca
 import numpy as np
 
-from rcs_planner.planning.guesses import initial_guesses
+from rcs_planner.planning.guesses import initial_guesses, shifted_guess
 from rcs_planner.planning.planner import (
     REAL_TIME_FEASIBILITY_TOL,
     REAL_TIME_TOL,
     ScenePlanner,
-    shifted_guess,
     time_bounds,
 )
 from rcs_planner.tools.bench.config import SectionOutput
