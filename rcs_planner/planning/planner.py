@@ -187,9 +187,9 @@ def problem_key(scene: Scene, settings: PlannerSettings) -> tuple:
 
     Obstacle positions, velocities, variances (so which components are uncertain), safe
     distances, start, goal, speed limit, weight, per-obstacle weights, the travel time bound and
-    the spread relevance's k are data (whether it is on is structure, so that a problem without it
-    does not pay for it). The SQP problem has ``settings.slots`` obstacle slots (more when a scene has more
-    obstacles); an Ipopt problem has exactly the scene's obstacles.
+    the spread relevance's k are data (whether it is on is structure, so that a problem without
+    it does not pay for it). The SQP problem has ``settings.slots`` obstacle slots (more when a
+    scene has more obstacles); an Ipopt problem has exactly the scene's obstacles.
     """
     r = scene.risk
     form = constraint_form_of(scene, settings.constraint_form)
@@ -214,8 +214,8 @@ class _SceneProblem:
     Obstacles are the members of the family ``obstacle``: data ``position``, ``radius``,
     ``track_normal`` (:func:`.track_normals` with ``risk.track_relevance``, else 0) and
     ``spread_rate`` (``risk.relevance_spread`` times :func:`.spread_rates`, when it is on), or
-    ``track_half_width`` for the last two in the track form; parameter ``velocity``. A velocity component with variance
-    0 is certain: its penalty weight is 0.
+    ``track_half_width`` for the last two in the track form; parameter ``velocity``. A velocity
+    component with variance 0 is certain: its penalty weight is 0.
     """
 
     def __init__(self, scene: Scene, settings: PlannerSettings, slots: int) -> None:
@@ -273,7 +273,7 @@ class _SceneProblem:
             ratio2 = ca.dot(agent - centre, normal) ** 2 / (TRACK_WIDTH * radius) ** 2
             weight = ca.exp(-(ratio2**2))
             # the spread relevance (risk.relevance_spread k): rho(g / s), s = sqrt(1 + (k sigma t)^2)^lambda
-            # with sigma t the spread of the obstacle's predicted position (the rate k sigma 0 makes s 1)
+            # with sigma t the spread of the obstacle's predicted position
             scale = ca.sqrt(1.0 + (obstacle.data("spread_rate") * ocp.t) ** 2) ** lam if self.spread else None
         obstacle.add_path_constraint(g, name="obstacle", relevance_weight=weight, relevance_scale=scale)
         self.ocp = ocp
