@@ -26,7 +26,7 @@ from rcs_planner.core.relevance import RELEVANCE
 from rcs_planner.core.sensitivity import PENALTY_MODES
 from rcs_planner.core.sqp import SqpOptions
 from rcs_planner.planning.planner import REAL_TIME_FEASIBILITY_TOL, REAL_TIME_TOL, PlannerSettings
-from rcs_planner.planning.scene import OBSTACLE_WEIGHTS
+from rcs_planner.planning.scene import OBSTACLE_WEIGHTS, RiskConfig
 
 #: agent models the node plans for (the ``line`` model needs obstacle tracks with a width,
 #: which neither message carries)
@@ -351,6 +351,12 @@ class NodeSettings:
             time_budget=get("risk.time_budget"), risk_budget=get("risk.max_collision_probability"),
             goal_heading=get("goal_heading"), goal_heading_tolerance=get("goal_heading_tolerance"),
         )
+
+    def risk(self) -> RiskConfig:
+        """The risk settings of the node's scenes (``risk.*`` parameters; the budgets are not part of a scene)."""
+        return RiskConfig(weight=self.weight, mode=self.mode, relevance=self.relevance,
+                          constraint_power=self.constraint_power, obstacle_weights=self.obstacle_weights,
+                          track_relevance=self.track_relevance, relevance_spread=self.relevance_spread)
 
 
 class SettingsReader:

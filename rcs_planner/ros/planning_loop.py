@@ -24,7 +24,7 @@ from rcs_planner.planning.obstacles import (
     select_relevant_index,
 )
 from rcs_planner.planning.plan import Plan
-from rcs_planner.planning.scene import Agent, MonteCarloConfig, RiskConfig, Scene, validate_scene
+from rcs_planner.planning.scene import Agent, MonteCarloConfig, Scene, validate_scene
 from rcs_planner.ros.parameters import NodeSettings
 from rcs_planner.ros.reporting import ERROR, OK, WARN, NodeStatus
 from rcs_planner.ros.scheduler import Ticket
@@ -54,9 +54,7 @@ class PlanningLoop:
         return Scene(name=self.status_name, agent=Agent(model=self.agent_model, start=start, goal=(1.0, 0.0),
                                                         max_speed=s.max_speed),
                      safe_distance=s.safe_distance, obstacles=(),
-                     risk=RiskConfig(weight=s.weight, mode=s.mode, relevance=s.relevance,
-                                     constraint_power=s.constraint_power, obstacle_weights=s.obstacle_weights,
-                                     track_relevance=s.track_relevance, relevance_spread=s.relevance_spread))
+                     risk=s.risk())
 
     # ------------------------------------------------------------------ scheduling
     def _kick(self) -> None:
@@ -177,9 +175,7 @@ class PlanningLoop:
                         goal_heading=yaw if respect else None, goal_heading_tolerance=s.goal_heading_tolerance),
             safe_distance=s.safe_distance,
             obstacles=tuple(kept),
-            risk=RiskConfig(weight=s.weight, mode=s.mode, relevance=s.relevance, constraint_power=s.constraint_power,
-                            obstacle_weights=s.obstacle_weights, track_relevance=s.track_relevance,
-                            relevance_spread=s.relevance_spread),
+            risk=s.risk(),
             monte_carlo=MonteCarloConfig(samples=max(s.samples, 1), seed=s.seed),
         )
         try:
