@@ -153,21 +153,25 @@ def test_track_normals_are_the_normals_of_the_one_uncertain_component():
     assert track_normals(()).shape == (0, 2)
 
 
-def test_track_relevance_is_data_with_its_closed_form_and_changes_the_plan(planner):
-    """risk.track_relevance needs no rebuild; the member's relevance weight is exp(-(d / 2r)^4) at a
-    distance d from the track (1 with the normal 0); on multi_n3 it changes the plan, and with both
-    velocity components uncertain (no track) it changes nothing."""
+def test_track_relevance_has_its_closed_form_and_changes_the_plan(planner):
+    """The member's relevance weight under risk.track_relevance is exp(-(d / 2r)^4) at a distance d
+    from the track (1 with the normal 0); whether it is on is structure (without it the problem has
+    no weight), the tracks are data; on multi_n3 it changes the plan, and with both velocity
+    components uncertain (no track) it changes nothing."""
     scene = load_scene(scenario_dir() / "multi_n3.yaml").with_risk(weight=0.3)
-    a = planner.plan(scene)
+    track = scene.with_risk(track_relevance=True)
+    a, b = planner.plan(scene), planner.plan(track)
     n_problems = len(planner._problems)
-    b = planner.plan(scene.with_risk(track_relevance=True))
-    assert len(planner._problems) == n_problems
+    moved = track.with_(obstacles=tuple(o.propagated(1.0) for o in track.obstacles))
+    assert planner.plan(moved.with_risk(weight=0.5)).solved and len(planner._problems) == n_problems
+    assert planner.problem(scene) is not planner.problem(track)
+    assert planner.problem(scene).ocp.finalize().families[0].w is None
     assert a.solved and b.solved
     assert a.settings["risk"]["track_relevance"] is False and b.settings["risk"]["track_relevance"] is True
     assert np.max(np.abs(b.y - a.y)) > 0.1
     # the weight at the agent (3, 2), t = 4 s, of an obstacle from (5, 5) at (0, -0.25) with r = 1.5:
     # its centre (5, 4) is 2 m away in x and in y, so d = 2 for either normal and 2r = 3
-    fam = planner.problem(scene).ocp.finalize().families[0]
+    fam = planner.problem(track).ocp.finalize().families[0]
     for normal, expected in (((1.0, 0.0), math.exp(-((2.0 / 3.0) ** 2) ** 2)),
                              ((0.0, 1.0), math.exp(-((2.0 / 3.0) ** 2) ** 2)),
                              ((0.0, 0.0), 1.0)):

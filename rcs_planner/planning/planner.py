@@ -2,7 +2,8 @@
 
 :class:`ScenePlanner` builds one :class:`~rcs_planner.core.solver.RcsSolver` per problem
 structure (agent model, number of obstacles, which velocity components are uncertain,
-penalty mode, relevance, constraint form, discretisation) and keeps it, so replanning
+penalty mode, relevance, whether the track and spread relevance are on, constraint form,
+discretisation) and keeps it, so replanning
 only changes NLP parameters. Positions, velocities, safe distances, start, goal,
 speed limit and weight are data.
 
@@ -187,9 +188,10 @@ def problem_key(scene: Scene, settings: PlannerSettings) -> tuple:
 
     Obstacle positions, velocities, variances (so which components are uncertain), safe
     distances, start, goal, speed limit, weight, per-obstacle weights, the travel time bound and
-    the spread relevance's k are data (whether it is on is structure, so that a problem without
-    it does not pay for it). The SQP problem has ``settings.slots`` obstacle slots (more when a
-    scene has more obstacles); an Ipopt problem has exactly the scene's obstacles.
+    the spread relevance's k are data. Whether the track and the spread relevance are on is
+    structure, so that a problem without them does not pay for them. The SQP problem has
+    ``settings.slots`` obstacle slots (more when a scene has more obstacles); an Ipopt problem has
+    exactly the scene's obstacles.
     """
     r = scene.risk
     form = constraint_form_of(scene, settings.constraint_form)
@@ -200,7 +202,12 @@ def problem_key(scene: Scene, settings: PlannerSettings) -> tuple:
     # every risk setting but the weight (data) shapes the problem; the track order only the track form
     risk = tuple((f.name, getattr(r, f.name)) for f in fields(r)
                  if f.name not in _RISK_DATA and (f.name != "super_gaussian_order" or form == "track"))
-    return (scene.agent.model, form, slots, risk, _spread_on(scene, form), shaping)
+    return (scene.agent.model, form, slots, risk, _track_on(scene, form), _spread_on(scene, form), shaping)
+
+
+def _track_on(scene: Scene, form: str) -> bool:
+    """Whether the problem of ``scene`` has the track relevance (``risk.track_relevance``)."""
+    return form == "distance" and bool(scene.risk.track_relevance)
 
 
 def _spread_on(scene: Scene, form: str) -> bool:
@@ -212,7 +219,7 @@ class _SceneProblem:
     """The core problem of one structure and the mapping from a Scene to its data.
 
     Obstacles are the members of the family ``obstacle``: data ``position``, ``radius``,
-    ``track_normal`` (:func:`.track_normals` with ``risk.track_relevance``, else 0) and
+    ``track_normal`` (:func:`.track_normals`, when ``risk.track_relevance`` is on) and
     ``spread_rate`` (``risk.relevance_spread`` times :func:`.spread_rates`, when it is on), or
     ``track_half_width`` for the last two in the track form; parameter ``velocity``. A velocity
     component with variance 0 is certain: its penalty weight is 0.
@@ -223,6 +230,7 @@ class _SceneProblem:
         self.form = constraint_form_of(scene, settings.constraint_form)
         self.slots = slots
         self.method = method_of(settings, self.form)
+        self.track = _track_on(scene, self.form)
         self.spread = _spread_on(scene, self.form)
         risk = scene.risk
         ocp = OptimalControlProblem(FreeTime(guess=10.0, lower=1e-2, upper=1e4), name=f"scene_{self.model}")
@@ -268,10 +276,12 @@ class _SceneProblem:
             dist2 = ca.sumsqr(agent - centre) + 1e-12
             g = radius**lam - dist2 ** (lam / 2.0)
             # the track relevance (risk.track_relevance): 1 near the line the uncertain velocity
-            # component moves the obstacle along, fading off it; the normal 0 makes it 1 everywhere
-            normal = obstacle.data("track_normal", 2)
-            ratio2 = ca.dot(agent - centre, normal) ** 2 / (TRACK_WIDTH * radius) ** 2
-            weight = ca.exp(-(ratio2**2))
+            # component moves the obstacle along, fading off it (a normal 0 makes it 1 everywhere)
+            weight = None
+            if self.track:
+                normal = obstacle.data("track_normal", 2)
+                ratio2 = ca.dot(agent - centre, normal) ** 2 / (TRACK_WIDTH * radius) ** 2
+                weight = ca.exp(-(ratio2**2))
             # the spread relevance (risk.relevance_spread k): rho(g / s), s = sqrt(1 + (k sigma t)^2)^lambda
             # with sigma t the spread of the obstacle's predicted position
             scale = ca.sqrt(1.0 + (obstacle.data("spread_rate") * ocp.t) ** 2) ** lam if self.spread else None
@@ -307,8 +317,8 @@ class _SceneProblem:
         if self.form == "track":
             member_data["track_half_width"] = np.array([o.track_half_width for o in obs], float).reshape(-1, 1)
         else:
-            member_data["track_normal"] = (track_normals(obs) if scene.risk.track_relevance
-                                           else np.zeros((len(obs), 2)))
+            if self.track:
+                member_data["track_normal"] = track_normals(obs)
             if self.spread:
                 member_data["spread_rate"] = scene.risk.relevance_spread * spread_rates(obs).reshape(-1, 1)
         members = MemberValues(
