@@ -4,6 +4,7 @@ how a warm re-solve of the node keeps them."""
 from __future__ import annotations
 
 import dataclasses
+import threading
 
 import numpy as np
 import pytest
@@ -16,7 +17,7 @@ from rcs_planner.planning.limit import risk_limit, risk_lower_bound
 from rcs_planner.planning.planner import PlannerSettings, ScenePlanner, time_bounds
 from rcs_planner.planning.scene import Agent, Obstacle, Scene, SceneError, load_scene, scenario_dir
 from rcs_planner.ros.scheduler import Ticket
-from rcs_planner.ros.worker import PlanJob, budget_risk
+from rcs_planner.ros.worker import PlanJob, PlanningWorker, budget_risk
 from rcs_planner.tools.experiments.budget_study import unseen_layouts
 
 
@@ -280,3 +281,40 @@ def test_the_factor_search_also_runs_from_each_other_relevance_with_the_solves_l
     # here another relevance's search wins: 0.145 against 0.152 from the best plan of the ladder
     assert last["got"].collision_probability < first["got"].collision_probability * 0.97
     assert found.plan is last["got"] and budget._relevance_of(found.plan) != relevance
+
+
+def test_the_worker_reuses_a_budget_search_for_its_own_budget_only(planner, scene):
+    """A warm job of the same budget re-solves with the last search's weights; one of another budget
+    or bound on solves searches again, also when its warm start comes from the old budget's plan
+    (the budget changed while that search ran); a plan without a budget drops the search."""
+    events: list = []
+    finished = threading.Event()
+
+    def post(event) -> None:
+        events.append(event)
+        if event.final:
+            finished.set()
+
+    worker = PlanningWorker(planner, post, lambda: 0)
+
+    def run(kind: str, warm, **budget):
+        finished.clear()
+        worker.submit(PlanJob(ticket=Ticket(kind, "test", 0, 0.0), scene=scene, warm=warm, **budget))
+        assert finished.wait(300.0), "the worker did not finish the job"
+        assert events[-1].plan is not None and events[-1].plan.solved, events[-1].message
+        return events[-1].plan, worker.budget_search
+
+    try:
+        first, search = run("cold", None, time_budget=1.1, max_solves=6)
+        assert search is not None and first.budget["value"] == 1.1 and first.budget["solves"] <= 6
+        same, kept = run("warm", first, time_budget=1.1, max_solves=6)
+        assert kept is search and same.budget["value"] == 1.1
+        other, again = run("warm", same, time_budget=1.2, max_solves=6)
+        assert again is not search and other.budget["value"] == 1.2
+        assert other.travel_time <= 1.2 * again.nominal_travel_time * (1 + 1e-9)
+        _plan, fewer = run("warm", other, time_budget=1.2, max_solves=4)
+        assert fewer is not again and fewer.solves <= 4
+        _plan, none = run("warm", other)
+        assert none is None
+    finally:
+        assert worker.stop()

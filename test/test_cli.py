@@ -151,3 +151,24 @@ def test_risk_budget_is_met_or_reported_unattainable(tmp_path):
 def test_bad_budgets_are_refused_with_the_option(args, name, capsys):
     assert main(["--scenario", "multi_n2", *args]) == 2
     assert name in capsys.readouterr().err
+
+
+def test_max_solves_bounds_the_budget_search(tmp_path):
+    """--max-solves N bounds the search's solves, which the JSON reports; the plan still meets the budget."""
+    out = tmp_path / "bounded.json"
+    assert main(["--scenario", "multi_n2", "--time-budget", "1.1", "--max-solves", "6", "--json", str(out)]) == 0
+    data = json.loads(out.read_text())
+    assert 2 <= data["budget"]["solves"] <= 6
+    assert data["travel_time"] <= 1.1 * data["nominal_travel_time"] * (1 + 1e-9)
+
+
+@pytest.mark.parametrize("value", ["1", "0", "-3", "2.5", "many"])
+def test_a_bad_max_solves_is_refused_with_the_option(value, capsys):
+    with pytest.raises(SystemExit) as exc:
+        main(["--scenario", "multi_n2", "--time-budget", "1.1", "--max-solves", value])
+    assert exc.value.code == 2 and "--max-solves" in capsys.readouterr().err
+
+
+def test_max_solves_without_a_budget_is_refused(capsys):
+    assert main(["--scenario", "multi_n2", "--max-solves", "10"]) == 2
+    assert "--max-solves" in capsys.readouterr().err

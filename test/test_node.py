@@ -945,9 +945,10 @@ def test_one_update_of_many_tracks_makes_one_plan_and_plans_follow_the_rate_limi
 
 def test_a_time_budget_plans_the_lowest_risk_path_within_it(static: Static):
     """risk.time_budget makes the next plan a budget search: its travel time stays within the budget of
-    the nominal one, and /diagnostics reports the weight it chose; 0 turns it off again."""
+    the nominal one, and /diagnostics reports the weight it chose; risk.max_solves bounds its solves;
+    0 turns it off again."""
     planner = static.planners["ns2"]
-    with restored(planner, "risk.time_budget"):
+    with restored(planner, "risk.time_budget", "risk.max_solves"):
         assert spin_until(static.executor, lambda: static.plans("ns2") > 0, FIRST_PLAN_S)
         assert planner.set_parameters([Parameter("risk.time_budget", value=0.5)])[0].successful is False
         assert planner.set_parameters([Parameter("risk.time_budget", value=1.1)])[0].successful
@@ -966,4 +967,14 @@ def test_a_time_budget_plans_the_lowest_risk_path_within_it(static: Static):
         for pair in values.get("obstacle_weight_factors", "").split():  # id:factor, one per obstacle
             assert float(pair.rpartition(":")[2]) > 0.0
         assert values["collision_probability_method"] in ("exact", "monte_carlo")
+        # a bound on the solves: the next search keeps it
+        assert planner.set_parameters([Parameter("risk.max_solves", value=1)])[0].successful is False
+        assert all(r.successful for r in planner.set_parameters([Parameter("risk.max_solves", value=5),
+                                                                 Parameter("risk.time_budget", value=1.2)]))
+        status = static.wait_status("ns2", lambda v: v.get("budget") == "time 1.2"
+                                    and v.get("budget_status") == "solved", FIRST_PLAN_S)
+        assert status is not None
+        values = status_values(status)
+        assert 2 <= int(values["budget_solves"]) <= 5
+        assert float(values["travel_time_s"]) <= 1.2 * float(values["nominal_travel_time_s"]) * (1 + 1e-9)
         assert planner.set_parameters([Parameter("risk.time_budget", value=0.0)])[0].successful

@@ -257,10 +257,8 @@ class RcsPlannerNode(InputCallbacks, MakePlanService, PlanningLoop, LifecycleNod
         if not self._configured:  # nothing to replan or retime; configure reads the new values
             return
         for p in parameters:
-            if p.name in COLD_PARAMETERS:
-                self._worker.budget_search = None  # the next plan searches the budget's weights again
-                self._scheduler.changed(f"parameter {p.name}", complete=True)
-            elif p.name in REPLAN_PARAMETERS:
+            if p.name in COLD_PARAMETERS or p.name in REPLAN_PARAMETERS:
+                # a budget's change makes the worker search again (it keeps a search for its budget only)
                 self._scheduler.changed(f"parameter {p.name}", complete=True)
             elif p.name == "replan_rate_hz":
                 self._scheduler.configure(rate_hz=p.value)

@@ -25,6 +25,7 @@ from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescri
 from rcs_planner.core.relevance import RELEVANCE
 from rcs_planner.core.sensitivity import PENALTY_MODES
 from rcs_planner.core.sqp import SqpOptions
+from rcs_planner.planning.budget import MAX_SOLVES
 from rcs_planner.planning.planner import REAL_TIME_FEASIBILITY_TOL, REAL_TIME_TOL, PlannerSettings
 from rcs_planner.planning.scene import OBSTACLE_WEIGHTS, RiskConfig
 
@@ -137,6 +138,8 @@ PLANNER_PARAMETERS: tuple[ParameterSpec, ...] = (
        floats=(0.0, 100.0), on_change="cold"),
     _P("risk.max_collision_probability", 0.0, "0: plan with risk.weight; P in (0, 1): the fastest plan with "
        "P_c <= P, or status risk_unattainable with the safest plan found", floats=(0.0, 1.0), on_change="cold"),
+    _P("risk.max_solves", MAX_SOLVES, "bound on a budget search's solves (reported as budget_solves); fewer are "
+       "faster and may find a riskier or slower plan", ints=(2, 100_000), on_change="cold"),
     _P("intervals", 40, "control intervals of the transcription", ints=(2, 400), read_only=True),
     _P("substeps", 4, "RK4 sub-steps per interval; the collision constraints hold at each", ints=(1, 20),
        read_only=True),
@@ -329,6 +332,7 @@ class NodeSettings:
     default_variance: float
     time_budget: float
     risk_budget: float
+    max_solves: int
     goal_heading: str
     goal_heading_tolerance: float
 
@@ -349,6 +353,7 @@ class NodeSettings:
             max_velocity_variance=get("max_velocity_variance"), max_cloud_points=get("max_cloud_points"),
             default_variance=get("default_velocity_variance"),
             time_budget=get("risk.time_budget"), risk_budget=get("risk.max_collision_probability"),
+            max_solves=get("risk.max_solves"),
             goal_heading=get("goal_heading"), goal_heading_tolerance=get("goal_heading_tolerance"),
         )
 

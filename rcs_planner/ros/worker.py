@@ -32,7 +32,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from rcs_planner.planning.budget import BudgetResult, plan_within_budget
+from rcs_planner.planning.budget import MAX_SOLVES, BudgetResult, plan_within_budget
 from rcs_planner.planning.plan import Plan
 from rcs_planner.planning.planner import ScenePlanner, attach_risk
 from rcs_planner.planning.scene import Scene
@@ -66,6 +66,8 @@ class PlanJob:
     #: re-solves keep the weights found (and a time budget's arrival time); None: the scene's weight
     time_budget: float | None = None
     risk_budget: float | None = None
+    #: the bound on a budget search's solves
+    max_solves: int = MAX_SOLVES
 
 
 @dataclass
@@ -104,6 +106,12 @@ def still_safe(plan: Plan, shift: float, scene: Scene, substeps: int = 1,
     return bool(np.min(dist - radii[None, :]) >= -tolerance * float(np.min(radii)))
 
 
+def budget_of(job: PlanJob) -> tuple:
+    """What a job's budget search depends on besides the scene: the budgets and the bound on solves
+    (a search made for another budget is not reused, also when the budget changed during it)."""
+    return job.time_budget, job.risk_budget, job.max_solves
+
+
 def budget_risk(found: BudgetResult, job: PlanJob) -> dict:
     """The risk settings of a warm re-solve of a budgeted plan: the search's weights, matched to the
     job's obstacles, and the arrival time of the plan it continues (its travel time bound less the
@@ -125,8 +133,11 @@ class PlanningWorker:
         #: called on the worker thread with each solved plan; returns whether it published it
         self._publish = publish
         #: the last budget search (warm re-solves of a budget keep its weight, weighting and factors,
-        #: and its arrival time); None: the next budgeted plan searches again
+        #: and its arrival time); None: the next budgeted plan searches again, as does one whose budget
+        #: differs (:func:`budget_of`)
         self.budget_search: BudgetResult | None = None
+        #: the budget :attr:`budget_search` was made for (:func:`budget_of` of its job)
+        self._searched_for: tuple | None = None
         self._generation = generation
         self._lock = threading.Condition()
         self._job: PlanJob | None = None
@@ -215,12 +226,15 @@ class PlanningWorker:
     def _plan(self, job: PlanJob) -> None:
         ticket = job.ticket
         budgeted = job.time_budget is not None or job.risk_budget is not None
+        if not budgeted:  # a budget set again later searches again
+            self.budget_search = self._searched_for = None
         try:
-            if budgeted and (ticket.kind == "cold" or job.warm is None or self.budget_search is None):
+            if budgeted and (ticket.kind == "cold" or job.warm is None or self.budget_search is None
+                             or self._searched_for != budget_of(job)):
                 found = plan_within_budget(self.planner, job.scene, time_budget=job.time_budget,
-                                           risk_budget=job.risk_budget)
+                                           risk_budget=job.risk_budget, max_solves=job.max_solves)
                 plan = found.plan
-                self.budget_search = found
+                self.budget_search, self._searched_for = found, budget_of(job)
                 plan.budget = {"status": found.status, "weight_used": found.weight_used,
                                "obstacle_ids": found.obstacle_ids,
                                "nominal_travel_time": found.nominal_travel_time, **found.report()}

@@ -27,7 +27,13 @@ from rcs_planner.core.relevance import RELEVANCE
 from rcs_planner.core.sensitivity import PENALTY_MODES
 from rcs_planner.core.solver import SolverOptions, Status
 from rcs_planner.core.sqp import SqpOptions
-from rcs_planner.planning.budget import RISK_UNATTAINABLE, check_risk_budget, check_time_budget, plan_within_budget
+from rcs_planner.planning.budget import (
+    MAX_SOLVES,
+    RISK_UNATTAINABLE,
+    check_risk_budget,
+    check_time_budget,
+    plan_within_budget,
+)
 from rcs_planner.planning.plan import Plan
 from rcs_planner.planning.planner import PlannerSettings, ScenePlanner, constraint_form_of, method_of
 from rcs_planner.planning.scene import OBSTACLE_WEIGHTS, Scene, SceneError, load_scene, resolve_scenario
@@ -53,6 +59,13 @@ def _positive_int(text: str) -> int:
     value = int(text)
     if value < 1:
         raise argparse.ArgumentTypeError(f"must be an integer >= 1, got {text}")
+    return value
+
+
+def _solve_bound(text: str) -> int:
+    value = int(text)
+    if value < 2:
+        raise argparse.ArgumentTypeError(f"must be an integer >= 2 (the nominal plan and one more), got {text}")
     return value
 
 
@@ -100,6 +113,9 @@ def build_parser() -> argparse.ArgumentParser:
                              "of the problem; searches the weight alpha and a weight factor per obstacle")
     budget.add_argument("--risk-budget", type=float, metavar="P",
                         help="the fastest plan with collision probability <= P (0 < P < 1); searches alpha")
+    p.add_argument("--max-solves", type=_solve_bound, metavar="N",
+                   help=f"bound on a budget search's solves (default {MAX_SOLVES}); fewer are faster and may find "
+                        "a riskier or slower plan")
     p.add_argument("--json", type=Path, metavar="OUT", help="write the plan as JSON")
     p.add_argument("--plot", type=Path, metavar="OUT.png", help="draw the plan and the obstacles' spread")
     return p
@@ -243,6 +259,8 @@ def main(argv: list[str] | None = None) -> int:
             check_time_budget(args.time_budget, "--time-budget")
         if args.risk_budget is not None:
             check_risk_budget(args.risk_budget, "--risk-budget")
+        if args.max_solves is not None and args.time_budget is None and args.risk_budget is None:
+            raise ValueError("--max-solves: bounds a budget search; give --time-budget or --risk-budget too")
     except (SceneError, ValueError) as exc:
         print(f"rcs-plan: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
@@ -256,7 +274,8 @@ def main(argv: list[str] | None = None) -> int:
     budgeted = None
     if args.time_budget is not None or args.risk_budget is not None:
         clock = time.perf_counter()
-        budgeted = plan_within_budget(planner, scene, time_budget=args.time_budget, risk_budget=args.risk_budget)
+        budgeted = plan_within_budget(planner, scene, time_budget=args.time_budget, risk_budget=args.risk_budget,
+                                      max_solves=MAX_SOLVES if args.max_solves is None else args.max_solves)
         plan = budgeted.plan
         plan.solve_time = time.perf_counter() - clock  # the whole search
     else:
