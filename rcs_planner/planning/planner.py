@@ -3,9 +3,8 @@
 :class:`ScenePlanner` builds one :class:`~rcs_planner.core.solver.RcsSolver` per problem
 structure (agent model, number of obstacles, which velocity components are uncertain,
 penalty mode, relevance, whether the track and spread relevance are on, constraint form,
-discretisation) and keeps it, so replanning
-only changes NLP parameters. Positions, velocities, safe distances, start, goal,
-speed limit and weight are data.
+discretisation) and keeps it, so replanning only changes NLP parameters. Positions,
+velocities, safe distances, start, goal, speed limit and weight are data.
 
 The agent is one of
 
