@@ -160,7 +160,8 @@ def _freeze(value):
     return value
 
 
-#: risk settings that are data of a solve, not structure
+#: risk settings that are data of a solve, not structure (whether the track and the spread relevance
+#: are on is structure: :func:`_track_on`, :func:`_spread_on`)
 _RISK_DATA = frozenset({"weight", "obstacle_weights", "obstacle_weight_factors", "travel_time_bound",
                         "track_relevance", "relevance_spread"})
 

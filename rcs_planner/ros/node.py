@@ -54,7 +54,6 @@ from rcs_planner.planning.scene import Scene
 from rcs_planner.ros.inputs import InputCallbacks
 from rcs_planner.ros.make_plan import MakePlanService
 from rcs_planner.ros.parameters import (
-    COLD_PARAMETERS,
     PARAMETERS,
     REPLAN_PARAMETERS,
     SettingsReader,
@@ -257,8 +256,7 @@ class RcsPlannerNode(InputCallbacks, MakePlanService, PlanningLoop, LifecycleNod
         if not self._configured:  # nothing to replan or retime; configure reads the new values
             return
         for p in parameters:
-            if p.name in COLD_PARAMETERS or p.name in REPLAN_PARAMETERS:
-                # a budget's change makes the worker search again (it keeps a search for its budget only)
+            if p.name in REPLAN_PARAMETERS:  # (the worker keeps a budget search for its own budget only)
                 self._scheduler.changed(f"parameter {p.name}", complete=True)
             elif p.name == "replan_rate_hz":
                 self._scheduler.configure(rate_hz=p.value)

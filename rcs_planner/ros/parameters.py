@@ -60,7 +60,8 @@ class ParameterSpec:
     choices: tuple[str, ...] | None = None
     #: fixes the structure of the problem: set at start-up only
     read_only: bool = False
-    #: what a change does: "replan" (plan again), "cold" (plan again, searching the budget's weight)
+    #: what a change does: "replan" (plan again; a budget's change makes the planning worker search
+    #: the budget again, :func:`rcs_planner.ros.worker.budget_of`)
     on_change: str = ""
 
     @property
@@ -135,11 +136,11 @@ PLANNER_PARAMETERS: tuple[ParameterSpec, ...] = (
     _P("risk.time_budget", 0.0, "0: plan with risk.weight; a factor F >= 1: the lowest-risk plan with t_f <= F x "
        "the nominal travel time (a cold plan searches the weight and a factor per obstacle, warm re-solves keep "
        "them and the arrival time)",
-       floats=(0.0, 100.0), on_change="cold"),
+       floats=(0.0, 100.0), on_change="replan"),
     _P("risk.max_collision_probability", 0.0, "0: plan with risk.weight; P in (0, 1): the fastest plan with "
-       "P_c <= P, or status risk_unattainable with the safest plan found", floats=(0.0, 1.0), on_change="cold"),
+       "P_c <= P, or status risk_unattainable with the safest plan found", floats=(0.0, 1.0), on_change="replan"),
     _P("risk.max_solves", MAX_SOLVES, "bound on a budget search's solves (reported as budget_solves); fewer are "
-       "faster and may find a riskier or slower plan", ints=(2, 100_000), on_change="cold"),
+       "faster and may find a riskier or slower plan", ints=(2, 100_000), on_change="replan"),
     _P("intervals", 40, "control intervals of the transcription", ints=(2, 400), read_only=True),
     _P("substeps", 4, "RK4 sub-steps per interval; the collision constraints hold at each", ints=(1, 20),
        read_only=True),
@@ -197,9 +198,6 @@ FAKE_PUBLISHER_PARAMETERS: tuple[ParameterSpec, ...] = (
 
 #: parameters whose change makes the node plan again
 REPLAN_PARAMETERS = frozenset(p.name for p in PLANNER_PARAMETERS if p.on_change == "replan")
-
-#: parameters whose change makes the next plan a cold one (a budget search)
-COLD_PARAMETERS = frozenset(p.name for p in PLANNER_PARAMETERS if p.on_change == "cold")
 
 _SPECS = {p.name: p for p in PLANNER_PARAMETERS}
 
