@@ -21,9 +21,11 @@ import numpy as np
 from diagnostic_msgs.msg import DiagnosticStatus
 from nav_msgs.msg import Odometry
 from nav_msgs.msg import Path as PathMsg
+from rcl_interfaces.msg import Log
 from rclpy.client import Client
 from rclpy.context import Context
 from rclpy.executors import Executor
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import PointCloud2
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 from visualization_msgs.msg import MarkerArray
@@ -99,6 +101,11 @@ def path_xy(path: PathMsg) -> tuple[np.ndarray, np.ndarray]:
     return t, np.column_stack([x, y])
 
 
+#: the QoS of /rosout's publishers
+ROSOUT_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE,
+                        durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
 class Probe(ClientNode):
     """Records what a planner publishes and publishes test inputs, on relative topics of its namespace."""
 
@@ -113,6 +120,9 @@ class Probe(ClientNode):
         self.create_subscription(MultiDOFJointTrajectory, "plan_trajectory", self.trajectories.append, LATCHED)
         self.create_subscription(MarkerArray, "plan_markers", self.markers.append, LATCHED)
         self.create_subscription(Odometry, "odom", self.odometry.append, 200)
+        #: what every node logged to /rosout (the log's own QoS: reliable, transient local)
+        self.log: list[Log] = []
+        self.create_subscription(Log, "/rosout", self.log.append, ROSOUT_QOS)
         self.odom_pub = self.create_publisher(Odometry, "odom", RELIABLE)
         self._cloud_factory: Callable[[float], PointCloud2] | None = None
         self.create_timer(0.2, self._repeat_cloud)
@@ -129,6 +139,11 @@ class Probe(ClientNode):
     def statuses(self, name: str) -> list[DiagnosticStatus]:
         """The diagnostic statuses received from the status ``name``."""
         return [s for s in self.diagnostics if s.name == name]
+
+    def warnings(self, node: str = "rcs_planner") -> list[str]:
+        """The texts that the node ``node`` and its child loggers logged to /rosout at WARN or above."""
+        return [m.msg for m in self.log
+                if m.level >= Log.WARN and (m.name == node or m.name.startswith(node + "."))]
 
     def plans_after(self, t: float) -> list[PathMsg]:
         """The plans whose start stamp is later than ``t`` (s)."""

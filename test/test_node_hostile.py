@@ -118,8 +118,13 @@ class Hostile:
         return result.successful, result.reason
 
     def log(self) -> str:
-        """Everything the node wrote so far."""
+        """Everything the node wrote so far (for the messages of failed checks)."""
         return process_stderr(self.proc)
+
+    def warned(self, *texts: str, timeout_s: float = 10.0) -> bool:
+        """Spin until the node's warnings on /rosout hold each of ``texts`` (bounded by ``timeout_s``)."""
+        return spin_until(self.executor, lambda: all(any(t in w for w in self.probe.warnings()) for t in texts),
+                          timeout_s)
 
     # ------------------------------------------------------------ checks
     def valid(self, path: PathMsg) -> bool:
@@ -215,7 +220,7 @@ def test_non_finite_values_are_rejected(hostile: Hostile):
     goal = goal_message(math.inf, 0.0)
     h.probe.goal_pub.publish(goal)
     assert h.wait_counter("rejected_messages", rejected + 5), h.values()
-    assert "pose.pose.position.x is NaN" in h.log() or "twist.twist.linear.x" in h.log()
+    assert h.warned("pose.pose.position.x is NaN") or h.warned("twist.twist.linear.x"), h.probe.warnings()
     h.recovers("non-finite values")
 
 
@@ -228,7 +233,7 @@ def test_wrong_frames_are_rejected(hostile: Hostile):
     h.probe.cloud_pub.publish(pointcloud_from_obstacles(list(SCENE), now, "base_link"))
     h.probe.goal_pub.publish(goal_message(10.0, 3.0, frame_id="odom"))
     assert h.wait_counter("rejected_messages", rejected + 3), h.values()
-    assert "differs from planning frame 'map'" in h.log()
+    assert h.warned("differs from planning frame 'map'"), h.probe.warnings()
     h.recovers("wrong frames")
 
 
@@ -376,7 +381,7 @@ def test_implausible_speeds_and_variances_are_rejected(hostile: Hostile):
     h.probe.cloud_pub.publish(pointcloud_from_obstacles([Obstacle((5.0, 5.0), (0.0, 300.0), (0.0, 0.1), id="7")],
                                                         now, "map"))
     assert h.wait_counter("rejected_messages", rejected + 3), h.values()
-    assert "max_obstacle_speed" in h.log() and "max_velocity_variance" in h.log()
+    assert h.warned("max_obstacle_speed", "max_velocity_variance"), h.probe.warnings()
     h.recovers("implausible speeds and variances")
 
 
@@ -386,9 +391,9 @@ def test_absurd_goals_are_refused_with_a_reason(hostile: Hostile):
     rejected = h.counter("rejected_messages")
     h.probe.goal_pub.publish(goal_message(3e9, 0.0))  # its path stamps would pass 2^31 s
     assert h.wait_counter("rejected_messages", rejected + 1), h.values()
-    assert "workspace_radius_m" in h.log()
+    assert h.warned("workspace_radius_m"), h.probe.warnings()
     h.probe.goal_pub.publish(goal_message(800.0, 0.0))  # inside the workspace, 800 s away: too long
-    assert spin_until(h.executor, lambda: "max_travel_time_s" in h.log(), 10.0)
+    assert h.warned("max_travel_time_s"), h.probe.warnings()
     assert h.proc.poll() is None
     h.probe.goal_pub.publish(goal_message(*GOAL))
     h.recovers("absurd goals")

@@ -175,7 +175,8 @@ def test_a_bad_start_up_parameter_fails_configure_with_the_reason(node_with):
     client, proc = node_with("-p", "autostart:=false", "-p", "max_speed:=-1.0")
     assert not client.transition(Transition.TRANSITION_CONFIGURE)
     assert client.lifecycle() == "unconfigured" and proc.poll() is None
-    assert spin_until(client.executor, lambda: "max_speed" in process_stderr(proc), 10.0)
+    assert spin_until(client.executor, lambda: any("max_speed" in w for w in client.probe.warnings()), 10.0), \
+        process_stderr(proc)[-3000:]
 
 
 def test_make_plan_answers_valid_and_bad_requests_and_keeps_the_published_plan(node_with):
@@ -200,7 +201,7 @@ def test_make_plan_answers_valid_and_bad_requests_and_keeps_the_published_plan(n
     for start, goal, reason in bad:
         reply = client.make_plan(start, goal)
         assert reply.plan.poses == [], reason
-        assert spin_until(client.executor, lambda reason=reason: reason in process_stderr(proc)
+        assert spin_until(client.executor, lambda reason=reason: any(reason in w for w in client.probe.warnings())
                           or reason in client.values().get("last_rejection", ""), 10.0), reason
     assert len(client.probe.plans) >= published
     assert all(path_xy(p)[1][-1].tolist() == [16.0, 0.0] for p in client.probe.plans)  # not replaced
