@@ -318,3 +318,57 @@ def test_the_worker_reuses_a_budget_search_for_its_own_budget_only(planner, scen
         assert none is None
     finally:
         assert worker.stop()
+
+
+def test_an_interrupted_search_returns_its_best_plan_so_far(planner, scene):
+    """``interrupt`` ends a search before a solve (never before the nominal one): the result is the
+    lowest-risk plan within the budget among the solves made, with the status ``interrupted``."""
+    asked: list[int] = []
+
+    def interrupt() -> bool:
+        asked.append(1)
+        return len(asked) >= 5
+
+    found = plan_within_budget(planner, scene, time_budget=1.1, interrupt=interrupt)
+    assert found.status == budget.INTERRUPTED and found.solves == 5 and len(found.tried) <= 5
+    within = [p for _w, t, p in found.tried if t <= 1.1 * found.nominal_travel_time]
+    assert found.plan.collision_probability == min(within)
+    assert found.plan.travel_time <= 1.1 * found.nominal_travel_time
+    # a risk budget: the fastest plan within it so far, else the safest one
+    found = plan_within_budget(planner, scene, risk_budget=1e-9, interrupt=lambda: True)
+    assert found.status == budget.INTERRUPTED and found.solves == 1 and found.weight_used == 0.0
+
+
+def test_the_worker_stops_a_superseded_budget_search(planner, scene):
+    """A job whose ``superseded`` turns true ends its budget search before the next solve, with an
+    ``interrupted`` event and no stored search; stopping the worker ends a search the same way."""
+    events: list = []
+    finished = threading.Event()
+
+    def post(event) -> None:
+        events.append(event)
+        if event.final:
+            finished.set()
+
+    worker = PlanningWorker(planner, post, lambda: 0)
+    asked: list[int] = []
+
+    def superseded() -> bool:
+        asked.append(1)
+        return len(asked) > 3
+
+    try:
+        worker.submit(PlanJob(ticket=Ticket("cold", "test", 0, 0.0), scene=scene, time_budget=1.1,
+                              superseded=superseded))
+        assert finished.wait(300.0), "the worker did not finish the job"
+        assert [e.kind for e in events] == ["interrupted"] and worker.budget_search is None
+        assert "after 4 solves" in events[0].message and len(asked) == 4
+        # stop() during a search: it ends before its next solve, and the thread with it
+        finished.clear()
+        started = threading.Event()
+        worker.submit(PlanJob(ticket=Ticket("cold", "test", 0, 0.0), scene=scene, time_budget=1.2,
+                              max_solves=100000, superseded=lambda: started.set() or False))
+        assert started.wait(300.0), "the search did not start"
+    finally:
+        assert worker.stop(300.0)
+    assert events[-1].kind == "interrupted" and "the worker stops" in events[-1].message

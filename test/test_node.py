@@ -943,6 +943,33 @@ def test_one_update_of_many_tracks_makes_one_plan_and_plans_follow_the_rate_limi
         assert planner.set_parameters([Parameter("replan.settle_s", value=0.005)])[0].successful
 
 
+def test_a_new_goal_stops_a_running_budget_search(static: Static):
+    """A budget search that a new goal supersedes stops before its next solve (the node logs it to
+    /rosout): no plan to the old goal comes from it, and the next plan is the new goal's budget plan."""
+    planner, probe = static.planners["ns2"], static.probes["ns2"]
+    other = (3.0, 20.0)
+    with restored(planner, "risk.time_budget"):
+        assert spin_until(static.executor, lambda: static.plans("ns2") > 0, FIRST_PLAN_S)
+        count = static.plans("ns2")
+        # the goal reaches the node while the search for the current goal runs on the worker (its
+        # nominal solve alone cannot be interrupted)
+        assert planner.set_parameters([Parameter("risk.time_budget", value=1.15)])[0].successful
+        assert spin_until(static.executor, lambda: planner._worker.busy, WAIT_S), "no search started"
+        probe.goal_pub.publish(goal_message(*other))
+        status = static.wait_status("ns2", lambda v: v.get("budget") == "time 1.15"
+                                    and v.get("budget_status") == "solved", FIRST_PLAN_S)
+        assert status is not None
+        assert spin_until(static.executor, lambda: static.plans("ns2") > count, WAIT_S)
+        ends = [path_xy(p)[1][-1] for p in probe.plans[count:]]
+        np.testing.assert_allclose(ends, [other] * len(ends), atol=1e-3)
+        assert spin_until(static.executor, lambda: any("budget search stopped after" in m.msg and "superseded" in m.msg
+                                                       for m in probe.log), WAIT_S)
+    count = static.plans("ns2")
+    probe.goal_pub.publish(goal_message(*NS2_GOAL))  # the fixture's goal again, for the tests that follow
+    assert spin_until(static.executor, lambda: any(np.allclose(path_xy(p)[1][-1], NS2_GOAL, atol=1e-3)
+                                                   for p in probe.plans[count:]), FIRST_PLAN_S)
+
+
 def test_a_time_budget_plans_the_lowest_risk_path_within_it(static: Static):
     """risk.time_budget makes the next plan a budget search: its travel time stays within the budget of
     the nominal one, and /diagnostics reports the weight it chose; risk.max_solves bounds its solves;
@@ -952,7 +979,8 @@ def test_a_time_budget_plans_the_lowest_risk_path_within_it(static: Static):
         assert spin_until(static.executor, lambda: static.plans("ns2") > 0, FIRST_PLAN_S)
         assert planner.set_parameters([Parameter("risk.time_budget", value=0.5)])[0].successful is False
         assert planner.set_parameters([Parameter("risk.time_budget", value=1.1)])[0].successful
-        status = static.wait_status("ns2", lambda v: v.get("budget_status") == "solved", FIRST_PLAN_S)
+        status = static.wait_status("ns2", lambda v: v.get("budget") == "time 1.1"
+                                    and v.get("budget_status") == "solved", FIRST_PLAN_S)
         assert status is not None
         values = status_values(status)
         assert values["budget"] == "time 1.1" and float(values["weight"]) > 0.0

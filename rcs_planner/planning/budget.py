@@ -40,6 +40,10 @@ Every solved plan is priced by its exact collision probability
 - ``risk_budget`` P: the fastest plan with P_c <= P, or the status ``risk_unattainable`` with the
   safest plan found. Each chain climbs :data:`LADDER` with a free final time, and between the last
   rung below the budget and the first within it the weight is refined by bisection on a log scale.
+
+An ``interrupt`` callable, asked before every solve after the nominal plan, ends a search early
+(a planner node's goal changed, or it shuts down): the result is then the best plan found so far,
+with the status ``interrupted``.
 """
 
 from __future__ import annotations
@@ -57,7 +61,7 @@ from rcs_planner.planning.plan import Plan
 from rcs_planner.planning.planner import ScenePlanner, attach_risk
 from rcs_planner.planning.scene import OBSTACLE_WEIGHTS, Scene
 
-__all__ = ["MAX_SOLVES", "RISK_UNATTAINABLE", "BudgetResult", "check_risk_budget", "check_time_budget",
+__all__ = ["INTERRUPTED", "MAX_SOLVES", "RISK_UNATTAINABLE", "BudgetResult", "check_risk_budget", "check_time_budget",
            "plan_within_budget"]
 
 #: the default bound on a search's solves: the chains of the six penalty variants take about half of
@@ -116,6 +120,12 @@ def check_risk_budget(value: float, name: str = "risk_budget") -> float:
 
 #: the status of a risk budget that no plan found meets (the safest plan is returned)
 RISK_UNATTAINABLE = "risk_unattainable"
+#: the status of a search its ``interrupt`` ended (the best plan found so far is returned)
+INTERRUPTED = "interrupted"
+
+
+class _Interrupted(Exception):
+    """A search's ``interrupt`` asked it to stop."""
 
 
 @dataclass
@@ -123,8 +133,9 @@ class BudgetResult:
     """The plan chosen for a budget, and how it was found."""
 
     plan: Plan
-    #: ``solved``, ``risk_unattainable`` (risk budget: the safest plan found misses it), or the
-    #: status of the nominal plan when that failed
+    #: ``solved``, ``risk_unattainable`` (risk budget: the safest plan found misses it),
+    #: ``interrupted`` (ended early: the best plan so far), or the status of the nominal plan when
+    #: that failed
     status: str
     weight_used: float
     nominal_travel_time: float
@@ -181,7 +192,8 @@ def _unique_ids(ids) -> bool:
 
 
 def plan_within_budget(planner: ScenePlanner, scene: Scene, *, time_budget: float | None = None,
-                       risk_budget: float | None = None, max_solves: int = MAX_SOLVES) -> BudgetResult:
+                       risk_budget: float | None = None, max_solves: int = MAX_SOLVES,
+                       interrupt: Callable[[], bool] | None = None) -> BudgetResult:
     """The plan of ``scene`` that meets one budget; see the module docstring."""
     if (time_budget is None) == (risk_budget is None):
         raise ValueError("budget: give exactly one of time_budget and risk_budget")
@@ -193,22 +205,30 @@ def plan_within_budget(planner: ScenePlanner, scene: Scene, *, time_budget: floa
         budget = {"kind": "risk", "value": risk_budget}
     if not isinstance(max_solves, int) or max_solves < 2:
         raise ValueError(f"max_solves: must be an integer >= 2, got {max_solves!r}")
-    search = _Search(planner, scene.with_risk(obstacle_weight_factors=None, travel_time_bound=None), max_solves)
+    search = _Search(planner, scene.with_risk(obstacle_weight_factors=None, travel_time_bound=None), max_solves,
+                     interrupt)
     nominal = search.solve(search.scene.with_risk(weight=0.0), variants(search.scene)[0])
     if not nominal.solved:
         return BudgetResult(nominal, nominal.status.value, 0.0, math.nan, budget, search.solves, search.tried(),
                             scene.risk.obstacle_weights, track_relevance=scene.risk.track_relevance,
                             relevance_spread=scene.risk.relevance_spread)
     t_nominal = float(nominal.travel_time)
-    if time_budget is not None:
-        bound = time_budget * t_nominal * (1.0 - BOUND_MARGIN)
-        found = search.lowest_risk(nominal, bound, lambda plan: plan.travel_time <= time_budget * t_nominal)
-    else:
-        found = search.fastest(nominal, risk_budget)
     status = "solved"
+    try:
+        if time_budget is not None:
+            bound = time_budget * t_nominal * (1.0 - BOUND_MARGIN)
+            found = search.lowest_risk(nominal, bound, lambda plan: plan.travel_time <= time_budget * t_nominal)
+        else:
+            found = search.fastest(nominal, risk_budget)
+    except _Interrupted:
+        status = INTERRUPTED
+        if time_budget is not None:
+            found = _lowest([p for p in search.candidates if p.travel_time <= time_budget * t_nominal])
+        else:
+            found = _fastest([p for p in search.candidates if p.collision_probability <= risk_budget])
     if found is None:  # risk budget missed by every plan: the safest one
-        found = min(search.candidates, key=lambda plan: (plan.collision_probability, plan.travel_time))
-        status = RISK_UNATTAINABLE
+        found = _lowest(search.candidates)
+        status = RISK_UNATTAINABLE if status == "solved" else status
     r = found.settings["risk"]  # the risk settings the chosen plan was solved with
     return BudgetResult(found, status, float(r["weight"]), t_nominal, budget, search.solves, search.tried(),
                         r["obstacle_weights"], r["obstacle_weight_factors"], tuple(o.id for o in scene.obstacles),
@@ -219,8 +239,10 @@ class _Search:
     """The solves of one budget search: their count, bound, and every solved plan priced exactly (each
     plan's ``settings["risk"]`` holds the risk settings it was solved with)."""
 
-    def __init__(self, planner: ScenePlanner, scene: Scene, max_solves: int) -> None:
+    def __init__(self, planner: ScenePlanner, scene: Scene, max_solves: int,
+                 interrupt: Callable[[], bool] | None = None) -> None:
         self.planner, self.scene, self.max_solves = planner, scene, max_solves
+        self.interrupt = interrupt
         self.solves = 0
         self.candidates: list[Plan] = []
         #: the exact prices of the paths the quick limit searches have priced (the second guide
@@ -240,7 +262,9 @@ class _Search:
     def solve(self, scene: Scene, variant: dict, start: Plan | None = None, guess: object = None) -> Plan:
         """One solve of ``scene`` with the penalty ``variant`` (risk settings), warm from ``start`` or
         cold from ``guess`` (the planner's multi-start when both are None), priced and recorded
-        when it solves."""
+        when it solves. Raises _Interrupted, before any solve but the first, when ``interrupt`` says so."""
+        if self.solves and self.interrupt is not None and self.interrupt():
+            raise _Interrupted
         self.solves += 1
         scene = scene.with_risk(**variant)
         if start is not None:
@@ -315,8 +339,7 @@ class _Search:
         guide is the quick limit search again, seeded with the best plan: when it finds a safer
         path, one more guided chain per variant climbs from that path."""
         def best(plans: list[Plan]) -> Plan | None:
-            within = [plan for plan in plans if meets(plan)]
-            return min(within, key=lambda plan: (plan.collision_probability, plan.travel_time), default=None)
+            return _lowest([plan for plan in plans if meets(plan)])
 
         if nominal.collision_probability <= 0.0:  # nothing to reduce
             return best(self.candidates)
@@ -407,8 +430,17 @@ class _Search:
                     break
                 lo, hi = (lo, mid) if meets(plan) else (mid, hi)
                 start = plan
-        within = [plan for plan in self.candidates if meets(plan)]
-        return min(within, key=lambda plan: (plan.travel_time, plan.collision_probability), default=None)
+        return _fastest([plan for plan in self.candidates if meets(plan)])
+
+
+def _lowest(plans: Sequence[Plan]) -> Plan | None:
+    """The plan of lowest P_c (then the faster), or None without plans."""
+    return min(plans, key=lambda plan: (plan.collision_probability, plan.travel_time), default=None)
+
+
+def _fastest(plans: Sequence[Plan]) -> Plan | None:
+    """The fastest plan (then the safer), or None without plans."""
+    return min(plans, key=lambda plan: (plan.travel_time, plan.collision_probability), default=None)
 
 
 @dataclass

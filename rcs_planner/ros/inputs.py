@@ -115,6 +115,7 @@ class InputCallbacks:
         if goal != self._goal or yaw != self._goal_yaw:
             # a new goal preempts the old one: the plan running for it is superseded
             self._goal, self._goal_yaw = goal, yaw
+            self._aim += 1
             self._scheduler.changed("goal", complete=True)
             self._kick()
 

@@ -119,6 +119,9 @@ class RcsPlannerNode(InputCallbacks, MakePlanService, PlanningLoop, LifecycleNod
         self._plan_goal: tuple[float, float] | None = None
         #: a cold plan superseded by newer data: it warm-starts the next plan, (plan, start, goal)
         self._seed: tuple[Plan, float, tuple[float, float]] | None = None
+        #: advanced when what the plans aim at changes (the goal, a replanning parameter, deactivation):
+        #: a budget search running for an older value stops (PlanJob.superseded)
+        self._aim = 0
         self.published_plans = 0
         #: robot_frame_offsets, read at configure
         self._frame_offsets: dict[str, tuple[float, float, float]] = {}
@@ -200,6 +203,7 @@ class RcsPlannerNode(InputCallbacks, MakePlanService, PlanningLoop, LifecycleNod
     def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
         """Stop planning and publishing; the tracks and the last plan are kept."""
         self._active = False
+        self._aim += 1
         self._wake.cancel()
         self.report.last_state = None
         self._report_state(OK, NodeStatus.INACTIVE.value, "inactive: not planning", self._now())
@@ -257,6 +261,7 @@ class RcsPlannerNode(InputCallbacks, MakePlanService, PlanningLoop, LifecycleNod
             return
         for p in parameters:
             if p.name in REPLAN_PARAMETERS:  # (the worker keeps a budget search for its own budget only)
+                self._aim += 1
                 self._scheduler.changed(f"parameter {p.name}", complete=True)
             elif p.name == "replan_rate_hz":
                 self._scheduler.configure(rate_hz=p.value)

@@ -139,7 +139,7 @@ class PlanningLoop:
                        samples=s.samples, stamp=now, info=info, max_travel_time=s.max_travel_time,
                        time_budget=s.time_budget if s.time_budget >= 1.0 else None,
                        risk_budget=s.risk_budget if 0.0 < s.risk_budget < 1.0 else None,
-                       max_solves=s.max_solves)
+                       max_solves=s.max_solves, superseded=lambda aim=self._aim: self._aim != aim)
 
     def _scene(self, robot: tuple[float, float], goal: tuple[float, float], yaw: float | None, now: float,
                s: NodeSettings, trigger: str, warm: Plan | None = None, shift: float = 0.0):
@@ -295,6 +295,11 @@ class PlanningLoop:
                               now, info)
             self.report.warn("solve_failed", f"solve {plan.status.value} ({ticket.trigger}); {keep}")
             self._scheduler.finish(ticket, "failed")
+            return
+        if event.kind == "interrupted":
+            # what the search planned for is gone: the next plan starts from the newest data at once
+            self.get_logger().info(f"{event.message} ({ticket.trigger})")
+            self._scheduler.finish(ticket, "idle")
             return
         if event.kind == "refused":
             keep = "keeping the last good plan" if self.last_plan is not None else "no plan yet"

@@ -16,7 +16,11 @@ or, when the solve fails, one of
   distance to the new obstacle estimates (a cold multi-start follows as its own job);
 - ``failed``: the solve failed and there is no safe plan to keep;
 - ``refused``: the plan solved but takes longer than the job's ``max_travel_time``;
-- ``error``: the planner raised.
+- ``error``: the planner raised;
+
+or ``interrupted``: a budget search ended early, when the job's ``superseded`` said so (a newer
+goal, another budget) or the worker stops; its best plan so far is not published, and the next job
+searches again.
 
 A job that has not started yet is replaced by a newer one (the newest data wins; nothing is
 queued). Nothing here imports ROS.
@@ -32,7 +36,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from rcs_planner.planning.budget import MAX_SOLVES, BudgetResult, plan_within_budget
+from rcs_planner.planning.budget import INTERRUPTED, MAX_SOLVES, BudgetResult, plan_within_budget
 from rcs_planner.planning.plan import Plan
 from rcs_planner.planning.planner import ScenePlanner, attach_risk
 from rcs_planner.planning.scene import Scene
@@ -68,6 +72,9 @@ class PlanJob:
     risk_budget: float | None = None
     #: the bound on a budget search's solves
     max_solves: int = MAX_SOLVES
+    #: asked, from the worker thread, before each solve of a budget search: True ends the search (an
+    #: ``interrupted`` event), when what it plans for is gone (a newer goal, say); None: never
+    superseded: Callable[[], bool] | None = None
 
 
 @dataclass
@@ -175,7 +182,8 @@ class PlanningWorker:
             return self._busy or self._job is not None or bool(self._builds) or bool(self._requests)
 
     def stop(self, timeout: float = 10.0) -> bool:
-        """Ask the thread to end after its current job and wait up to ``timeout``; True if it ended."""
+        """Ask the thread to end after its current job (a budget search ends before its next solve)
+        and wait up to ``timeout``; True if it ended."""
         with self._lock:
             self._stop = True
             self._lock.notify()
@@ -232,7 +240,14 @@ class PlanningWorker:
             if budgeted and (ticket.kind == "cold" or job.warm is None or self.budget_search is None
                              or self._searched_for != budget_of(job)):
                 found = plan_within_budget(self.planner, job.scene, time_budget=job.time_budget,
-                                           risk_budget=job.risk_budget, max_solves=job.max_solves)
+                                           risk_budget=job.risk_budget, max_solves=job.max_solves,
+                                           interrupt=lambda: self._stop or bool(job.superseded and job.superseded()))
+                if found.status == INTERRUPTED:
+                    self.budget_search = self._searched_for = None
+                    self._post(PlanEvent(job, "interrupted", found.plan,
+                                         f"budget search stopped after {found.solves} solves: "
+                                         f"{'the worker stops' if self._stop else 'superseded'}", final=True))
+                    return
                 plan = found.plan
                 self.budget_search, self._searched_for = found, budget_of(job)
                 plan.budget = {"status": found.status, "weight_used": found.weight_used,
