@@ -54,6 +54,7 @@ from rcs_planner.planning.scene import Scene
 from rcs_planner.ros.inputs import InputCallbacks
 from rcs_planner.ros.make_plan import MakePlanService
 from rcs_planner.ros.parameters import (
+    BUDGET_PARAMETERS,
     PARAMETERS,
     REPLAN_PARAMETERS,
     SettingsReader,
@@ -119,9 +120,7 @@ class RcsPlannerNode(InputCallbacks, MakePlanService, PlanningLoop, LifecycleNod
         self._plan_goal: tuple[float, float] | None = None
         #: a cold plan superseded by newer data: it warm-starts the next plan, (plan, start, goal)
         self._seed: tuple[Plan, float, tuple[float, float]] | None = None
-        #: advanced when what the plans aim at changes (the goal, a replanning parameter, deactivation):
-        #: a budget search running for an older value stops (PlanJob.superseded)
-        self._aim = 0
+        self._aim = 0  # advanced by a new goal, budget or deactivation: a budget search running stops
         self.published_plans = 0
         #: robot_frame_offsets, read at configure
         self._frame_offsets: dict[str, tuple[float, float, float]] = {}
@@ -261,7 +260,7 @@ class RcsPlannerNode(InputCallbacks, MakePlanService, PlanningLoop, LifecycleNod
             return
         for p in parameters:
             if p.name in REPLAN_PARAMETERS:  # (the worker keeps a budget search for its own budget only)
-                self._aim += 1
+                self._aim += 1 if p.name in BUDGET_PARAMETERS else 0
                 self._scheduler.changed(f"parameter {p.name}", complete=True)
             elif p.name == "replan_rate_hz":
                 self._scheduler.configure(rate_hz=p.value)

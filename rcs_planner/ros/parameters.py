@@ -135,7 +135,7 @@ PLANNER_PARAMETERS: tuple[ParameterSpec, ...] = (
        floats=(0.1, 10.0), read_only=True),
     _P("risk.time_budget", 0.0, "0: plan with risk.weight; a factor F >= 1: the lowest-risk plan with t_f <= F x "
        "the nominal travel time (a cold plan searches the weight and a factor per obstacle, warm re-solves keep "
-       "them and the arrival time; a new goal or another replanning parameter stops a running search)",
+       "them and the arrival time; a new goal or budget stops a running search)",
        floats=(0.0, 100.0), on_change="replan"),
     _P("risk.max_collision_probability", 0.0, "0: plan with risk.weight; P in (0, 1): the fastest plan with "
        "P_c <= P, or status risk_unattainable with the safest plan found", floats=(0.0, 1.0), on_change="replan"),
@@ -198,6 +198,9 @@ FAKE_PUBLISHER_PARAMETERS: tuple[ParameterSpec, ...] = (
 
 #: parameters whose change makes the node plan again
 REPLAN_PARAMETERS = frozenset(p.name for p in PLANNER_PARAMETERS if p.on_change == "replan")
+#: the parameters a budget search is made for (besides the scene): changing one stops a running search,
+#: as a new goal does (the worker reuses a search for these values only: ``worker.budget_of``)
+BUDGET_PARAMETERS = frozenset({"risk.time_budget", "risk.max_collision_probability", "risk.max_solves"})
 
 _SPECS = {p.name: p for p in PLANNER_PARAMETERS}
 

@@ -73,7 +73,7 @@ class PlanJob:
     #: the bound on a budget search's solves
     max_solves: int = MAX_SOLVES
     #: asked, from the worker thread, before each solve of a budget search: True ends the search (an
-    #: ``interrupted`` event), when what it plans for is gone (a newer goal, say); None: never
+    #: ``interrupted`` event), when what it plans for is gone (a newer goal or budget); None: never
     superseded: Callable[[], bool] | None = None
 
 
