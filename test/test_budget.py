@@ -372,3 +372,19 @@ def test_the_worker_stops_a_superseded_budget_search(planner, scene):
     finally:
         assert worker.stop(300.0)
     assert events[-1].kind == "interrupted" and "the worker stops" in events[-1].message
+
+
+def test_the_wall_time_bound_ends_a_search_with_its_best_plan(planner, scene, monkeypatch):
+    """``max_time_s``: the deadline is checked before each solve after the nominal one (on a clock
+    that here advances 1 s per reading); past it, the best plan so far is the result, time-limited
+    and solved. A bad bound names the argument."""
+    ticks = iter(range(10**6))
+    monkeypatch.setattr(budget, "_clock", lambda: float(next(ticks)))
+    found = plan_within_budget(planner, scene, time_budget=1.1, max_time_s=5.5)
+    # read at the start (0), then before solves 2, 3, ... (1, 2, ...): 6 >= 5.5 stops solve 7
+    assert found.time_limited and found.status == "solved" and found.solves == 6
+    within = [p for _w, t, p in found.tried if t <= 1.1 * found.nominal_travel_time]
+    assert found.plan.collision_probability == min(within) and found.report()["time_limited"] is True
+    for bad in (0.0, -1.0, float("nan"), float("inf"), "soon"):
+        with pytest.raises(ValueError, match="max_time_s"):
+            plan_within_budget(planner, scene, time_budget=1.1, max_time_s=bad)

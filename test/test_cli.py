@@ -172,3 +172,25 @@ def test_a_bad_max_solves_is_refused_with_the_option(value, capsys):
 def test_max_solves_without_a_budget_is_refused(capsys):
     assert main(["--scenario", "multi_n2", "--max-solves", "10"]) == 2
     assert "--max-solves" in capsys.readouterr().err
+
+
+def test_max_search_time_ends_the_search_with_its_best_plan(tmp_path):
+    """--max-search-time S: past the bound the search stops before its next solve, and the JSON says
+    time_limited (a bound shorter than any solve leaves the nominal plan, which meets the budget)."""
+    out = tmp_path / "timed.json"
+    assert main(["--scenario", "multi_n2", "--time-budget", "1.1", "--max-search-time", "1e-9",
+                 "--json", str(out)]) == 0
+    data = json.loads(out.read_text())
+    assert data["budget"]["time_limited"] is True and data["budget"]["solves"] == 1
+    assert data["weight_used"] == 0.0 and data["travel_time"] == data["nominal_travel_time"]
+
+
+@pytest.mark.parametrize("args", [["--time-budget", "1.1", "--max-search-time", "0"],
+                                  ["--time-budget", "1.1", "--max-search-time", "inf"],
+                                  ["--max-search-time", "5"]])
+def test_a_bad_or_lone_max_search_time_is_refused_with_the_option(args, capsys):
+    try:
+        code = main(["--scenario", "multi_n2", *args])
+    except SystemExit as exc:  # argparse refuses a bad value
+        code = exc.code
+    assert code == 2 and "--max-search-time" in capsys.readouterr().err

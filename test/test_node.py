@@ -972,10 +972,10 @@ def test_a_new_goal_stops_a_running_budget_search(static: Static):
 
 def test_a_time_budget_plans_the_lowest_risk_path_within_it(static: Static):
     """risk.time_budget makes the next plan a budget search: its travel time stays within the budget of
-    the nominal one, and /diagnostics reports the weight it chose; risk.max_solves bounds its solves;
-    0 turns it off again."""
+    the nominal one, and /diagnostics reports the weight it chose; risk.max_solves bounds its solves
+    and risk.max_search_time_s its wall time; 0 turns it off again."""
     planner = static.planners["ns2"]
-    with restored(planner, "risk.time_budget", "risk.max_solves"):
+    with restored(planner, "risk.time_budget", "risk.max_solves", "risk.max_search_time_s"):
         assert spin_until(static.executor, lambda: static.plans("ns2") > 0, FIRST_PLAN_S)
         assert planner.set_parameters([Parameter("risk.time_budget", value=0.5)])[0].successful is False
         assert planner.set_parameters([Parameter("risk.time_budget", value=1.1)])[0].successful
@@ -986,6 +986,7 @@ def test_a_time_budget_plans_the_lowest_risk_path_within_it(static: Static):
         assert values["budget"] == "time 1.1" and float(values["weight"]) > 0.0
         assert float(values["travel_time_s"]) <= 1.1 * float(values["nominal_travel_time_s"]) * (1 + 1e-9)
         assert 1 <= int(values["budget_solves"]) <= MAX_SOLVES
+        assert values["budget_time_limited"] in ("true", "false")
         assert values["obstacle_weights"] in ("uniform", "crossing_time")
         assert values["track_relevance"] in ("true", "false")
         assert float(values["relevance_spread"]) in (0.0, SEARCH_SPREAD)
@@ -1005,4 +1006,13 @@ def test_a_time_budget_plans_the_lowest_risk_path_within_it(static: Static):
         values = status_values(status)
         assert 2 <= int(values["budget_solves"]) <= 5
         assert float(values["travel_time_s"]) <= 1.2 * float(values["nominal_travel_time_s"]) * (1 + 1e-9)
+        # a bound on the search's wall time shorter than any solve: a new search, which ends with the
+        # nominal plan (it meets the budget), time-limited
+        assert planner.set_parameters([Parameter("risk.max_search_time_s", value=1e-6)])[0].successful
+        status = static.wait_status("ns2", lambda v: v.get("budget") == "time 1.2"
+                                    and v.get("budget_time_limited") == "true", FIRST_PLAN_S)
+        assert status is not None
+        values = status_values(status)
+        assert values["budget_status"] == "solved" and values["budget_solves"] == "1"
+        assert float(values["weight"]) == 0.0
         assert planner.set_parameters([Parameter("risk.time_budget", value=0.0)])[0].successful

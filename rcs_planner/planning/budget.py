@@ -43,12 +43,14 @@ Every solved plan is priced by its exact collision probability
 
 An ``interrupt`` callable, asked before every solve after the nominal plan, ends a search early
 (a planner node's goal changed, or it shuts down): the result is then the best plan found so far,
-with the status ``interrupted``.
+with the status ``interrupted``. A bound on the search's wall time (``max_time_s``, checked at the
+same points) ends it the same way, but its best plan so far is the result, ``time_limited``.
 """
 
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass, field
 from typing import Callable, Sequence
 
@@ -61,8 +63,8 @@ from rcs_planner.planning.plan import Plan
 from rcs_planner.planning.planner import ScenePlanner, attach_risk
 from rcs_planner.planning.scene import OBSTACLE_WEIGHTS, Scene
 
-__all__ = ["INTERRUPTED", "MAX_SOLVES", "RISK_UNATTAINABLE", "BudgetResult", "check_risk_budget", "check_time_budget",
-           "plan_within_budget"]
+__all__ = ["INTERRUPTED", "MAX_SOLVES", "RISK_UNATTAINABLE", "BudgetResult", "check_risk_budget",
+           "check_search_time", "check_time_budget", "plan_within_budget"]
 
 #: the default bound on a search's solves: the chains of the six penalty variants take about half of
 #: it on N = 10 and the factor searches the rest (with 200, the unseen layout ``late`` at +10% lost
@@ -94,6 +96,8 @@ GUIDE_SEARCH = {"offsets": 21, "fractions": 5, "waypoints": (9, 17), "refine": 5
 HALVE_FROM = 2
 #: the second guide's chains run when its path's P_c is below the best plan's by this share
 REGUIDE_GAIN = 1e-3
+#: the clock of a search's wall-time bound, s
+_clock = time.monotonic
 
 
 def check_time_budget(value: float, name: str = "time_budget") -> float:
@@ -118,6 +122,17 @@ def check_risk_budget(value: float, name: str = "risk_budget") -> float:
     return p
 
 
+def check_search_time(value: float, name: str = "max_time_s") -> float:
+    """``value`` as a bound on a search's wall time, s (finite, > 0), or ValueError naming ``name``."""
+    try:
+        t = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name}: expected a number of seconds > 0, got {value!r}") from None
+    if not (math.isfinite(t) and t > 0.0):
+        raise ValueError(f"{name}: must be a finite number of seconds > 0, got {value!r}")
+    return t
+
+
 #: the status of a risk budget that no plan found meets (the safest plan is returned)
 RISK_UNATTAINABLE = "risk_unattainable"
 #: the status of a search its ``interrupt`` ended (the best plan found so far is returned)
@@ -125,7 +140,7 @@ INTERRUPTED = "interrupted"
 
 
 class _Interrupted(Exception):
-    """A search's ``interrupt`` asked it to stop."""
+    """A search's ``interrupt`` asked it to stop (``args[0]`` True), or its time ran out (False)."""
 
 
 @dataclass
@@ -157,11 +172,15 @@ class BudgetResult:
     track_relevance: bool = False
     #: the chosen plan's spread relevance k (``risk.relevance_spread``; 0: none)
     relevance_spread: float = 0.0
+    #: the bound on the search's wall time ended it (``max_time_s``): its best plan so far
+    time_limited: bool = False
 
     def report(self) -> dict:
         """What the search reports with its plan (JSON types): the budget's kind and value, the
-        solves, and the chosen plan's penalty variant and travel-time bound."""
-        return dict(self.budget, solves=self.solves, obstacle_weights=self.obstacle_weights,
+        solves (and whether its time ran out), and the chosen plan's penalty variant and travel-time
+        bound."""
+        return dict(self.budget, solves=self.solves, time_limited=self.time_limited,
+                    obstacle_weights=self.obstacle_weights,
                     obstacle_weight_factors=None if self.obstacle_weight_factors is None
                     else list(self.obstacle_weight_factors),
                     travel_time_bound=self.travel_time_bound, track_relevance=self.track_relevance,
@@ -193,7 +212,7 @@ def _unique_ids(ids) -> bool:
 
 def plan_within_budget(planner: ScenePlanner, scene: Scene, *, time_budget: float | None = None,
                        risk_budget: float | None = None, max_solves: int = MAX_SOLVES,
-                       interrupt: Callable[[], bool] | None = None) -> BudgetResult:
+                       max_time_s: float | None = None, interrupt: Callable[[], bool] | None = None) -> BudgetResult:
     """The plan of ``scene`` that meets one budget; see the module docstring."""
     if (time_budget is None) == (risk_budget is None):
         raise ValueError("budget: give exactly one of time_budget and risk_budget")
@@ -205,23 +224,28 @@ def plan_within_budget(planner: ScenePlanner, scene: Scene, *, time_budget: floa
         budget = {"kind": "risk", "value": risk_budget}
     if not isinstance(max_solves, int) or max_solves < 2:
         raise ValueError(f"max_solves: must be an integer >= 2, got {max_solves!r}")
+    if max_time_s is not None:
+        max_time_s = check_search_time(max_time_s)
     search = _Search(planner, scene.with_risk(obstacle_weight_factors=None, travel_time_bound=None), max_solves,
-                     interrupt)
+                     interrupt, max_time_s)
     nominal = search.solve(search.scene.with_risk(weight=0.0), variants(search.scene)[0])
     if not nominal.solved:
         return BudgetResult(nominal, nominal.status.value, 0.0, math.nan, budget, search.solves, search.tried(),
                             scene.risk.obstacle_weights, track_relevance=scene.risk.track_relevance,
                             relevance_spread=scene.risk.relevance_spread)
     t_nominal = float(nominal.travel_time)
-    status = "solved"
+    status, time_limited = "solved", False
     try:
         if time_budget is not None:
             bound = time_budget * t_nominal * (1.0 - BOUND_MARGIN)
             found = search.lowest_risk(nominal, bound, lambda plan: plan.travel_time <= time_budget * t_nominal)
         else:
             found = search.fastest(nominal, risk_budget)
-    except _Interrupted:
-        status = INTERRUPTED
+    except _Interrupted as stop:
+        if stop.args[0]:
+            status = INTERRUPTED
+        else:
+            time_limited = True
         if time_budget is not None:
             found = _lowest([p for p in search.candidates if p.travel_time <= time_budget * t_nominal])
         else:
@@ -232,7 +256,7 @@ def plan_within_budget(planner: ScenePlanner, scene: Scene, *, time_budget: floa
     r = found.settings["risk"]  # the risk settings the chosen plan was solved with
     return BudgetResult(found, status, float(r["weight"]), t_nominal, budget, search.solves, search.tried(),
                         r["obstacle_weights"], r["obstacle_weight_factors"], tuple(o.id for o in scene.obstacles),
-                        r["travel_time_bound"], r["track_relevance"], r["relevance_spread"])
+                        r["travel_time_bound"], r["track_relevance"], r["relevance_spread"], time_limited)
 
 
 class _Search:
@@ -240,9 +264,10 @@ class _Search:
     plan's ``settings["risk"]`` holds the risk settings it was solved with)."""
 
     def __init__(self, planner: ScenePlanner, scene: Scene, max_solves: int,
-                 interrupt: Callable[[], bool] | None = None) -> None:
+                 interrupt: Callable[[], bool] | None = None, max_time_s: float | None = None) -> None:
         self.planner, self.scene, self.max_solves = planner, scene, max_solves
         self.interrupt = interrupt
+        self.deadline = math.inf if max_time_s is None else _clock() + max_time_s
         self.solves = 0
         self.candidates: list[Plan] = []
         #: the exact prices of the paths the quick limit searches have priced (the second guide
@@ -262,9 +287,12 @@ class _Search:
     def solve(self, scene: Scene, variant: dict, start: Plan | None = None, guess: object = None) -> Plan:
         """One solve of ``scene`` with the penalty ``variant`` (risk settings), warm from ``start`` or
         cold from ``guess`` (the planner's multi-start when both are None), priced and recorded
-        when it solves. Raises _Interrupted, before any solve but the first, when ``interrupt`` says so."""
+        when it solves. Raises _Interrupted, before any solve but the first, when ``interrupt`` says so
+        or the deadline has passed."""
         if self.solves and self.interrupt is not None and self.interrupt():
-            raise _Interrupted
+            raise _Interrupted(True)
+        if self.solves and _clock() >= self.deadline:
+            raise _Interrupted(False)
         self.solves += 1
         scene = scene.with_risk(**variant)
         if start is not None:

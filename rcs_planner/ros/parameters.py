@@ -141,6 +141,9 @@ PLANNER_PARAMETERS: tuple[ParameterSpec, ...] = (
        "P_c <= P, or status risk_unattainable with the safest plan found", floats=(0.0, 1.0), on_change="replan"),
     _P("risk.max_solves", MAX_SOLVES, "bound on a budget search's solves (reported as budget_solves); fewer are "
        "faster and may find a riskier or slower plan", ints=(2, 100_000), on_change="replan"),
+    _P("risk.max_search_time_s", 10.0, "bound on a budget search's wall time, s (checked before each solve; 0: "
+       "none): the best plan found by then is planned, with budget_time_limited true; a plan published long "
+       "after its start is stale for a moving robot", floats=(0.0, 3600.0), on_change="replan"),
     _P("intervals", 40, "control intervals of the transcription", ints=(2, 400), read_only=True),
     _P("substeps", 4, "RK4 sub-steps per interval; the collision constraints hold at each", ints=(1, 20),
        read_only=True),
@@ -200,7 +203,8 @@ FAKE_PUBLISHER_PARAMETERS: tuple[ParameterSpec, ...] = (
 REPLAN_PARAMETERS = frozenset(p.name for p in PLANNER_PARAMETERS if p.on_change == "replan")
 #: the parameters a budget search is made for (besides the scene): changing one stops a running search,
 #: as a new goal does (the worker reuses a search for these values only: ``worker.budget_of``)
-BUDGET_PARAMETERS = frozenset({"risk.time_budget", "risk.max_collision_probability", "risk.max_solves"})
+BUDGET_PARAMETERS = frozenset({"risk.time_budget", "risk.max_collision_probability", "risk.max_solves",
+                               "risk.max_search_time_s"})
 
 _SPECS = {p.name: p for p in PLANNER_PARAMETERS}
 
@@ -334,6 +338,7 @@ class NodeSettings:
     time_budget: float
     risk_budget: float
     max_solves: int
+    max_search_time: float
     goal_heading: str
     goal_heading_tolerance: float
 
@@ -354,7 +359,7 @@ class NodeSettings:
             max_velocity_variance=get("max_velocity_variance"), max_cloud_points=get("max_cloud_points"),
             default_variance=get("default_velocity_variance"),
             time_budget=get("risk.time_budget"), risk_budget=get("risk.max_collision_probability"),
-            max_solves=get("risk.max_solves"),
+            max_solves=get("risk.max_solves"), max_search_time=get("risk.max_search_time_s"),
             goal_heading=get("goal_heading"), goal_heading_tolerance=get("goal_heading_tolerance"),
         )
 

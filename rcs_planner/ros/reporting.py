@@ -212,7 +212,8 @@ class Reporter:
             b = plan.budget
             values.update(weight=f"{b['weight_used']:.6g}", budget=f"{b['kind']} {b['value']:g}",
                           budget_status=b["status"], nominal_travel_time_s=f"{b['nominal_travel_time']:.6g}",
-                          budget_solves=str(b["solves"]), obstacle_weights=b["obstacle_weights"],
+                          budget_solves=str(b["solves"]), budget_time_limited=str(b["time_limited"]).lower(),
+                          obstacle_weights=b["obstacle_weights"],
                           track_relevance=str(b["track_relevance"]).lower(),
                           relevance_spread=f"{b['relevance_spread']:g}")
             if plan.travel_time_bound is not None:  # this plan's own: a warm re-solve keeps the arrival time

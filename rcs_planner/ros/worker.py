@@ -70,8 +70,9 @@ class PlanJob:
     #: re-solves keep the weights found (and a time budget's arrival time); None: the scene's weight
     time_budget: float | None = None
     risk_budget: float | None = None
-    #: the bound on a budget search's solves
+    #: the bounds on a budget search's solves and wall time (s; None: none)
     max_solves: int = MAX_SOLVES
+    max_search_time: float | None = None
     #: asked, from the worker thread, before each solve of a budget search: True ends the search (an
     #: ``interrupted`` event), when what it plans for is gone (a newer goal or budget); None: never
     superseded: Callable[[], bool] | None = None
@@ -114,9 +115,9 @@ def still_safe(plan: Plan, shift: float, scene: Scene, substeps: int = 1,
 
 
 def budget_of(job: PlanJob) -> tuple:
-    """What a job's budget search depends on besides the scene: the budgets and the bound on solves
+    """What a job's budget search depends on besides the scene: the budgets and the bounds on it
     (a search made for another budget is not reused, also when the budget changed during it)."""
-    return job.time_budget, job.risk_budget, job.max_solves
+    return job.time_budget, job.risk_budget, job.max_solves, job.max_search_time
 
 
 def budget_risk(found: BudgetResult, job: PlanJob) -> dict:
@@ -241,6 +242,7 @@ class PlanningWorker:
                              or self._searched_for != budget_of(job)):
                 found = plan_within_budget(self.planner, job.scene, time_budget=job.time_budget,
                                            risk_budget=job.risk_budget, max_solves=job.max_solves,
+                                           max_time_s=job.max_search_time,
                                            interrupt=lambda: self._stop or bool(job.superseded and job.superseded()))
                 if found.status == INTERRUPTED:
                     self.budget_search = self._searched_for = None

@@ -3,7 +3,7 @@
     rcs-plan --scenario FILE [--weight A] [--mode none|rcs|constraint_sensitivity|doc]
              [--relevance NAME] [--constraint-power L] [--samples N] [--seed S]
              [--intervals K] [--max-starts M] [--solver auto|sqp|ipopt] [--codegen]
-             [--time-budget F | --risk-budget P]
+             [--time-budget F | --risk-budget P] [--max-solves N] [--max-search-time S]
              [--json OUT] [--plot OUT.png]
 
 Exit status: 0 when solved, 1 when not solved (or the risk budget is unattainable), 2 for a bad
@@ -116,6 +116,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--max-solves", type=_solve_bound, metavar="N",
                    help=f"bound on a budget search's solves (default {MAX_SOLVES}); fewer are faster and may find "
                         "a riskier or slower plan")
+    p.add_argument("--max-search-time", type=_positive_float, metavar="S",
+                   help="bound on a budget search's wall time, s (checked before each solve): the best plan "
+                        "found by then is the result, reported as time-limited (default: none)")
     p.add_argument("--json", type=Path, metavar="OUT", help="write the plan as JSON")
     p.add_argument("--plot", type=Path, metavar="OUT.png", help="draw the plan and the obstacles' spread")
     return p
@@ -259,8 +262,9 @@ def main(argv: list[str] | None = None) -> int:
             check_time_budget(args.time_budget, "--time-budget")
         if args.risk_budget is not None:
             check_risk_budget(args.risk_budget, "--risk-budget")
-        if args.max_solves is not None and args.time_budget is None and args.risk_budget is None:
-            raise ValueError("--max-solves: bounds a budget search; give --time-budget or --risk-budget too")
+        for option, value in (("--max-solves", args.max_solves), ("--max-search-time", args.max_search_time)):
+            if value is not None and args.time_budget is None and args.risk_budget is None:
+                raise ValueError(f"{option}: bounds a budget search; give --time-budget or --risk-budget too")
     except (SceneError, ValueError) as exc:
         print(f"rcs-plan: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
@@ -275,7 +279,8 @@ def main(argv: list[str] | None = None) -> int:
     if args.time_budget is not None or args.risk_budget is not None:
         clock = time.perf_counter()
         budgeted = plan_within_budget(planner, scene, time_budget=args.time_budget, risk_budget=args.risk_budget,
-                                      max_solves=MAX_SOLVES if args.max_solves is None else args.max_solves)
+                                      max_solves=MAX_SOLVES if args.max_solves is None else args.max_solves,
+                                      max_time_s=args.max_search_time)
         plan = budgeted.plan
         plan.solve_time = time.perf_counter() - clock  # the whole search
     else:
@@ -289,7 +294,7 @@ def main(argv: list[str] | None = None) -> int:
               f"{', track relevance' if budgeted.track_relevance else ''}"
               f"{f', spread relevance {budgeted.relevance_spread:g}' if budgeted.relevance_spread else ''}, "
               f"nominal t_f {budgeted.nominal_travel_time:.3f} s, "
-              f"{budgeted.solves} solves")
+              f"{budgeted.solves} solves{' (time-limited)' if budgeted.time_limited else ''}")
         factors = budgeted.obstacle_weight_factors
         if factors is not None:
             print("  weight factors   " + ", ".join(f"{oid or i} {f:.3g}" for i, (oid, f)
