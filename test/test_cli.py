@@ -132,7 +132,7 @@ def test_risk_budget_is_met_or_reported_unattainable(tmp_path):
     out = tmp_path / "risk.json"
     assert main(["--scenario", "multi_n2", "--risk-budget", "0.2", "--json", str(out)]) == 0
     data = json.loads(out.read_text())
-    assert data["budget"] == {"kind": "risk", "value": 0.2, "solves": data["budget"]["solves"],
+    assert data["budget"] == {"kind": "risk", "value": 0.2, "solves": data["budget"]["solves"], "time_limited": False,
                               "obstacle_weights": data["settings"]["risk"]["obstacle_weights"],
                               "obstacle_weight_factors": None, "travel_time_bound": None,
                               "track_relevance": data["settings"]["risk"]["track_relevance"],
