@@ -142,8 +142,8 @@ PLANNER_PARAMETERS: tuple[ParameterSpec, ...] = (
     _P("risk.max_solves", MAX_SOLVES, "bound on a budget search's solves (reported as budget_solves); fewer are "
        "faster and may find a riskier or slower plan", ints=(2, 100_000), on_change="replan"),
     _P("risk.max_search_time_s", 10.0, "bound on a budget search's wall time, s (checked before each solve; 0: "
-       "none): the best plan found by then is planned, with budget_time_limited true; a plan published long "
-       "after its start is stale for a moving robot", floats=(0.0, 3600.0), on_change="replan"),
+       "none): the best plan found by then is published, with budget_time_limited true (a plan published long "
+       "after its start is stale for a moving robot)", floats=(0.0, 3600.0), on_change="replan"),
     _P("intervals", 40, "control intervals of the transcription", ints=(2, 400), read_only=True),
     _P("substeps", 4, "RK4 sub-steps per interval; the collision constraints hold at each", ints=(1, 20),
        read_only=True),
