@@ -283,10 +283,8 @@ def test_the_factor_search_also_runs_from_each_other_relevance_with_the_solves_l
     assert found.plan is last["got"] and budget._relevance_of(found.plan) != relevance
 
 
-def test_the_worker_reuses_a_budget_search_for_its_own_budget_only(planner, scene):
-    """A warm job of the same budget re-solves with the last search's weights; one of another budget
-    or bound on solves searches again, also when its warm start comes from the old budget's plan
-    (the budget changed while that search ran); a plan without a budget drops the search."""
+def _recording_worker(planner: ScenePlanner) -> tuple[PlanningWorker, list, threading.Event]:
+    """A planning worker whose events are recorded in order; the event is set by each job's last one."""
     events: list = []
     finished = threading.Event()
 
@@ -295,7 +293,14 @@ def test_the_worker_reuses_a_budget_search_for_its_own_budget_only(planner, scen
         if event.final:
             finished.set()
 
-    worker = PlanningWorker(planner, post, lambda: 0)
+    return PlanningWorker(planner, post, lambda: 0), events, finished
+
+
+def test_the_worker_reuses_a_budget_search_for_its_own_budget_only(planner, scene):
+    """A warm job of the same budget re-solves with the last search's weights; one of another budget
+    or bound on solves searches again, also when its warm start comes from the old budget's plan
+    (the budget changed while that search ran); a plan without a budget drops the search."""
+    worker, events, finished = _recording_worker(planner)
 
     def run(kind: str, warm, **budget):
         finished.clear()
@@ -342,15 +347,7 @@ def test_an_interrupted_search_returns_its_best_plan_so_far(planner, scene):
 def test_the_worker_stops_a_superseded_budget_search(planner, scene):
     """A job whose ``superseded`` turns true ends its budget search before the next solve, with an
     ``interrupted`` event and no stored search; stopping the worker ends a search the same way."""
-    events: list = []
-    finished = threading.Event()
-
-    def post(event) -> None:
-        events.append(event)
-        if event.final:
-            finished.set()
-
-    worker = PlanningWorker(planner, post, lambda: 0)
+    worker, events, finished = _recording_worker(planner)
     asked: list[int] = []
 
     def superseded() -> bool:

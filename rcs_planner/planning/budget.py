@@ -140,7 +140,11 @@ INTERRUPTED = "interrupted"
 
 
 class _Interrupted(Exception):
-    """A search's ``interrupt`` asked it to stop (``args[0]`` True), or its time ran out (False)."""
+    """A search ended early: its ``interrupt`` asked it to (``time_limited`` False), or its time ran out."""
+
+    def __init__(self, time_limited: bool) -> None:
+        super().__init__("time limit" if time_limited else "interrupted")
+        self.time_limited = time_limited
 
 
 @dataclass
@@ -234,22 +238,24 @@ def plan_within_budget(planner: ScenePlanner, scene: Scene, *, time_budget: floa
                             scene.risk.obstacle_weights, track_relevance=scene.risk.track_relevance,
                             relevance_spread=scene.risk.relevance_spread)
     t_nominal = float(nominal.travel_time)
+    if time_budget is not None:
+        def meets(plan: Plan) -> bool:
+            return plan.travel_time <= time_budget * t_nominal
+        choose = _lowest
+    else:
+        def meets(plan: Plan) -> bool:
+            return plan.collision_probability <= risk_budget
+        choose = _fastest
     status, time_limited = "solved", False
     try:
         if time_budget is not None:
-            bound = time_budget * t_nominal * (1.0 - BOUND_MARGIN)
-            found = search.lowest_risk(nominal, bound, lambda plan: plan.travel_time <= time_budget * t_nominal)
+            found = search.lowest_risk(nominal, time_budget * t_nominal * (1.0 - BOUND_MARGIN), meets)
         else:
-            found = search.fastest(nominal, risk_budget)
-    except _Interrupted as stop:
-        if stop.args[0]:
-            status = INTERRUPTED
-        else:
-            time_limited = True
-        if time_budget is not None:
-            found = _lowest([p for p in search.candidates if p.travel_time <= time_budget * t_nominal])
-        else:
-            found = _fastest([p for p in search.candidates if p.collision_probability <= risk_budget])
+            found = search.fastest(nominal, meets)
+    except _Interrupted as stop:  # the best plan so far, chosen as the search would have
+        time_limited = stop.time_limited
+        status = "solved" if time_limited else INTERRUPTED
+        found = choose([plan for plan in search.candidates if meets(plan)])
     if found is None:  # risk budget missed by every plan: the safest one
         found = _lowest(search.candidates)
         status = RISK_UNATTAINABLE if status == "solved" else status
@@ -290,9 +296,9 @@ class _Search:
         when it solves. Raises _Interrupted, before any solve but the first, when ``interrupt`` says so
         or the deadline has passed."""
         if self.solves and self.interrupt is not None and self.interrupt():
-            raise _Interrupted(True)
+            raise _Interrupted(time_limited=False)
         if self.solves and _clock() >= self.deadline:
-            raise _Interrupted(False)
+            raise _Interrupted(time_limited=True)
         self.solves += 1
         scene = scene.with_risk(**variant)
         if start is not None:
@@ -436,12 +442,9 @@ class _Search:
                 step = math.sqrt(step)
         return found
 
-    def fastest(self, nominal: Plan, risk_budget: float) -> Plan | None:
-        """The risk budget: chains with a free final time up the ladder, then bisection of each chain's
-        weight between the rungs where it came within the budget."""
-        def meets(plan: Plan) -> bool:
-            return plan.collision_probability <= risk_budget
-
+    def fastest(self, nominal: Plan, meets: Callable[[Plan], bool]) -> Plan | None:
+        """The risk budget (a plan ``meets`` it): chains with a free final time up the ladder, then
+        bisection of each chain's weight between the rungs where it came within the budget."""
         chains = self.chains(nominal)
         self.climb(chains, LADDER, self.scene, meets, lambda chain: bool(chain.met))
         for chain in chains:
