@@ -17,6 +17,7 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import math
+import threading
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -890,7 +891,8 @@ def test_failed_solves_keep_the_last_good_plan(static: Static, monkeypatch: pyte
         monkeypatch.undo()
         assert planner.set_parameters([Parameter("risk.weight", value=0.33)])[0].successful
         assert static.wait_new_plan("ns2", count) is not None
-        assert planner.last_plan is not good_plan
+        # the worker thread publishes a plan before the node records it on its executor: wait for both
+        assert spin_until(static.executor, lambda: planner.last_plan is not good_plan, WAIT_S)
 
 
 def test_drift_from_the_plan_triggers_a_replan_from_the_robot(static: Static):
@@ -943,31 +945,49 @@ def test_one_update_of_many_tracks_makes_one_plan_and_plans_follow_the_rate_limi
         assert planner.set_parameters([Parameter("replan.settle_s", value=0.005)])[0].successful
 
 
-def test_a_new_goal_stops_a_running_budget_search(static: Static):
+def test_a_new_goal_stops_a_running_budget_search(static: Static, monkeypatch: pytest.MonkeyPatch):
     """A budget search that a new goal supersedes stops before its next solve (the node logs it to
     /rosout): no plan to the old goal comes from it, and the next plan is the new goal's budget plan."""
     planner, probe = static.planners["ns2"], static.probes["ns2"]
     other = (3.0, 20.0)
-    with restored(planner, "risk.time_budget"):
-        assert spin_until(static.executor, lambda: static.plans("ns2") > 0, FIRST_PLAN_S)
+    arrived = threading.Event()
+    real_plan = planner.planner.plan
+
+    def held(scene, *args, **kwargs):
+        # a solve for the old goal returns only once the node has the new one (bounded): the goal
+        # surely arrives while the search runs, however fast its solves are
+        if tuple(scene.agent.goal) == NS2_GOAL:
+            arrived.wait(WAIT_S)
+        return real_plan(scene, *args, **kwargs)
+
+    try:
+        with restored(planner, "risk.time_budget"):
+            assert spin_until(static.executor, lambda: static.plans("ns2") > 0, FIRST_PLAN_S)
+            # no plan of an earlier test still runs; the plans this test makes start after `began` (a plan
+            # published before may still be on its way to the probe)
+            assert spin_until(static.executor, lambda: not planner._worker.busy, WAIT_S)
+            began = probe.now_s()
+            monkeypatch.setattr(planner.planner, "plan", held)
+            assert planner.set_parameters([Parameter("risk.time_budget", value=1.15)])[0].successful
+            assert spin_until(static.executor, lambda: planner._worker.busy, WAIT_S), "no search started"
+            probe.goal_pub.publish(goal_message(*other))
+            assert spin_until(static.executor, lambda: planner._goal == other, WAIT_S)
+            arrived.set()
+            status = static.wait_status("ns2", lambda v: v.get("budget") == "time 1.15"
+                                        and v.get("budget_status") == "solved", FIRST_PLAN_S)
+            assert status is not None
+            assert spin_until(static.executor, lambda: len(probe.plans_after(began)) > 0, WAIT_S)
+            ends = [path_xy(p)[1][-1] for p in probe.plans_after(began)]
+            np.testing.assert_allclose(ends, [other] * len(ends), atol=1e-3)
+            assert spin_until(static.executor, lambda: any("budget search stopped after 1 solves: superseded" in m.msg
+                                                           for m in probe.log), WAIT_S)
+    finally:  # the fixture's goal again, for the tests that follow, also when a check above failed
+        arrived.set()
+        monkeypatch.undo()
         count = static.plans("ns2")
-        # the goal reaches the node while the search for the current goal runs on the worker (its
-        # nominal solve alone cannot be interrupted)
-        assert planner.set_parameters([Parameter("risk.time_budget", value=1.15)])[0].successful
-        assert spin_until(static.executor, lambda: planner._worker.busy, WAIT_S), "no search started"
-        probe.goal_pub.publish(goal_message(*other))
-        status = static.wait_status("ns2", lambda v: v.get("budget") == "time 1.15"
-                                    and v.get("budget_status") == "solved", FIRST_PLAN_S)
-        assert status is not None
-        assert spin_until(static.executor, lambda: static.plans("ns2") > count, WAIT_S)
-        ends = [path_xy(p)[1][-1] for p in probe.plans[count:]]
-        np.testing.assert_allclose(ends, [other] * len(ends), atol=1e-3)
-        assert spin_until(static.executor, lambda: any("budget search stopped after" in m.msg and "superseded" in m.msg
-                                                       for m in probe.log), WAIT_S)
-    count = static.plans("ns2")
-    probe.goal_pub.publish(goal_message(*NS2_GOAL))  # the fixture's goal again, for the tests that follow
-    assert spin_until(static.executor, lambda: any(np.allclose(path_xy(p)[1][-1], NS2_GOAL, atol=1e-3)
-                                                   for p in probe.plans[count:]), FIRST_PLAN_S)
+        probe.goal_pub.publish(goal_message(*NS2_GOAL))
+        assert spin_until(static.executor, lambda: any(np.allclose(path_xy(p)[1][-1], NS2_GOAL, atol=1e-3)
+                                                       for p in probe.plans[count:]), FIRST_PLAN_S)
 
 
 def test_a_time_budget_plans_the_lowest_risk_path_within_it(static: Static):
