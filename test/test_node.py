@@ -75,7 +75,9 @@ from rcs_planner.planning.risk import min_clearance
 from rcs_planner.planning.scene import Obstacle, load_scene, resolve_scenario
 from rcs_planner.ros.fake_obstacles import FakeObstaclePublisher, draw_true_velocities
 from rcs_planner.ros.node import PARAMETERS, RcsPlannerNode, check_parameter
+from rcs_planner.ros.scheduler import Ticket
 from rcs_planner.ros.tracks import CloudSnapshot, TrackTable
+from rcs_planner.ros.worker import PlanEvent, PlanJob
 
 #: small and quick problems: 20 intervals, 8 RK4 sub-steps (collision constraints every ~0.2 s,
 #: so the exact clearance between them dips by well under 1 % of the safe distance), 2 starts
@@ -396,6 +398,19 @@ def test_diagnostics_report_each_plan(graph: Graph):
     assert values["obstacles"] == "3" and values["mode"] == "rcs" and float(values["weight"]) == pytest.approx(0.33)
     assert values["dropped_obstacles"] == "0"
     assert int(values["published_plans"]) >= 1
+    # every solved status received, also one the heartbeat republished, pairs its figures with the
+    # start of the plan they are of (the plans older than the history keeps are left out)
+    history = list(graph.planner.history)
+    published = {round(start * 1e6): plan for start, plan, _ in history}
+    checked = 0
+    for s in graph.probe.statuses("rcs_planner"):
+        v = status_values(s)
+        if v.get("status") == "solved" and float(v["plan_start_s"]) >= history[0][0]:
+            plan = published.get(round(float(v["plan_start_s"]) * 1e6))
+            assert plan is not None, f"a status names a plan the planner did not publish: {v}"
+            assert float(v["travel_time_s"]) == pytest.approx(plan.travel_time, rel=1e-5)
+            checked += 1
+    assert checked >= 1
 
 
 def test_replans_around_a_new_obstacle(graph: Graph):
@@ -722,6 +737,38 @@ def test_a_result_or_callback_that_meets_the_shutdown_is_no_internal_error():
             # nor in any other callback (all are guarded): after the shutdown, a publish that fails
             node.report.guarded("heartbeat", lambda: node._plan_pub.publish(PathMsg()))()
             assert node.report.internal_errors == errors
+        finally:
+            node.destroy_node()
+
+
+def test_a_republished_status_pairs_its_figures_with_the_start_of_their_plan():
+    """The worker reports a plan as published (``path``) before its collision probability and its
+    status (``risk``). A status republished between the two (the heartbeat, a refused request) still
+    carries the figures of the plan before, so its ``plan_start_s`` must be that plan's start too."""
+    scene = load_scene(resolve_scenario("single_obstacle"))
+    info = {"obstacles": 1, "mode": "rcs", "weight": 0.33, "trigger": "test"}
+    first = knots_plan([0.0, 10.0, 20.0], [0.0, 10.0, 20.0], [0.0, 0.0, 0.0])
+    second = knots_plan([0.0, 12.0, 25.0], [0.0, 10.0, 20.0], [0.0, 2.0, 0.0])
+    with private_context(discovery="OFF") as ctx:
+        node = RcsPlannerNode(context=ctx, namespace="republished", cli_args=PARAMS_ARGS, parameter_overrides=FAST)
+        try:
+            def job(stamp: float) -> PlanJob:
+                return PlanJob(Ticket("cold", "test", 0, stamp), scene, stamp=stamp, info=info)
+
+            for kind in ("path", "risk"):
+                node._on_plan_event(PlanEvent(job(100.0), kind, first, published=True))
+            node._on_plan_event(PlanEvent(job(105.0), "path", second, published=True))
+            assert node.last_plan is second  # published, its status not yet sent
+            node.report.refused_request("make_plan: test", 105.5)
+            node.report._last_time = -math.inf  # the heartbeat is due
+            node.report.heartbeat()
+            values = node.report.last_values
+            assert float(values["travel_time_s"]) == pytest.approx(first.travel_time)
+            assert float(values["plan_start_s"]) == pytest.approx(100.0, abs=1e-9)
+            node._on_plan_event(PlanEvent(job(105.0), "risk", second, published=True))
+            values = node.report.last_values
+            assert float(values["travel_time_s"]) == pytest.approx(second.travel_time)
+            assert float(values["plan_start_s"]) == pytest.approx(105.0, abs=1e-9)
         finally:
             node.destroy_node()
 

@@ -279,7 +279,6 @@ class RcsPlannerNode(InputCallbacks, MakePlanService, PlanningLoop, LifecycleNod
         """The node's part of the diagnostics counters (see :class:`~rcs_planner.ros.reporting.Reporter`)."""
         return {
             "published_plans": str(self.published_plans),
-            "plan_start_s": f"{self.last_plan_start:.9f}" if self.last_plan is not None else "nan",
             "codegen": self.planner.codegen_status if self.planner is not None else "off",
             "builds": str(self.planner.builds if self.planner is not None else 0),
             "goal": "nan nan" if self._plan_goal is None else f"{self._plan_goal[0]:.9g} {self._plan_goal[1]:.9g}",

@@ -68,7 +68,7 @@ def _nan_values() -> dict[str, str]:
 
 class Reporter:
     """The diagnostics and warnings of one node; ``state()`` gives the node's part of the counters
-    (published_plans, plan_start_s, codegen, builds, goal, lifecycle) and ``clock()`` its time, s."""
+    (published_plans, codegen, builds, goal, lifecycle) and ``clock()`` its time, s."""
 
     def __init__(self, node: Node, status_name: str, state: Callable[[], dict[str, str]],
                  clock: Callable[[], float]) -> None:
@@ -97,7 +97,11 @@ class Reporter:
         self.last_status: tuple[bytes, str, str] = (OK, NodeStatus.UNCONFIGURED.value, "")
         self.last_values: dict[str, str] = {}
         self.last_trigger = ""
+        #: the published plan last reported (:meth:`plan` at OK): its clearance and start, s. They are the
+        #: reporter's own, not the node's, so that a status republished before the next plan's report
+        #: pairs the figures it carries with the start of the plan they are of
         self.last_clearance: float | None = None
+        self.last_plan_start: float | None = None
         #: the idle state last reported (None: report the next one)
         self.last_state: str | None = None
         self._last_time = -math.inf
@@ -179,6 +183,7 @@ class Reporter:
         values.update({
             "dropped_obstacles": str(self.dropped_obstacles),
             "rejected_messages": str(self.rejected_messages),
+            "plan_start_s": f"{self.last_plan_start:.9f}" if self.last_plan_start is not None else "nan",
             "min_clearance_m": f"{self.last_clearance:.6g}" if self.last_clearance is not None else "nan",
             "trigger": self.last_trigger,
             "stale_messages": str(self.stale_messages),
@@ -227,7 +232,8 @@ class Reporter:
                 level_out = WARN
                 message = f"{message}; no plan reaches P_c <= {b['value']:g}: the safest found"
         self.last_trigger = info["trigger"]
-        self.last_clearance = plan.min_clearance if level == OK else self.last_clearance
+        if level == OK:  # a published plan (``now`` is its start)
+            self.last_clearance, self.last_plan_start = plan.min_clearance, now
         self.last_state = None
         self.publish(level_out, values.get("status", plan.status.value), message, values, now)
 
