@@ -1037,6 +1037,17 @@ def test_a_new_goal_stops_a_running_budget_search(static: Static, monkeypatch: p
                                                        for p in probe.plans[count:]), FIRST_PLAN_S)
 
 
+def within_budget(planner: RcsPlannerNode, values: dict[str, str], budget: float) -> None:
+    """The published plan a budget status names keeps its time budget, checked on the plan itself (the
+    status's values have 6 digits), and the status reports its travel times."""
+    plans = [p for start, p, _ in planner.history if abs(start - float(values["plan_start_s"])) < 1e-6]
+    assert plans, f"the status names a plan the planner did not publish: {values}"
+    plan = plans[-1]
+    assert plan.travel_time <= budget * plan.budget["nominal_travel_time"] * (1 + 1e-9)
+    assert float(values["travel_time_s"]) == pytest.approx(plan.travel_time, rel=1e-5)
+    assert float(values["nominal_travel_time_s"]) == pytest.approx(plan.budget["nominal_travel_time"], rel=1e-5)
+
+
 def test_a_time_budget_plans_the_lowest_risk_path_within_it(static: Static):
     """risk.time_budget makes the next plan a budget search: its travel time stays within the budget of
     the nominal one, and /diagnostics reports the weight it chose; risk.max_solves bounds its solves
@@ -1051,7 +1062,7 @@ def test_a_time_budget_plans_the_lowest_risk_path_within_it(static: Static):
         assert status is not None
         values = status_values(status)
         assert values["budget"] == "time 1.1" and float(values["weight"]) > 0.0
-        assert float(values["travel_time_s"]) <= 1.1 * float(values["nominal_travel_time_s"]) * (1 + 1e-9)
+        within_budget(planner, values, 1.1)
         assert 1 <= int(values["budget_solves"]) <= MAX_SOLVES
         assert values["budget_time_limited"] in ("true", "false")
         assert values["obstacle_weights"] in ("uniform", "crossing_time")
@@ -1072,7 +1083,7 @@ def test_a_time_budget_plans_the_lowest_risk_path_within_it(static: Static):
         assert status is not None
         values = status_values(status)
         assert 2 <= int(values["budget_solves"]) <= 5
-        assert float(values["travel_time_s"]) <= 1.2 * float(values["nominal_travel_time_s"]) * (1 + 1e-9)
+        within_budget(planner, values, 1.2)
         # a bound on the search's wall time shorter than any solve: a new search, which ends with the
         # nominal plan (it meets the budget), time-limited
         assert planner.set_parameters([Parameter("risk.max_search_time_s", value=1e-6)])[0].successful
