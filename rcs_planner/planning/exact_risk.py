@@ -66,13 +66,11 @@ def _uncertain_axis(ob: Obstacle) -> tuple[np.ndarray, float]:
     return np.array([0.0, 1.0]), math.sqrt(vy)
 
 
-def _fine_grid(t: np.ndarray, xy: np.ndarray, obstacles: Sequence[Obstacle], radii: np.ndarray,
-               refine: int = _REFINE) -> np.ndarray:
-    """The Monte Carlo check grid with every step split ``refine`` times (6-sigma speeds bound it)."""
-    v = []
-    for ob in obstacles:
-        e, s = _uncertain_axis(ob)
-        v.append(np.asarray(ob.velocity, float) + 6.0 * s * e)
+def _fine_grid(t: np.ndarray, xy: np.ndarray, obstacles: Sequence[Obstacle],
+               axes: Sequence[tuple[np.ndarray, float]], radii: np.ndarray, refine: int = _REFINE) -> np.ndarray:
+    """The Monte Carlo check grid with every step split ``refine`` times (6-sigma speeds bound it);
+    ``axes`` are the obstacles' :func:`_uncertain_axis`."""
+    v = [np.asarray(ob.velocity, float) + 6.0 * s * e for ob, (e, s) in zip(obstacles, axes)]
     coarse = _check_times(t, xy, np.array(v).reshape(-1, 2), radii, 1 << 40)
     frac = np.arange(refine) / refine
     grid = (coarse[:-1, None] + np.diff(coarse)[:, None] * frac[None, :]).ravel()
@@ -97,9 +95,10 @@ def _stays(dperp: np.ndarray, grid: np.ndarray, r: float) -> list[tuple[int, int
     return list(zip(starts, ends))
 
 
-def _obstacle_intervals(grid: np.ndarray, agent: np.ndarray, ob: Obstacle, r: float) -> list[tuple[float, float]]:
-    """The intervals of colliding deviations u of one obstacle (one per stay in its strip)."""
-    e, _s = _uncertain_axis(ob)
+def _obstacle_intervals(grid: np.ndarray, agent: np.ndarray, ob: Obstacle, e: np.ndarray,
+                        r: float) -> list[tuple[float, float]]:
+    """The intervals of colliding deviations u of one obstacle, whose uncertain direction is the
+    coordinate axis ``e`` (one interval per stay in its strip)."""
     # d = a - p0 - v0 t along e and across it (perp = (-e_y, e_x)); e is a coordinate axis
     k = 0 if e[0] else 1
     p0, v0 = ob.position, ob.velocity
@@ -172,12 +171,12 @@ def exact_collision_probability(t_knots, xy_knots, obstacles: Sequence[Obstacle]
     if not obstacles:
         return 0.0
     radii = np.broadcast_to(np.asarray(safe_distances, float), (len(obstacles),)).copy()
-    grid = _fine_grid(t, xy, obstacles, radii, refine)
+    axes = [_uncertain_axis(ob) for ob in obstacles]
+    grid = _fine_grid(t, xy, obstacles, axes, radii, refine)
     agent = np.column_stack([np.interp(grid, t, xy[:, 0]), np.interp(grid, t, xy[:, 1])])
     free = 1.0
-    for ob, r in zip(obstacles, radii):
-        _e, sigma = _uncertain_axis(ob)
-        free *= 1.0 - min(1.0, _merged_mass(_obstacle_intervals(grid, agent, ob, float(r)), sigma))
+    for ob, (e, sigma), r in zip(obstacles, axes, radii):
+        free *= 1.0 - min(1.0, _merged_mass(_obstacle_intervals(grid, agent, ob, e, float(r)), sigma))
     return float(1.0 - free)
 
 
