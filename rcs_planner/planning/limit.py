@@ -155,18 +155,16 @@ def risk_limit(scene: Scene, budget_s: float, offsets: int = 41, fractions: int 
     u = axis / length
     normal = np.array([-u[1], u[0]])
 
-    def corners(fractions_w: np.ndarray, offsets: np.ndarray) -> tuple[np.ndarray, np.ndarray, bool]:
-        """The polyline through the waypoints, its segment lengths, and whether it keeps the budget
-        at full speed."""
+    def corners(fractions_w: np.ndarray, offsets: np.ndarray) -> tuple[np.ndarray, bool]:
+        """The polyline through the waypoints, and whether it keeps the budget at full speed."""
         pts = np.empty((fractions_w.size + 2, 2))
         pts[0], pts[-1] = start, goal
         pts[1:-1] = start[None, :] + fractions_w[:, None] * axis[None, :] + offsets[:, None] * normal
         step = pts[1:] - pts[:-1]
-        seg = np.hypot(step[:, 0], step[:, 1])
-        return pts, seg, float(np.sum(seg)) / speed <= budget_s * (1 + 1e-12)
+        return pts, float(np.sum(np.hypot(step[:, 0], step[:, 1]))) / speed <= budget_s * (1 + 1e-12)
 
     def waypoint_path(fractions_w: np.ndarray, offsets: np.ndarray) -> tuple | None:
-        pts, _seg, keeps = corners(fractions_w, offsets)
+        pts, keeps = corners(fractions_w, offsets)
         # two knots a waypoint at least, so that the knots keep the corners of a fine profile
         return _full_speed(pts, speed, max(121, 2 * fractions_w.size + 3)) if keeps else None
 
@@ -177,7 +175,7 @@ def risk_limit(scene: Scene, budget_s: float, offsets: int = 41, fractions: int 
             return waypoint_path(fractions_w, shape)
 
         def fits(scale: float) -> bool:
-            return corners(fractions_w, scale * shape)[2]
+            return corners(fractions_w, scale * shape)[1]
 
         lo, hi = 0.0, 1.0
         while fits(hi) and hi < 1e6:
