@@ -8,7 +8,7 @@ import csv
 import math
 import sys
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Sequence, TextIO
 
@@ -88,6 +88,8 @@ class Context:
 
     out: Path
     quick: bool = False
+    #: solve with compiled functions (the same plans, sooner; needs a C compiler)
+    codegen: bool = False
     _planners: dict = field(default_factory=dict, repr=False)
 
     @property
@@ -114,7 +116,11 @@ class Context:
         settings.setdefault("max_starts", SINGLE_MAX_STARTS)
         key = tuple(sorted(settings.items()))
         if key not in self._planners:
-            self._planners[key] = ScenePlanner(PlannerSettings(**settings))
+            options = PlannerSettings(**settings)
+            if self.codegen:
+                options = replace(options, sqp=replace(options.sqp, codegen=True),
+                                  solver=replace(options.solver, codegen=True))
+            self._planners[key] = ScenePlanner(options)
         return self._planners[key]
 
     def samples(self, scene: Scene) -> int:

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import time
 from pathlib import Path
 from typing import Any, Callable, Sequence
@@ -54,6 +55,8 @@ def run(name: str, ctx: Context) -> dict:
     headline = EXPERIMENTS[name](ctx)
     headline["elapsed_s"] = time.perf_counter() - start
     headline["quick"] = ctx.quick
+    headline["codegen"] = ctx.codegen
+    headline["cpu_count"] = os.cpu_count()
     headline["plans"] = len(headline.get("rows", []))
     text = json.dumps(jsonable(headline), indent=1, allow_nan=True)
     (ctx.results / f"{name}.json").write_text(text)
@@ -71,13 +74,16 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--only", nargs="+", choices=list(EXPERIMENTS), metavar="NAME",
                         help=f"run only these experiments: {', '.join(EXPERIMENTS)}")
     parser.add_argument("--quick", action="store_true", help="reduced sweeps for a smoke test")
+    parser.add_argument("--codegen", action="store_true",
+                        help="solve with compiled functions (needs a C compiler; built in the background once per "
+                             "problem structure and cached on disk; interpreted until then)")
     return parser
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the experiments named on the command line and write RESULTS.md; returns the exit status."""
     args = build_parser().parse_args(argv)
-    ctx = Context(out=args.out, quick=args.quick)
+    ctx = Context(out=args.out, quick=args.quick, codegen=args.codegen)
     names = args.only or list(EXPERIMENTS)
     start = time.perf_counter()
     for name in names:
