@@ -25,6 +25,7 @@
       obstacle_weights: uniform  # uniform | crossing_time: per-obstacle weights of the penalty: uniform (Q = alpha I) or crossing_time (obstacle i weighted by (T/2 / t_i)^3, t_i its crossing time on the straight run); a budget search tries both
       track_relevance: false  # weight each obstacle's relevance by the robot's nearness to the obstacle's track, the line its one uncertain velocity component moves it along (an RCS variant; a budget search tries both)
       relevance_spread: 0.0  # [0, 100]: k: take each obstacle's relevance of g / s, s = sqrt(1 + (k sigma t)^2), sigma t the spread of its predicted position (an RCS variant; 0: the paper's; a budget search also tries it with the track relevance)
+      track_width: 2.0  # [0.1, 100]: W: the track relevance's width in safe distances r, its weight exp(-(d / (W r))^4) at a distance d from the obstacle's track (a budget search also tries a narrower one)
       constraint_power: 1.0  # (ro) [0.1, 10]: distance power lambda of the collision constraint r^lambda - d^lambda <= 0
       time_budget: 0.0  # [0, 100]: 0: plan with risk.weight; a factor F >= 1: the lowest-risk plan with t_f <= F x the nominal travel time (a cold plan searches the weight and a factor per obstacle, warm re-solves keep them and the arrival time; a new goal or budget stops a running search)
       max_collision_probability: 0.0  # [0, 1]: 0: plan with risk.weight; P in (0, 1): the fastest plan with P_c <= P, or status risk_unattainable with the safest plan found

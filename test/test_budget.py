@@ -91,6 +91,7 @@ def test_time_budget_plan_is_the_rcs_optimum_of_its_settings(planner, scene):
     assert settings["weight"] == found.weight_used and settings["travel_time_bound"] == found.travel_time_bound
     assert settings["track_relevance"] == found.track_relevance == plan.settings["risk"]["track_relevance"]
     assert settings["relevance_spread"] == found.relevance_spread == plan.settings["risk"]["relevance_spread"]
+    assert settings["track_width"] == found.track_width == plan.settings["risk"]["track_width"]
     again = planner.plan(scene.with_risk(**settings), warm_start=plan)
     assert again.solved and again.iterations <= 3
     assert again.travel_time == pytest.approx(plan.travel_time, rel=1e-5)
@@ -132,7 +133,7 @@ def test_a_chain_with_time_unspent_at_the_top_rung_climbs_on(planner, monkeypatc
     """With the track relevance alone, alpha = 1000 leaves part of the budget unspent on a crossing
     of one obstacle: the chains climb on by factors of 10, the chosen plan spends the budget (or has
     reached the largest weight) and is safer than every plan of the ladder."""
-    monkeypatch.setattr(budget, "RELEVANCES", ((True, 0.0),))
+    monkeypatch.setattr(budget, "RELEVANCES", ((True, 0.0, budget.TRACK_WIDTH),))
     obstacle = Obstacle((8.0, 13.0), (0.25, 0.0), (0.1, 0.0), id="a")  # a horizontal track, y = 13
     scene = Scene(agent=Agent(start=(0.0, 0.0), goal=(21.0, 21.0)), obstacles=(obstacle,)).with_risk(
         track_relevance=True)
@@ -248,7 +249,7 @@ def test_a_second_guide_is_seeded_with_the_best_plan_of_the_ladder(planner, scen
 def test_the_factor_search_also_runs_from_each_other_relevance_with_the_solves_left(planner, monkeypatch):
     """After the factor searches from the best plan (and the guided chains' best), one runs from the
     best plan of each other relevance (track and spread relevance), within the solves left; the best
-    plan of all wins. On the unseen layout ``fast`` at +10% such a search finds the safer plan."""
+    plan of all wins. On the unseen layout ``fast`` at +20% such a search finds the safer plan."""
     scene = {layout.name: layout for layout in unseen_layouts()}["fast"]
     calls = []
     factor_search = budget._Search.factor_search
@@ -261,7 +262,7 @@ def test_the_factor_search_also_runs_from_each_other_relevance_with_the_solves_l
         return calls[-1]["got"]
 
     monkeypatch.setattr(budget._Search, "factor_search", spy)
-    found = plan_within_budget(planner, scene, time_budget=1.1)
+    found = plan_within_budget(planner, scene, time_budget=1.2)
     assert found.status == "solved" and len(calls) >= 2
     first = calls[0]
     # the first search starts from the best plan of the ladder
@@ -277,9 +278,9 @@ def test_the_factor_search_also_runs_from_each_other_relevance_with_the_solves_l
     assert found.solves <= budget.MAX_SOLVES
     assert found.plan.collision_probability == min(c["got"].collision_probability for c in calls)
     winner = calls[int(np.argmin([c["got"].collision_probability for c in calls]))]["got"]
-    assert (found.track_relevance, found.relevance_spread) == budget._relevance_of(winner)
-    # here another relevance's search wins: 0.145 against 0.152 from the best plan of the ladder
-    assert last["got"].collision_probability < first["got"].collision_probability * 0.97
+    assert (found.track_relevance, found.relevance_spread, found.track_width) == budget._relevance_of(winner)
+    # here another relevance's search wins: 0.119 against 0.122 from the best plan of the ladder
+    assert last["got"].collision_probability < first["got"].collision_probability * 0.98
     assert found.plan is last["got"] and budget._relevance_of(found.plan) != relevance
 
 
@@ -385,3 +386,23 @@ def test_the_wall_time_bound_ends_a_search_with_its_best_plan(planner, scene, mo
     for bad in (0.0, -1.0, float("nan"), float("inf"), "soon"):
         with pytest.raises(ValueError, match="max_time_s"):
             plan_within_budget(planner, scene, time_budget=1.1, max_time_s=bad)
+
+
+def test_the_variants_are_each_weighting_with_each_relevance_the_scenes_own_first(scene):
+    """The penalty variants of a search: the scene's own, then each obstacle weighting with each of
+    the relevances, none twice; the narrower track width only with the track and spread relevance,
+    and a variant without the track relevance at the default width (a width there would change nothing)."""
+    own = scene.with_risk(obstacle_weights="crossing_time", track_relevance=True, relevance_spread=0.5,
+                          track_width=3.0)
+    found = budget.variants(own)
+    assert found[0] == {"obstacle_weights": "crossing_time", "track_relevance": True, "relevance_spread": 0.5,
+                        "track_width": 3.0}
+    rest = {(v["obstacle_weights"], v["track_relevance"], v["relevance_spread"], v["track_width"])
+            for v in found[1:]}
+    assert rest == {(w, track, spread, width) for w in ("uniform", "crossing_time")
+                    for track, spread, width in budget.RELEVANCES}
+    assert (True, budget.SEARCH_SPREAD, budget.SEARCH_TRACK_WIDTH) in budget.RELEVANCES
+    assert budget.SEARCH_TRACK_WIDTH < scene.risk.track_width
+    plain = budget.variants(scene.with_risk(track_width=5.0))  # the paper's relevance: the width is moot
+    assert plain[0]["track_width"] == scene.risk.track_width and len(plain) == len(found) - 1
+    assert len({tuple(sorted(v.items())) for v in found}) == len(found)

@@ -37,7 +37,7 @@ def test_json_round_trip(tmp_path, capsys):
     assert len(data["t"]) == len(data["x"]) == len(data["y"]) == len(data["heading"]) == len(data["speed"]) == 41
     assert data["t"][0] == 0.0 and data["t"][-1] == pytest.approx(data["travel_time"])
     assert data["settings"]["risk"]["weight"] == 0.5 and data["settings"]["risk"]["track_relevance"] is True
-    assert data["settings"]["risk"]["relevance_spread"] == 0.25
+    assert data["settings"]["risk"]["relevance_spread"] == 0.25 and data["settings"]["risk"]["track_width"] == 2.0
     assert data["settings"]["monte_carlo"] == {"samples": 300, "seed": 3}
     assert data["settings"]["intervals"] == 40 and "solver" in data["settings"]
     assert data["starts"] >= 1 and data["iterations"] >= 1 and data["solve_time_s"] > 0
@@ -120,6 +120,7 @@ def test_time_budget_gives_the_lowest_risk_plan_within_it(tmp_path):
     assert factors == data["settings"]["risk"]["obstacle_weight_factors"]
     assert data["budget"]["track_relevance"] == data["settings"]["risk"]["track_relevance"]
     assert data["budget"]["relevance_spread"] == data["settings"]["risk"]["relevance_spread"]
+    assert data["budget"]["track_width"] == data["settings"]["risk"]["track_width"]
     assert factors is None or (len(factors) == 2 and min(factors) > 0.0)
     # lower than the nominal plan's exact P_c
     scene = load_scene(scenario_dir() / "multi_n2.yaml")
@@ -136,7 +137,8 @@ def test_risk_budget_is_met_or_reported_unattainable(tmp_path):
                               "obstacle_weights": data["settings"]["risk"]["obstacle_weights"],
                               "obstacle_weight_factors": None, "travel_time_bound": None,
                               "track_relevance": data["settings"]["risk"]["track_relevance"],
-                              "relevance_spread": data["settings"]["risk"]["relevance_spread"]}
+                              "relevance_spread": data["settings"]["risk"]["relevance_spread"],
+                              "track_width": data["settings"]["risk"]["track_width"]}
     assert data["budget"]["obstacle_weights"] in ("uniform", "crossing_time")
     assert data["collision_probability"] <= 0.2 and data["status"] == "solved"
     assert main(["--scenario", "multi_n2", "--risk-budget", "1e-6", "--json", str(out)]) == 1

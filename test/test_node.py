@@ -59,7 +59,7 @@ from msg_adapters import (
     stamp_to_seconds,
 )
 from rcs_planner.core.solver import Status
-from rcs_planner.planning.budget import MAX_SOLVES, SEARCH_SPREAD
+from rcs_planner.planning.budget import MAX_SOLVES, SEARCH_SPREAD, SEARCH_TRACK_WIDTH
 from rcs_planner.planning.obstacles import (
     ObstacleArrays,
     drift,
@@ -72,7 +72,7 @@ from rcs_planner.planning.obstacles import (
 )
 from rcs_planner.planning.plan import Plan
 from rcs_planner.planning.risk import min_clearance
-from rcs_planner.planning.scene import Obstacle, load_scene, resolve_scenario
+from rcs_planner.planning.scene import TRACK_WIDTH, Obstacle, load_scene, resolve_scenario
 from rcs_planner.ros.fake_obstacles import FakeObstaclePublisher, draw_true_velocities
 from rcs_planner.ros.node import PARAMETERS, RcsPlannerNode, check_parameter
 from rcs_planner.ros.scheduler import Ticket
@@ -1068,6 +1068,7 @@ def test_a_time_budget_plans_the_lowest_risk_path_within_it(static: Static):
         assert values["obstacle_weights"] in ("uniform", "crossing_time")
         assert values["track_relevance"] in ("true", "false")
         assert float(values["relevance_spread"]) in (0.0, SEARCH_SPREAD)
+        assert float(values["track_width"]) in (TRACK_WIDTH, SEARCH_TRACK_WIDTH)
         # the budget is a bound of the problem, and the plan keeps it (to the 6 digits of each value)
         assert float(values["travel_time_s"]) <= float(values["travel_time_bound_s"]) * (1 + 1e-5)
         assert float(values["travel_time_bound_s"]) <= 1.1 * float(values["nominal_travel_time_s"]) * (1 + 1e-5)

@@ -154,10 +154,11 @@ def test_track_normals_are_the_normals_of_the_one_uncertain_component():
 
 
 def test_track_relevance_has_its_closed_form_and_changes_the_plan(planner):
-    """The member's relevance weight under risk.track_relevance is exp(-(d / 2r)^4) at a distance d
-    from the track (1 with the normal 0); whether it is on is structure (without it the problem has
-    no weight), the tracks are data; on multi_n3 it changes the plan, and with both velocity
-    components uncertain (no track) it changes nothing."""
+    """The member's relevance weight under risk.track_relevance is exp(-(d / (W r))^4) at a distance d
+    from the track (1 with the normal 0), W = risk.track_width (2 by default); whether it is on is
+    structure (without it the problem has no weight), the tracks and W are data; on multi_n3 it
+    changes the plan, and so does another W; with both velocity components uncertain (no track) it
+    changes nothing."""
     scene = load_scene(scenario_dir() / "multi_n3.yaml").with_risk(weight=0.3)
     track = scene.with_risk(track_relevance=True)
     a, b = planner.plan(scene), planner.plan(track)
@@ -169,14 +170,21 @@ def test_track_relevance_has_its_closed_form_and_changes_the_plan(planner):
     assert a.solved and b.solved
     assert a.settings["risk"]["track_relevance"] is False and b.settings["risk"]["track_relevance"] is True
     assert np.max(np.abs(b.y - a.y)) > 0.1
+    assert track.risk.track_width == 2.0
+    narrow = track.with_risk(track_width=1.25)
+    c = planner.plan(narrow)
+    assert c.solved and planner.problem(narrow) is planner.problem(track) and len(planner._problems) == n_problems
+    assert c.settings["risk"]["track_width"] == 1.25 and np.max(np.abs(c.y - b.y)) > 0.01
     # the weight at the agent (3, 2), t = 4 s, of an obstacle from (5, 5) at (0, -0.25) with r = 1.5:
-    # its centre (5, 4) is 2 m away in x and in y, so d = 2 for either normal and 2r = 3
+    # its centre (5, 4) is 2 m away in x and in y, so d = 2 for either normal, and W r = 3 or 1.875
     fam = planner.problem(track).ocp.finalize().families[0]
-    for normal, expected in (((1.0, 0.0), math.exp(-((2.0 / 3.0) ** 2) ** 2)),
-                             ((0.0, 1.0), math.exp(-((2.0 / 3.0) ** 2) ** 2)),
-                             ((0.0, 0.0), 1.0)):
-        w = fam.w([3.0, 2.0], [], 4.0, [0.0, 0.0, 30.0, 0.0, 1.0], [5.0, 5.0, 1.5, *normal], [0.0, -0.25])
-        assert float(w) == pytest.approx(expected, rel=1e-12)
+    for width in (2.0, 1.25):
+        for normal, expected in (((1.0, 0.0), math.exp(-((2.0 / (width * 1.5)) ** 2) ** 2)),
+                                 ((0.0, 1.0), math.exp(-((2.0 / (width * 1.5)) ** 2) ** 2)),
+                                 ((0.0, 0.0), 1.0)):
+            w = fam.w([3.0, 2.0], [], 4.0, [0.0, 0.0, 30.0, 0.0, 1.0], [5.0, 5.0, 1.5, *normal, width],
+                      [0.0, -0.25])
+            assert float(w) == pytest.approx(expected, rel=1e-12)
     both = scene.with_(obstacles=tuple(o.__class__(o.position, o.velocity, (0.1, 0.1), id=o.id)
                                        for o in scene.obstacles))
     c, d = planner.plan(both), planner.plan(both.with_risk(track_relevance=True))
@@ -204,7 +212,7 @@ def test_the_spread_relevance_has_its_closed_form_and_changes_the_plan(planner):
     np.testing.assert_allclose(members["obstacle"].data["spread_rate"], 0.25 * math.sqrt(0.1) * np.ones((3, 1)))
     fam = problem.ocp.finalize().families[0]
     # at t = 4 s, for the spread rate 0.5: s = sqrt(1 + 2^2)
-    md = [5.0, 5.0, 1.5, 0.0, 1.0, 0.5]
+    md = [5.0, 5.0, 1.5, 0.0, 1.0, 2.0, 0.5]  # position, radius, track normal and width, spread rate
     assert float(fam.s([3.0, 2.0], [], 4.0, [0.0, 0.0, 30.0, 0.0, 1.0], md, [0.0, -0.25])) \
         == pytest.approx(math.sqrt(5.0), rel=1e-12)
     assert float(fam.s([3.0, 2.0], [], 4.0, [0.0, 0.0, 30.0, 0.0, 1.0], md[:-1] + [0.0], [0.0, -0.25])) == 1.0

@@ -15,9 +15,10 @@ reaches the path of another of its set is dropped. The variants are each
 per-obstacle weighting (``risk.obstacle_weights``) with each of three relevances
 (:data:`RELEVANCES`): the paper's; the track relevance (``risk.track_relevance``, which counts an
 obstacle's sensitivity where the path is near the obstacle's track, the line its uncertain speed
-moves it along: where a collision can happen); and the track relevance with the spread relevance
-(``risk.relevance_spread``, which lets the relevance fade over a distance that grows with the
-spread sigma t of the obstacle's predicted position, as its collision probability does).
+moves it along: where a collision can happen); and a narrower track relevance
+(``risk.track_width``) with the spread relevance (``risk.relevance_spread``, which lets the
+relevance fade over a distance that grows with the spread sigma t of the obstacle's predicted
+position, as its collision probability does).
 Every solved plan is priced by its exact collision probability
 (:func:`rcs_planner.planning.planner.plan_risk_estimate`). The number of solves is bounded
 (``max_solves``, :data:`MAX_SOLVES` by default) and reported.
@@ -61,7 +62,7 @@ from rcs_planner.planning.guesses import path_guess, swing_guesses
 from rcs_planner.planning.limit import RiskLimit, risk_limit
 from rcs_planner.planning.plan import Plan
 from rcs_planner.planning.planner import ScenePlanner, attach_risk
-from rcs_planner.planning.scene import OBSTACLE_WEIGHTS, Scene
+from rcs_planner.planning.scene import OBSTACLE_WEIGHTS, TRACK_WIDTH, Scene
 
 __all__ = ["INTERRUPTED", "MAX_SOLVES", "RISK_UNATTAINABLE", "BudgetResult", "check_risk_budget",
            "check_search_time", "check_time_budget", "plan_within_budget"]
@@ -178,6 +179,8 @@ class BudgetResult:
     relevance_spread: float = 0.0
     #: the bound on the search's wall time ended it (``max_time_s``): its best plan so far
     time_limited: bool = False
+    #: the width of the chosen plan's track relevance (``risk.track_width``), in safe distances
+    track_width: float = TRACK_WIDTH
 
     def report(self) -> dict:
         """What the search reports with its plan (JSON types): the budget's kind and value, the
@@ -188,7 +191,7 @@ class BudgetResult:
                     obstacle_weight_factors=None if self.obstacle_weight_factors is None
                     else list(self.obstacle_weight_factors),
                     travel_time_bound=self.travel_time_bound, track_relevance=self.track_relevance,
-                    relevance_spread=self.relevance_spread)
+                    relevance_spread=self.relevance_spread, track_width=self.track_width)
 
     def risk_settings(self, scene: Scene) -> dict:
         """The chosen plan's risk settings for :meth:`Scene.with_risk` of ``scene``, a later scene of
@@ -196,7 +199,8 @@ class BudgetResult:
         obstacle), else the obstacle order when the count is the same; else they are dropped."""
         return {"weight": self.weight_used, "obstacle_weights": self.obstacle_weights,
                 "obstacle_weight_factors": self._factors_for(scene), "travel_time_bound": self.travel_time_bound,
-                "track_relevance": self.track_relevance, "relevance_spread": self.relevance_spread}
+                "track_relevance": self.track_relevance, "relevance_spread": self.relevance_spread,
+                "track_width": self.track_width}
 
     def _factors_for(self, scene: Scene) -> tuple[float, ...] | None:
         factors = self.obstacle_weight_factors
@@ -236,7 +240,7 @@ def plan_within_budget(planner: ScenePlanner, scene: Scene, *, time_budget: floa
     if not nominal.solved:
         return BudgetResult(nominal, nominal.status.value, 0.0, math.nan, budget, search.solves, search.tried(),
                             scene.risk.obstacle_weights, track_relevance=scene.risk.track_relevance,
-                            relevance_spread=scene.risk.relevance_spread)
+                            relevance_spread=scene.risk.relevance_spread, track_width=scene.risk.track_width)
     t_nominal = float(nominal.travel_time)
     if time_budget is not None:
         def meets(plan: Plan) -> bool:
@@ -262,7 +266,8 @@ def plan_within_budget(planner: ScenePlanner, scene: Scene, *, time_budget: floa
     r = found.settings["risk"]  # the risk settings the chosen plan was solved with
     return BudgetResult(found, status, float(r["weight"]), t_nominal, budget, search.solves, search.tried(),
                         r["obstacle_weights"], r["obstacle_weight_factors"], tuple(o.id for o in scene.obstacles),
-                        r["travel_time_bound"], r["track_relevance"], r["relevance_spread"], time_limited)
+                        r["travel_time_bound"], r["track_relevance"], r["relevance_spread"], time_limited,
+                        r["track_width"])
 
 
 class _Search:
@@ -501,30 +506,45 @@ def _halve(chains: list[_Chain], meets: Callable[[Plan], bool]) -> None:
 
 
 #: the penalty variants a budget search tries, by the risk settings that make them
-VARIANT_KEYS = ("obstacle_weights", "track_relevance", "relevance_spread")
+VARIANT_KEYS = ("obstacle_weights", "track_relevance", "relevance_spread", "track_width")
 #: the spread relevance's k (``risk.relevance_spread``) the search tries, with the track relevance
 SEARCH_SPREAD = 0.25
-#: the relevances the search tries, as (``risk.track_relevance``, ``risk.relevance_spread``): the
-#: paper's, the track relevance, and the track relevance with the spread relevance
-RELEVANCES = ((False, 0.0), (True, 0.0), (True, SEARCH_SPREAD))
+#: the track relevance's width (``risk.track_width``, in safe distances) the search tries with the
+#: spread relevance: narrower than the default, it counts an obstacle's sensitivity mostly while
+#: the path is in the obstacle's strip, whose collision probability grows with the time spent there
+#: (with it, N = 10 at +10% came to 91.5% of the limit's reduction from 89.4%; alone, it lost the
+#: unseen layout ``late`` at +10%: 80% against 93%)
+SEARCH_TRACK_WIDTH = 1.25
+#: the relevances the search tries, as (``risk.track_relevance``, ``risk.relevance_spread``,
+#: ``risk.track_width``): the paper's, the track relevance, and the narrower track relevance with
+#: the spread relevance
+RELEVANCES = ((False, 0.0, TRACK_WIDTH), (True, 0.0, TRACK_WIDTH), (True, SEARCH_SPREAD, SEARCH_TRACK_WIDTH))
+
+
+def _variant(weighting: str, track: bool, spread: float, width: float) -> dict:
+    """The risk settings of one penalty variant (a width without the track relevance is moot: the
+    default's)."""
+    return {"obstacle_weights": weighting, "track_relevance": track, "relevance_spread": spread,
+            "track_width": width if track else TRACK_WIDTH}
 
 
 def variants(scene: Scene) -> list[dict]:
     """The penalty variants of a budget search of ``scene``, its own first: each per-obstacle
     weighting (``risk.obstacle_weights``) with each of :data:`RELEVANCES`."""
-    out = [{k: getattr(scene.risk, k) for k in VARIANT_KEYS}]
-    for track, spread in RELEVANCES:
+    out = [_variant(*(getattr(scene.risk, k) for k in VARIANT_KEYS))]
+    for track, spread, width in RELEVANCES:
         for weighting in OBSTACLE_WEIGHTS:
-            v = {"obstacle_weights": weighting, "track_relevance": track, "relevance_spread": spread}
+            v = _variant(weighting, track, spread, width)
             if v not in out:
                 out.append(v)
     return out
 
 
-def _relevance_of(plan: Plan) -> tuple[bool, float]:
-    """The (track relevance, spread relevance) a plan was solved with."""
+def _relevance_of(plan: Plan) -> tuple[bool, float, float]:
+    """The (track relevance, spread relevance, track width) a plan was solved with."""
     r = plan.settings["risk"]
-    return r["track_relevance"], r["relevance_spread"]
+    v = _variant(r["obstacle_weights"], r["track_relevance"], r["relevance_spread"], r["track_width"])
+    return v["track_relevance"], v["relevance_spread"], v["track_width"]
 
 
 def _variant_of(plan: Plan) -> dict:

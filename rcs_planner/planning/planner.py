@@ -54,9 +54,6 @@ from rcs_planner.planning.risk import min_clearance
 from rcs_planner.planning.scene import Scene, validate_scene
 
 CONSTRAINT_FORMS = ("auto", "distance", "track")
-#: the half-width of the track relevance (``risk.track_relevance``), in safe distances: the
-#: weight is exp(-(d / (TRACK_WIDTH r))^4) at a distance d from the obstacle's track
-TRACK_WIDTH = 2.0
 
 #: tolerances of a real-time warm update (the node's ``warm_tol`` and ``warm_feasibility_tol``):
 #: the re-solve stops at this step, relative to each variable's scale, and this constraint
@@ -163,7 +160,7 @@ def _freeze(value):
 #: risk settings that are data of a solve, not structure (whether the track and the spread relevance
 #: are on is structure: :func:`_track_on`, :func:`_spread_on`)
 _RISK_DATA = frozenset({"weight", "obstacle_weights", "obstacle_weight_factors", "travel_time_bound",
-                        "track_relevance", "relevance_spread"})
+                        "track_relevance", "relevance_spread", "track_width"})
 
 #: settings that do not change the problem (only how plans are made or checked)
 _RUN_SETTINGS = frozenset({"monte_carlo", "max_starts", "workers", "slots", "warm_tol", "warm_feasibility_tol",
@@ -219,8 +216,9 @@ class _SceneProblem:
     """The core problem of one structure and the mapping from a Scene to its data.
 
     Obstacles are the members of the family ``obstacle``: data ``position``, ``radius``,
-    ``track_normal`` (:func:`.track_normals`, when ``risk.track_relevance`` is on) and
-    ``spread_rate`` (``risk.relevance_spread`` times :func:`.spread_rates`, when it is on), or
+    ``track_normal`` (:func:`.track_normals`) and ``track_width`` (``risk.track_width``) when
+    ``risk.track_relevance`` is on, ``spread_rate`` (``risk.relevance_spread`` times
+    :func:`.spread_rates`, when it is on), or
     ``track_half_width`` for the last two in the track form; parameter ``velocity``. A velocity
     component with variance 0 is certain: its penalty weight is 0.
     """
@@ -280,7 +278,7 @@ class _SceneProblem:
             weight = None
             if self.track:
                 normal = obstacle.data("track_normal", 2)
-                ratio2 = ca.dot(agent - centre, normal) ** 2 / (TRACK_WIDTH * radius) ** 2
+                ratio2 = ca.dot(agent - centre, normal) ** 2 / (obstacle.data("track_width") * radius) ** 2
                 weight = ca.exp(-(ratio2**2))
             # the spread relevance (risk.relevance_spread k): rho(g / s), s = sqrt(1 + (k sigma t)^2)^lambda
             # with sigma t the spread of the obstacle's predicted position
@@ -319,6 +317,7 @@ class _SceneProblem:
         else:
             if self.track:
                 member_data["track_normal"] = track_normals(obs)
+                member_data["track_width"] = np.full((len(obs), 1), float(scene.risk.track_width))
             if self.spread:
                 member_data["spread_rate"] = scene.risk.relevance_spread * spread_rates(obs).reshape(-1, 1)
         members = MemberValues(

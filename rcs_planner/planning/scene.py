@@ -22,6 +22,8 @@ AGENT_MODELS = ("unicycle", "constant_speed", "line")
 #: per-obstacle weights of the penalty: ``uniform`` (Q = alpha I, the paper's), or
 #: ``crossing_time`` (obstacle i weighted by (T/2 / t_i)^3, see :func:`crossing_weights`)
 OBSTACLE_WEIGHTS = ("uniform", "crossing_time")
+#: the default width of the track relevance (``risk.track_width``), in safe distances
+TRACK_WIDTH = 2.0
 
 
 class SceneError(ValueError):
@@ -94,6 +96,9 @@ class RiskConfig:
     #: spread of its predicted position, so that it fades over a distance that grows with the
     #: spread (an RCS variant, for the distance form; 0: the paper's)
     relevance_spread: float = 0.0
+    #: W: the track relevance's width in safe distances r, its weight exp(-(d / (W r))^4) at a
+    #: distance d from the track (the shape of an RCS variant)
+    track_width: float = TRACK_WIDTH
 
     def __post_init__(self) -> None:
         if self.obstacle_weight_factors is not None:
@@ -142,7 +147,7 @@ _TOP_KEYS = {"name", "agent", "safe_distance", "obstacles", "risk", "monte_carlo
 _AGENT_KEYS = {"model", "start", "goal", "max_speed"}
 _OBSTACLE_KEYS = {"id", "position", "velocity", "velocity_variance", "track_half_width", "radius"}
 _RISK_KEYS = {"weight", "mode", "relevance", "constraint_power", "super_gaussian_order", "obstacle_weights",
-              "track_relevance", "relevance_spread"}
+              "track_relevance", "relevance_spread", "track_width"}
 _MC_KEYS = {"samples", "seed"}
 
 
@@ -257,6 +262,7 @@ def scene_from_dict(data: Any, source: str | None = None) -> Scene:
         obstacle_weights=r.get("obstacle_weights", dr.obstacle_weights),
         track_relevance=r.get("track_relevance", dr.track_relevance),
         relevance_spread=_number(r.get("relevance_spread", dr.relevance_spread), "risk.relevance_spread", source),
+        track_width=_number(r.get("track_width", dr.track_width), "risk.track_width", source),
     )
     m = _mapping(top.get("monte_carlo"), "monte_carlo", _MC_KEYS, source)
     dm = MonteCarloConfig()
@@ -294,6 +300,7 @@ def validate_scene(scene: Scene, source: str | None = None) -> None:
         raise _err("risk.track_relevance", f"expected true or false, got {scene.risk.track_relevance!r}", source)
     _number(scene.risk.weight, "risk.weight", source, minimum=0.0)
     _number(scene.risk.relevance_spread, "risk.relevance_spread", source, minimum=0.0)
+    _number(scene.risk.track_width, "risk.track_width", source, positive=True)
     _number(scene.risk.constraint_power, "risk.constraint_power", source, positive=True)
     _number(scene.risk.super_gaussian_order, "risk.super_gaussian_order", source, positive=True)
     if scene.risk.travel_time_bound is not None:

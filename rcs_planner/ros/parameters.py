@@ -131,6 +131,9 @@ PLANNER_PARAMETERS: tuple[ParameterSpec, ...] = (
     _P("risk.relevance_spread", 0.0, "k: take each obstacle's relevance of g / s, s = sqrt(1 + (k sigma t)^2), "
        "sigma t the spread of its predicted position (an RCS variant; 0: the paper's; a budget search also tries "
        "it with the track relevance)", floats=(0.0, 100.0), on_change="replan"),
+    _P("risk.track_width", 2.0, "W: the track relevance's width in safe distances r, its weight exp(-(d / (W r))^4) "
+       "at a distance d from the obstacle's track (a budget search also tries a narrower one)",
+       floats=(0.1, 100.0), on_change="replan"),
     _P("risk.constraint_power", 1.0, "distance power lambda of the collision constraint r^lambda - d^lambda <= 0",
        floats=(0.1, 10.0), read_only=True),
     _P("risk.time_budget", 0.0, "0: plan with risk.weight; a factor F >= 1: the lowest-risk plan with t_f <= F x "
@@ -323,6 +326,7 @@ class NodeSettings:
     obstacle_weights: str
     track_relevance: bool
     relevance_spread: float
+    track_width: float
     drift_tolerance: float
     timeout: float
     max_obstacles: int
@@ -350,7 +354,7 @@ class NodeSettings:
             goal_tolerance=get("goal_tolerance"), weight=get("risk.weight"), mode=get("risk.mode"),
             relevance=get("risk.relevance"), constraint_power=get("risk.constraint_power"),
             obstacle_weights=get("risk.obstacle_weights"), track_relevance=get("risk.track_relevance"),
-            relevance_spread=get("risk.relevance_spread"),
+            relevance_spread=get("risk.relevance_spread"), track_width=get("risk.track_width"),
             drift_tolerance=get("replan.drift_tolerance"),
             timeout=get("obstacle_timeout_s"),
             max_obstacles=get("max_obstacles"), samples=get("monte_carlo.samples"), seed=get("monte_carlo.seed"),
@@ -367,7 +371,8 @@ class NodeSettings:
         """The risk settings of the node's scenes (``risk.*`` parameters; the budgets are not part of a scene)."""
         return RiskConfig(weight=self.weight, mode=self.mode, relevance=self.relevance,
                           constraint_power=self.constraint_power, obstacle_weights=self.obstacle_weights,
-                          track_relevance=self.track_relevance, relevance_spread=self.relevance_spread)
+                          track_relevance=self.track_relevance, relevance_spread=self.relevance_spread,
+                          track_width=self.track_width)
 
 
 class SettingsReader:

@@ -220,7 +220,7 @@ class Reporter:
                           budget_solves=str(b["solves"]), budget_time_limited=str(b["time_limited"]).lower(),
                           obstacle_weights=b["obstacle_weights"],
                           track_relevance=str(b["track_relevance"]).lower(),
-                          relevance_spread=f"{b['relevance_spread']:g}")
+                          relevance_spread=f"{b['relevance_spread']:g}", track_width=f"{b['track_width']:g}")
             if plan.travel_time_bound is not None:  # this plan's own: a warm re-solve keeps the arrival time
                 values["travel_time_bound_s"] = f"{plan.travel_time_bound:.6g}"
             if b["obstacle_weight_factors"] is not None:

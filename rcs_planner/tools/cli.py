@@ -92,6 +92,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--relevance-spread", type=_non_negative_float, metavar="K",
                    help="take each obstacle's relevance of g / s, s = sqrt(1 + (K sigma t)^2), sigma t the spread "
                         "of its predicted position (an RCS variant; 0: the paper's)")
+    p.add_argument("--track-width", type=_positive_float, metavar="W",
+                   help="the track relevance's width in safe distances r: its weight is exp(-(d / (W r))^4) at a "
+                        "distance d from the track (default 2)")
     p.add_argument("--samples", type=_positive_int, help="Monte Carlo samples")
     p.add_argument("--seed", type=_non_negative_int, help="Monte Carlo seed")
     p.add_argument("--intervals", type=_positive_int, default=40, help="control intervals (default 40)")
@@ -131,7 +134,8 @@ def apply_overrides(scene: Scene, args: argparse.Namespace) -> Scene:
                                  ("constraint_power", args.constraint_power),
                                  ("obstacle_weights", args.obstacle_weights),
                                  ("track_relevance", args.track_relevance),
-                                 ("relevance_spread", args.relevance_spread)) if v is not None}
+                                 ("relevance_spread", args.relevance_spread),
+                                 ("track_width", args.track_width)) if v is not None}
     mc = scene.monte_carlo
     mc_changes = {k: v for k, v in (("samples", args.samples), ("seed", args.seed)) if v is not None}
     return scene.with_(risk=replace(risk, **changes), monte_carlo=replace(mc, **mc_changes))
@@ -291,7 +295,7 @@ def main(argv: list[str] | None = None) -> int:
         b = budgeted.budget
         print(f"  budget           {b['kind']} {b['value']:g}: {budgeted.status}, alpha {budgeted.weight_used:.4g}, "
               f"{budgeted.obstacle_weights} obstacle weights"
-              f"{', track relevance' if budgeted.track_relevance else ''}"
+              f"{f', track relevance (width {budgeted.track_width:g} r)' if budgeted.track_relevance else ''}"
               f"{f', spread relevance {budgeted.relevance_spread:g}' if budgeted.relevance_spread else ''}, "
               f"nominal t_f {budgeted.nominal_travel_time:.3f} s, "
               f"{budgeted.solves} solves{' (time-limited)' if budgeted.time_limited else ''}")

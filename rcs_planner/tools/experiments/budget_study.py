@@ -30,7 +30,7 @@ def budget_rows(planner: ScenePlanner, scene: Scene, factors: Sequence[float], l
                     "share": red / lim_red if lim_red and lim_red > 0 else math.nan,
                     "lower_bound": lim.lower_bound, "alpha": found.weight_used,
                     "weights": found.obstacle_weights, "track": found.track_relevance,
-                    "spread": found.relevance_spread, "solves": found.solves})
+                    "spread": found.relevance_spread, "width": found.track_width, "solves": found.solves})
     return out
 
 
@@ -83,11 +83,12 @@ def write_budget_table(ctx: Context, studies: Sequence[Sequence[dict]]) -> str:
     study_rows = [dict(r, layout=r["label"]) for rows_ in studies for r in rows_]
     return write_table(ctx, "multi_obstacle_budgets", study_rows,
                        ["layout", "budget", "nominal_P_c", "rcs_P_c", "rcs_reduction", "limit_P_c",
-                        "limit_reduction", "share", "lower_bound", "alpha", "weights", "track", "spread", "solves"],
+                        "limit_reduction", "share", "lower_bound", "alpha", "weights", "track", "spread", "width",
+                        "solves"],
                        {"budget": "t_f budget [x nominal]", "nominal_P_c": "nominal P_c",
                         "rcs_P_c": "RCS P_c (time budget)", "rcs_reduction": "RCS reduction",
                         "limit_P_c": "limit P_c", "limit_reduction": "limit reduction",
                         "share": "RCS / limit reduction", "lower_bound": "lower bound P_c",
                         "alpha": "alpha chosen", "weights": "obstacle weights", "track": "track relevance",
-                        "spread": "spread relevance k",
+                        "spread": "spread relevance k", "width": "track width W",
                         "solves": "solves"})

@@ -5,9 +5,18 @@ from __future__ import annotations
 
 import math
 
-from rcs_planner.planning.budget import SEARCH_SPREAD
+from rcs_planner.planning.budget import SEARCH_SPREAD, SEARCH_TRACK_WIDTH
 from rcs_planner.planning.limit import polish_stages
+from rcs_planner.planning.scene import TRACK_WIDTH
 from rcs_planner.tools.experiments.common import PAPER_REDUCTION, TIME_BUDGET, metres, pct, span
+
+
+def _track(budget: dict) -> str:
+    """How a budget plan's track relevance is named in the prose: none, the default, or its width."""
+    if not budget["track"]:
+        return ""
+    width = budget.get("width", TRACK_WIDTH)
+    return ", track relevance" + (f" (W = {width:g})" if width != TRACK_WIDTH else "")
 
 
 def _polish_stages() -> str:
@@ -118,13 +127,16 @@ def prose_limits(h: dict) -> str:
         "(below), since the better start before the search is not always the better one after it. Each "
         "weighting is searched with three relevances. The paper's; the track relevance (the variant "
         "`risk.track_relevance`), "
-        "S_r = diag(w rho(g)) S_g, where w = exp(-(d / 2r)^4) falls off with the distance d of the path from the "
-        "obstacle's track, the line its uncertain speed moves it along, so that an obstacle's sensitivity counts "
-        "where a collision can happen and not where the path is merely near the obstacle's nominal position; "
-        f"and the track relevance with the spread relevance (the variant `risk.relevance_spread` k = "
-        f"{SEARCH_SPREAD:g}), S_r = diag(w rho(g / s)) S_g with s = sqrt(1 + (k sigma t)^2), where sigma t is "
-        "the spread of the obstacle's predicted position, so that the relevance fades over a distance that "
-        "grows with the spread, as the obstacle's collision probability does.",
+        f"S_r = diag(w rho(g)) S_g, where w = exp(-(d / (W r))^4), W = {TRACK_WIDTH:g}, falls off with the "
+        "distance d of the path from the obstacle's track, the line its uncertain speed moves it along, so that "
+        "an obstacle's sensitivity counts where a collision can happen and not where the path is merely near "
+        f"the obstacle's nominal position; and a narrower track relevance (the variant `risk.track_width` W = "
+        f"{SEARCH_TRACK_WIDTH:g}, which counts the sensitivity mostly while the path is in the obstacle's strip, "
+        "where its collision probability grows with the time spent) with the spread relevance (the variant "
+        f"`risk.relevance_spread` k = {SEARCH_SPREAD:g}), S_r = diag(w rho(g / s)) S_g with "
+        "s = sqrt(1 + (k sigma t)^2), where sigma t is the spread of the obstacle's predicted position, so that "
+        "the relevance fades over a distance that grows with the spread, as the obstacle's collision "
+        "probability does.",
     ]
     for key in ("1.1", "1.2"):
         items = []
@@ -135,7 +147,7 @@ def prose_limits(h: dict) -> str:
             share = bud["reduction"] / lim["reduction"] if lim["reduction"] > 0 else math.nan
             items.append(f"N = {n}: RCS {pct(bud['reduction'])} against the limit's {pct(lim['reduction'])} "
                          f"({pct(share)} of it; no path beats {pct(lim['lb_reduction'])}; "
-                         f"{bud['weights']} weights{', track relevance' if bud['track'] else ''}"
+                         f"{bud['weights']} weights{_track(bud)}"
                          f"{', spread relevance' if bud['spread'] else ''})")
         if items:
             out.append(f"Within +{(float(key) - 1) * 100:.0f}% t_f, the time-budget plans (`--time-budget`) "
@@ -172,7 +184,8 @@ def prose_limits(h: dict) -> str:
         out.append(f"The crossing-time weights give the chosen plan in {crossing} of the "
                    f"{len(searches)} budget searches of the tables of this section, the uniform weights in the "
                    f"others; the track relevance is on in {sum(b['track'] for b in searches)} of them, and the "
-                   f"spread relevance in {sum(bool(b['spread']) for b in searches)}.")
+                   f"spread relevance in {sum(bool(b['spread']) for b in searches)}; the track width is "
+                   f"{SEARCH_TRACK_WIDTH:g} in {sum(b.get('width') == SEARCH_TRACK_WIDTH for b in searches)}.")
     un = [r for rows in h.get("unseen", []) for r in rows if r["share"] == r["share"]]
     if un:
         ok = [r for r in un if r["budget"] in (1.1, 1.2)]
