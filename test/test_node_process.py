@@ -74,17 +74,20 @@ def test_planner_and_fake_publisher_over_dds(ros_env: dict[str, str], probe_on, 
         assert spin_until(executor, lambda: len(probe.plans) >= 2 or planner.poll() is not None
                           or fake.poll() is not None, FIRST_PLAN_S), "no plan over DDS in time"
         assert planner.poll() is None and fake.poll() is None, "a process died"
-        assert spin_until(executor, lambda: any(status_values(s).get("status") == "solved"
-                                                for s in probe.statuses("rcs_planner")), 10.0)
+        # a plan of both tracks (the first one may come before the second track does)
+        def both(s) -> bool:
+            return status_values(s).get("status") == "solved" and status_values(s).get("obstacles") == "2"
+
+        assert spin_until(executor, lambda: any(map(both, probe.statuses("rcs_planner"))), 10.0), \
+            [status_values(s) for s in probe.statuses("rcs_planner")][-3:]
         path = probe.plans[-1]
         t, xy = path_xy(path)
         assert path.header.frame_id == "map"
         assert np.all(np.diff(t) > 0.0)
         np.testing.assert_allclose(xy[-1], (30.0, 0.0), atol=1e-3)  # the goal of multi_n2
         assert math.dist(xy[0], (0.0, 0.0)) < 3.0  # the fake robot, near its start
-        values = status_values([s for s in probe.statuses("rcs_planner")
-                                if status_values(s).get("status") == "solved"][-1])
-        assert set(DIAGNOSTIC_KEYS) <= set(values) and values["obstacles"] == "2"
+        values = status_values([s for s in probe.statuses("rcs_planner") if both(s)][-1])
+        assert set(DIAGNOSTIC_KEYS) <= set(values)
         assert abs(float(values["travel_time_s"]) - 30.0) < 10.0
     finally:
         codes["planner"] = stop_ros_process(planner, planner_signal, STOP_S)
