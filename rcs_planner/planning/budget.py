@@ -187,20 +187,20 @@ class BudgetResult:
         solves (and whether its time ran out), and the chosen plan's penalty variant and travel-time
         bound."""
         return dict(self.budget, solves=self.solves, time_limited=self.time_limited,
-                    obstacle_weights=self.obstacle_weights,
                     obstacle_weight_factors=None if self.obstacle_weight_factors is None
                     else list(self.obstacle_weight_factors),
-                    travel_time_bound=self.travel_time_bound, track_relevance=self.track_relevance,
-                    relevance_spread=self.relevance_spread, track_width=self.track_width)
+                    travel_time_bound=self.travel_time_bound, **self.variant())
+
+    def variant(self) -> dict:
+        """The chosen plan's penalty variant, by its risk settings (:data:`VARIANT_KEYS`)."""
+        return {k: getattr(self, k) for k in VARIANT_KEYS}
 
     def risk_settings(self, scene: Scene) -> dict:
         """The chosen plan's risk settings for :meth:`Scene.with_risk` of ``scene``, a later scene of
         the same obstacles. Factors follow the obstacle ids when those are unique (1 for a new
         obstacle), else the obstacle order when the count is the same; else they are dropped."""
-        return {"weight": self.weight_used, "obstacle_weights": self.obstacle_weights,
-                "obstacle_weight_factors": self._factors_for(scene), "travel_time_bound": self.travel_time_bound,
-                "track_relevance": self.track_relevance, "relevance_spread": self.relevance_spread,
-                "track_width": self.track_width}
+        return {"weight": self.weight_used, "obstacle_weight_factors": self._factors_for(scene),
+                "travel_time_bound": self.travel_time_bound, **self.variant()}
 
     def _factors_for(self, scene: Scene) -> tuple[float, ...] | None:
         factors = self.obstacle_weight_factors
@@ -239,8 +239,7 @@ def plan_within_budget(planner: ScenePlanner, scene: Scene, *, time_budget: floa
     nominal = search.solve(search.scene.with_risk(weight=0.0), variants(search.scene)[0])
     if not nominal.solved:
         return BudgetResult(nominal, nominal.status.value, 0.0, math.nan, budget, search.solves, search.tried(),
-                            scene.risk.obstacle_weights, track_relevance=scene.risk.track_relevance,
-                            relevance_spread=scene.risk.relevance_spread, track_width=scene.risk.track_width)
+                            **{k: getattr(scene.risk, k) for k in VARIANT_KEYS})
     t_nominal = float(nominal.travel_time)
     if time_budget is not None:
         def meets(plan: Plan) -> bool:
@@ -265,9 +264,9 @@ def plan_within_budget(planner: ScenePlanner, scene: Scene, *, time_budget: floa
         status = RISK_UNATTAINABLE if status == "solved" else status
     r = found.settings["risk"]  # the risk settings the chosen plan was solved with
     return BudgetResult(found, status, float(r["weight"]), t_nominal, budget, search.solves, search.tried(),
-                        r["obstacle_weights"], r["obstacle_weight_factors"], tuple(o.id for o in scene.obstacles),
-                        r["travel_time_bound"], r["track_relevance"], r["relevance_spread"], time_limited,
-                        r["track_width"])
+                        obstacle_weight_factors=r["obstacle_weight_factors"],
+                        obstacle_ids=tuple(o.id for o in scene.obstacles),
+                        travel_time_bound=r["travel_time_bound"], time_limited=time_limited, **_variant_of(found))
 
 
 class _Search:
