@@ -72,7 +72,7 @@ from rcs_planner.planning.obstacles import (
 )
 from rcs_planner.planning.plan import Plan
 from rcs_planner.planning.risk import min_clearance
-from rcs_planner.planning.scene import TRACK_WIDTH, Obstacle, load_scene, resolve_scenario
+from rcs_planner.planning.scene import TRACK_WIDTH, Obstacle, Scene, load_scene, resolve_scenario
 from rcs_planner.ros.fake_obstacles import FakeObstaclePublisher, draw_true_velocities
 from rcs_planner.ros.node import PARAMETERS, RcsPlannerNode, check_parameter
 from rcs_planner.ros.scheduler import Ticket
@@ -113,6 +113,14 @@ def knots_plan(t, x, y) -> Plan:
     return Plan(status=Status.SOLVED, t=t, x=x, y=y, heading=None, speed=None, travel_time=float(t[-1]),
                 min_clearance=math.inf, solve_time=0.0, iterations=0, starts=1, risk_cost=0.0, nominal_cost=0.0,
                 sensitivity=np.zeros(t.size))
+
+
+def published_entry(planner: RcsPlannerNode, values: dict[str, str]) -> tuple[float, Plan, Scene] | None:
+    """The planner's history entry (start, plan, scene) of the published plan a status names by its
+    ``plan_start_s``; None when it published none with that start."""
+    start = float(values["plan_start_s"])
+    hits = [entry for entry in planner.history if abs(entry[0] - start) < 1e-6]
+    return hits[-1] if hits else None
 
 
 def clearance_of(path, scene) -> float:
@@ -389,9 +397,9 @@ def test_diagnostics_report_each_plan(graph: Graph):
     assert list(values)[:len(DIAGNOSTIC_KEYS)] == list(DIAGNOSTIC_KEYS)
     assert float(values["solve_time_ms"]) > 0.0
     assert int(values["iterations"]) >= 0 and int(values["starts"]) >= 1
-    entry = [e for e in graph.planner.history if abs(e[0] - float(values["plan_start_s"])) < 1e-6]
-    assert entry, "the status names a plan the planner did not publish"
-    _, plan, scene = entry[0]
+    entry = published_entry(graph.planner, values)
+    assert entry is not None, "the status names a plan the planner did not publish"
+    _, plan, scene = entry
     assert float(values["travel_time_s"]) == pytest.approx(plan.travel_time, rel=1e-5)
     assert plan.travel_time >= math.dist(scene.agent.start, scene.agent.goal) / scene.agent.max_speed - 1e-6
     assert 0.0 <= float(values["collision_probability"]) <= 1.0
@@ -400,15 +408,14 @@ def test_diagnostics_report_each_plan(graph: Graph):
     assert int(values["published_plans"]) >= 1
     # every solved status received, also one the heartbeat republished, pairs its figures with the
     # start of the plan they are of (the plans older than the history keeps are left out)
-    history = list(graph.planner.history)
-    published = {round(start * 1e6): plan for start, plan, _ in history}
+    oldest = graph.planner.history[0][0]
     checked = 0
     for s in graph.probe.statuses("rcs_planner"):
         v = status_values(s)
-        if v.get("status") == "solved" and float(v["plan_start_s"]) >= history[0][0]:
-            plan = published.get(round(float(v["plan_start_s"]) * 1e6))
-            assert plan is not None, f"a status names a plan the planner did not publish: {v}"
-            assert float(v["travel_time_s"]) == pytest.approx(plan.travel_time, rel=1e-5)
+        if v.get("status") == "solved" and float(v["plan_start_s"]) >= oldest:
+            entry = published_entry(graph.planner, v)
+            assert entry is not None, f"a status names a plan the planner did not publish: {v}"
+            assert float(v["travel_time_s"]) == pytest.approx(entry[1].travel_time, rel=1e-5)
             checked += 1
     assert checked >= 1
 
@@ -1040,9 +1047,9 @@ def test_a_new_goal_stops_a_running_budget_search(static: Static, monkeypatch: p
 def within_budget(planner: RcsPlannerNode, values: dict[str, str], budget: float) -> None:
     """The published plan a budget status names keeps its time budget, checked on the plan itself (the
     status's values have 6 digits), and the status reports its travel times."""
-    plans = [p for start, p, _ in planner.history if abs(start - float(values["plan_start_s"])) < 1e-6]
-    assert plans, f"the status names a plan the planner did not publish: {values}"
-    plan = plans[-1]
+    entry = published_entry(planner, values)
+    assert entry is not None, f"the status names a plan the planner did not publish: {values}"
+    plan = entry[1]
     assert plan.travel_time <= budget * plan.budget["nominal_travel_time"] * (1 + 1e-9)
     assert float(values["travel_time_s"]) == pytest.approx(plan.travel_time, rel=1e-5)
     assert float(values["nominal_travel_time_s"]) == pytest.approx(plan.budget["nominal_travel_time"], rel=1e-5)
