@@ -18,7 +18,7 @@ from rcs_planner.planning.planner import PlannerSettings, ScenePlanner, time_bou
 from rcs_planner.planning.scene import Agent, Obstacle, Scene, SceneError, load_scene, scenario_dir
 from rcs_planner.ros.scheduler import Ticket
 from rcs_planner.ros.worker import PlanJob, PlanningWorker, budget_risk
-from rcs_planner.tools.experiments.budget_study import unseen_layouts
+from rcs_planner.tools.experiments.budget_study import tuning_layouts
 
 
 @pytest.fixture(scope="module")
@@ -249,8 +249,8 @@ def test_a_second_guide_is_seeded_with_the_best_plan_of_the_ladder(planner, scen
 def test_the_factor_search_also_runs_from_each_other_relevance_with_the_solves_left(planner, monkeypatch):
     """After the factor searches from the best plan (and the guided chains' best), one runs from the
     best plan of each other relevance (track and spread relevance), within the solves left; the best
-    plan of all wins. On the unseen layout ``fast`` at +20% such a search finds the safer plan."""
-    scene = {layout.name: layout for layout in unseen_layouts()}["fast"]
+    plan of all wins. On the layout ``fast`` at +20% such a search finds the safer plan."""
+    scene = {layout.name: layout for layout in tuning_layouts()}["fast"]
     calls = []
     factor_search = budget._Search.factor_search
 

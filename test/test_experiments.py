@@ -135,15 +135,35 @@ def test_front_dominance_is_computed_from_the_points():
     assert common.front_dominates([], [], nominal_t, nominal_p)
 
 
-def test_unseen_layouts_have_one_uncertain_component_each():
+def test_the_study_layouts_have_one_uncertain_component_each_and_the_held_out_ones_are_new():
     from rcs_planner.planning.exact_risk import exactly_computable
     from rcs_planner.planning.scene import validate_scene
 
-    layouts = budget_study.unseen_layouts()
-    assert len({s.name for s in layouts}) == len(layouts) >= 4
-    for scene in layouts:
+    tuned, held_out = budget_study.tuning_layouts(), budget_study.held_out_layouts()
+    assert len(tuned) >= 4 and len(held_out) >= 4
+    names = [s.name for s in tuned + held_out]
+    assert len(set(names)) == len(names)
+    for scene in tuned + held_out:
         validate_scene(scene)
         assert exactly_computable(scene.obstacles)
+    # no held-out layout repeats the obstacles of a tuned one
+    assert not {s.obstacles for s in held_out} & {s.obstacles for s in tuned}
+
+
+def test_each_set_of_layouts_gets_its_sentence_computed_from_its_rows():
+    """The share of the limit's reduction at +10% and +20%, the cases below 90% by name, and the count
+    over every budget, for each set of layouts; a set without rows gets no sentence."""
+    from rcs_planner.tools.experiments import multi_obstacle_prose as prose
+
+    def rows(label, shares):
+        return [{"label": label, "budget": b, "share": s} for b, s in zip((1.05, 1.1, 1.2, 1.3), shares)]
+
+    h = {"held_out": [rows("a", [0.8, 0.95, 0.85, 0.91]), rows("b", [0.99, 0.92, 0.97, float("nan")])]}
+    text = prose._layout_set(h["held_out"], prose.LAYOUT_SETS["held_out"])
+    assert text.startswith("On 2 layouts held out from the budget search's design (a, b:")
+    assert "reach 85-97% of the limit's reduction" in text
+    assert "(3 of 4 cases at 90% or more; below it: a at +20%: 85.0%; 5 of 7 over all the budgets" in text
+    assert prose._layout_set([], prose.LAYOUT_SETS["tuned"]) == ""
 
 
 def test_codegen_reaches_the_planners_and_results_md_says_how_it_ran(tmp_path):

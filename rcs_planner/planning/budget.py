@@ -68,7 +68,7 @@ __all__ = ["INTERRUPTED", "MAX_SOLVES", "RISK_UNATTAINABLE", "BudgetResult", "ch
            "check_search_time", "check_time_budget", "plan_within_budget"]
 
 #: the default bound on a search's solves: the chains of the six penalty variants take about half of
-#: it on N = 10 and the factor searches the rest (with 200, the unseen layout ``late`` at +10% lost
+#: it on N = 10 and the factor searches the rest (with 200, the layout ``late`` at +10% lost
 #: its best plan: P_c 0.225 against 0.218)
 MAX_SOLVES = 300
 #: the weights tried in turn by a risk budget's chains, after the nominal plan
@@ -512,7 +512,7 @@ SEARCH_SPREAD = 0.25
 #: spread relevance: narrower than the default, it counts an obstacle's sensitivity mostly while
 #: the path is in the obstacle's strip, whose collision probability grows with the time spent there
 #: (with it, N = 10 at +10% came to 91.5% of the limit's reduction from 89.4%; alone, it lost the
-#: unseen layout ``late`` at +10%: 80% against 93%)
+#: layout ``late`` at +10%: 80% against 93%)
 SEARCH_TRACK_WIDTH = 1.25
 #: the relevances the search tries, as (``risk.track_relevance``, ``risk.relevance_spread``,
 #: ``risk.track_width``): the paper's, the track relevance, and the narrower track relevance with

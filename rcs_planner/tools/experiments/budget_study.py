@@ -1,5 +1,7 @@
 """The budget study of the multi-obstacle trade-off: time-budget plans against the risk limit on the
-sigma = 0.1 reading of the reference scenes and on layouts the planner was never tuned on."""
+sigma = 0.1 reading of the reference scenes, on the layouts the budget search was tuned on beyond the
+reference ones (:func:`tuning_layouts`), and on layouts held out from its design
+(:func:`held_out_layouts`)."""
 
 from __future__ import annotations
 
@@ -13,8 +15,10 @@ from rcs_planner.planning.scene import Agent, MonteCarloConfig, Obstacle, RiskCo
 from rcs_planner.tools.experiments.common import Context, Progress, scenario, write_table
 
 
-def budget_rows(planner: ScenePlanner, scene: Scene, factors: Sequence[float], label: str) -> list[dict]:
-    """The time-budget plan and the limit of ``scene`` at each budget factor (exact P_c)."""
+def budget_rows(planner: ScenePlanner, scene: Scene, factors: Sequence[float], label: str,
+                group: str = "") -> list[dict]:
+    """The time-budget plan and the limit of ``scene`` at each budget factor (exact P_c); each row
+    names its scene (``label``) and the set of layouts it belongs to (``group``)."""
     nominal = planner.plan(scene.with_risk(mode="none", weight=0.0))
     p0 = plan_risk(scene, nominal)
     out = []
@@ -25,7 +29,8 @@ def budget_rows(planner: ScenePlanner, scene: Scene, factors: Sequence[float], l
         lim = risk_limit(scene, factor * nominal.travel_time, seeds=[(found.plan.t, found.plan.positions)])
         red = 1.0 - p / p0 if p0 > 0 else math.nan
         lim_red = 1.0 - lim.collision_probability / p0 if p0 > 0 else math.nan
-        out.append({"label": label, "budget": factor, "nominal_P_c": p0, "rcs_P_c": p, "rcs_reduction": red,
+        out.append({"label": label, "group": group, "budget": factor, "nominal_P_c": p0, "rcs_P_c": p,
+                    "rcs_reduction": red,
                     "limit_P_c": lim.collision_probability, "limit_reduction": lim_red,
                     "share": red / lim_red if lim_red and lim_red > 0 else math.nan,
                     "lower_bound": lim.lower_bound, "alpha": found.weight_used,
@@ -34,58 +39,83 @@ def budget_rows(planner: ScenePlanner, scene: Scene, factors: Sequence[float], l
     return out
 
 
-def unseen_layouts() -> list[Scene]:
-    """Crossing layouts the planner was never tuned on: diagonal motion, faster obstacles, later
-    start times, static obstacles, another heading of the robot (one uncertain velocity component
-    each, so the exact P_c applies)."""
-    agent = Agent(model="unicycle", start=(0.0, 0.0), goal=(30.0, 0.0), max_speed=1.0)
-    risk = RiskConfig(weight=0.33)
-    out = []
+def _layout(name: str, obstacles: Sequence[Obstacle], agent: Agent | None = None) -> Scene:
+    """A study layout of these obstacles: the agent from (0, 0) to (30, 0) at 1 m/s unless given,
+    safe distance 1 m, alpha 0.33."""
+    agent = agent or Agent(model="unicycle", start=(0.0, 0.0), goal=(30.0, 0.0), max_speed=1.0)
+    return Scene(name=name, agent=agent, safe_distance=1.0, obstacles=tuple(obstacles), risk=RiskConfig(weight=0.33),
+                 monte_carlo=MonteCarloConfig(samples=1000, seed=0))
 
-    def layout(name: str, obstacles: Sequence[Obstacle], agent: Agent = agent) -> Scene:
-        """A scene of these obstacles with the common settings."""
-        return Scene(name=name, agent=agent, safe_distance=1.0, obstacles=tuple(obstacles), risk=risk,
-                     monte_carlo=MonteCarloConfig(samples=1000, seed=0))
 
-    out.append(layout("diagonal", [Obstacle((8.0 + 7.0 * i, 6.0 * (-1) ** i), (0.15 * (-1) ** i, -0.25 * (-1) ** i),
-                                            (0.0, 0.1), id=str(i)) for i in range(3)]))
-    out.append(layout("fast", [Obstacle((10.0 * (i + 1) - 2.0, 12.0 * (-1) ** i), (0.0, -0.5 * (-1) ** i),
-                                        (0.0, 0.1), id=str(i)) for i in range(3)]))
-    out.append(layout("late", [Obstacle((6.0 + 6.0 * i, 8.0 * (-1) ** i), (0.0, -0.25 * (-1) ** i), (0.0, 0.1),
-                                        id=str(i)) for i in range(4)]))
-    out.append(layout("static", [Obstacle((10.0, 2.5), (0.0, 0.0), (0.0, 0.1), id="s0"),
-                                 Obstacle((20.0, -2.5), (0.0, 0.0), (0.0, 0.1), id="s1"),
-                                 Obstacle((15.0, 5.0), (0.0, -0.3), (0.0, 0.1), id="c0")]))
-    out.append(layout("heading", [Obstacle((8.0 + 7.0 * i, 8.0 + 5.0 * (-1) ** i), (0.25, 0.0), (0.1, 0.0),
-                                           id=str(i)) for i in range(3)],
-                      agent=Agent(model="unicycle", start=(0.0, 0.0), goal=(21.0, 21.0), max_speed=1.0)))
-    return out
+def tuning_layouts() -> list[Scene]:
+    """Crossing layouts beyond the reference ones: diagonal motion, faster obstacles, later start
+    times, static obstacles, another heading of the robot (one uncertain velocity component each, so
+    the exact P_c applies). They were made as layouts the planner had never seen, but the budget
+    search's constants (its track widths, its bound on solves) were since chosen with them in view:
+    :func:`held_out_layouts` are the layouts it has not seen."""
+    return [
+        _layout("diagonal", [Obstacle((8.0 + 7.0 * i, 6.0 * (-1) ** i), (0.15 * (-1) ** i, -0.25 * (-1) ** i),
+                                      (0.0, 0.1), id=str(i)) for i in range(3)]),
+        _layout("fast", [Obstacle((10.0 * (i + 1) - 2.0, 12.0 * (-1) ** i), (0.0, -0.5 * (-1) ** i), (0.0, 0.1),
+                                  id=str(i)) for i in range(3)]),
+        _layout("late", [Obstacle((6.0 + 6.0 * i, 8.0 * (-1) ** i), (0.0, -0.25 * (-1) ** i), (0.0, 0.1), id=str(i))
+                         for i in range(4)]),
+        _layout("static", [Obstacle((10.0, 2.5), (0.0, 0.0), (0.0, 0.1), id="s0"),
+                           Obstacle((20.0, -2.5), (0.0, 0.0), (0.0, 0.1), id="s1"),
+                           Obstacle((15.0, 5.0), (0.0, -0.3), (0.0, 0.1), id="c0")]),
+        _layout("heading", [Obstacle((8.0 + 7.0 * i, 8.0 + 5.0 * (-1) ** i), (0.25, 0.0), (0.1, 0.0), id=str(i))
+                            for i in range(3)],
+                agent=Agent(model="unicycle", start=(0.0, 0.0), goal=(21.0, 21.0), max_speed=1.0)),
+    ]
+
+
+def held_out_layouts() -> list[Scene]:
+    """Crossing layouts held out from the budget search's design: fixed after its last change, and
+    not used to choose any of its settings. Six obstacles 4 m apart; a safe distance and a speed
+    variance of each obstacle's own; every obstacle from the same side; an oblique start-goal line
+    with obstacles moving along x (one uncertain velocity component each)."""
+    oblique = Agent(model="unicycle", start=(0.0, 0.0), goal=(24.0, -12.0), max_speed=1.0)
+    return [
+        _layout("crowd", [Obstacle((5.0 + 4.0 * i, (7.0 + i % 3) * (-1) ** i),
+                                   (0.0, -(0.25 + 0.05 * (i % 3)) * (-1) ** i), (0.0, 0.1), id=str(i))
+                          for i in range(6)]),
+        _layout("radii", [Obstacle((8.0, 8.0), (0.0, -0.3), (0.0, 0.05), id="a", radius=0.6),
+                          Obstacle((15.0, -7.0), (0.0, 0.25), (0.0, 0.1), id="b", radius=1.5),
+                          Obstacle((23.0, 9.0), (0.0, -0.3), (0.0, 0.2), id="c", radius=1.0)]),
+        _layout("same_side", [Obstacle((8.0 + 7.0 * i, 8.0), (0.0, -(0.3 - 0.05 * i)), (0.0, 0.1), id=str(i))
+                              for i in range(3)]),
+        _layout("oblique", [Obstacle((4.0, -3.0), (0.3, 0.0), (0.1, 0.0), id="0"),
+                            Obstacle((16.0, -6.0), (-0.3, 0.0), (0.1, 0.0), id="1"),
+                            Obstacle((12.0, -9.0), (0.3, 0.0), (0.1, 0.0), id="2")], agent=oblique),
+    ]
 
 
 def sweep(ctx: Context, planner: ScenePlanner, counts: Sequence[int], factors: Sequence[float],
           progress: Progress) -> dict:
     """The budget rows of the sigma = 0.1 reading of each multi_n<N> scene and (not in a quick run) of
-    the :func:`unseen_layouts`, one list per scene."""
+    the :func:`tuning_layouts` and the :func:`held_out_layouts`, one list per scene, by set."""
     sd01 = []
     for n in counts:
         scene = scenario(f"multi_n{n}_sd01")
-        sd01.append(budget_rows(planner, scene, factors, label=f"N = {n}, sigma = 0.1"))
+        sd01.append(budget_rows(planner, scene, factors, label=f"N = {n}, sigma = 0.1", group="sigma = 0.1"))
         progress.step(f"sd01 N={n}")
-    unseen = []
-    for scene in ([] if ctx.quick else unseen_layouts()):
-        unseen.append(budget_rows(planner, scene, factors, label=scene.name))
-        progress.step(f"unseen {scene.name}")
-    return {"sd01": sd01, "unseen": unseen}
+    out = {"sd01": sd01}
+    for key, group, layouts in (("tuned", "tuned on", tuning_layouts), ("held_out", "held out", held_out_layouts)):
+        out[key] = []
+        for scene in ([] if ctx.quick else layouts()):
+            out[key].append(budget_rows(planner, scene, factors, label=scene.name, group=group))
+            progress.step(f"{key} {scene.name}")
+    return out
 
 
 def write_budget_table(ctx: Context, studies: Sequence[Sequence[dict]]) -> str:
     """results/multi_obstacle_budgets from the budget rows of each scene; returns the markdown."""
     study_rows = [dict(r, layout=r["label"]) for rows_ in studies for r in rows_]
     return write_table(ctx, "multi_obstacle_budgets", study_rows,
-                       ["layout", "budget", "nominal_P_c", "rcs_P_c", "rcs_reduction", "limit_P_c",
+                       ["layout", "group", "budget", "nominal_P_c", "rcs_P_c", "rcs_reduction", "limit_P_c",
                         "limit_reduction", "share", "lower_bound", "alpha", "weights", "track", "spread", "width",
                         "solves"],
-                       {"budget": "t_f budget [x nominal]", "nominal_P_c": "nominal P_c",
+                       {"group": "layouts", "budget": "t_f budget [x nominal]", "nominal_P_c": "nominal P_c",
                         "rcs_P_c": "RCS P_c (time budget)", "rcs_reduction": "RCS reduction",
                         "limit_P_c": "limit P_c", "limit_reduction": "limit reduction",
                         "share": "RCS / limit reduction", "lower_bound": "lower bound P_c",

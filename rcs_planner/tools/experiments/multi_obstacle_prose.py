@@ -80,8 +80,35 @@ def prose(h: dict) -> str:
     )
 
 
+#: the sets of layouts of the budget study beyond the reference scenes, by their key in the headline
+LAYOUT_SETS = {
+    "tuned": "layouts the budget search was tuned on beyond the reference ones ({names}; made as unseen "
+             "layouts, but the search's settings were since chosen with them in view)",
+    "held_out": "layouts held out from the budget search's design ({names}: fixed after its last change and "
+                "used to choose none of its settings)",
+}
+
+
+def _layout_set(layouts: list[list[dict]], what: str) -> str:
+    """The sentence on one set of layouts: the share of the limit's reduction at +10% and +20%, the
+    cases below 90%, and the count over all the budgets of the table; empty without rows."""
+    rows = [r for rows in layouts for r in rows if r["share"] == r["share"]]
+    ok = [r for r in rows if r["budget"] in (1.1, 1.2)]
+    if not ok:
+        return ""
+    names = ", ".join(dict.fromkeys(r["label"] for r in rows))
+    low = "; ".join(f"{r['label']} at +{(r['budget'] - 1) * 100:.0f}%: {100 * r['share']:.1f}%" for r in ok
+                    if r["share"] < 0.9)
+    return (f"On {len(layouts)} {what.format(names=names)}, the time-budget plans reach "
+            f"{span([100 * r['share'] for r in ok], 0)}% of the limit's reduction at +10% and +20% "
+            f"({sum(r['share'] >= 0.9 for r in ok)} of {len(ok)} cases at 90% or more"
+            + (f"; below it: {low}" if low else "") + f"; {sum(r['share'] >= 0.9 for r in rows)} of {len(rows)} "
+            "over all the budgets of the table).")
+
+
 def prose_limits(h: dict) -> str:
-    """What the risk limit, the time-budget plans, the sigma = 0.1 reading and the unseen layouts show."""
+    """What the risk limit, the time-budget plans, the sigma = 0.1 reading and the other layouts (tuned on
+    and held out) show."""
     head = h["headline"]
     if not all("limit" in v for v in head.values()):
         return ""
@@ -178,7 +205,7 @@ def prose_limits(h: dict) -> str:
                 r["label"] for r in sd if r["rcs_reduction"] >= PAPER_REDUCTION) if any(
                 r["rcs_reduction"] >= PAPER_REDUCTION for r in sd) else "The paper's 95% is not reached") + ".")
     searches = [b for v in head.values() for b in v["rcs_budget"].values()] + [
-        r for key in ("sd01", "unseen") for rows in h.get(key, []) for r in rows]
+        r for key in ("sd01", *LAYOUT_SETS) for rows in h.get(key, []) for r in rows]
     if searches:
         crossing = sum(b["weights"] == "crossing_time" for b in searches)
         out.append(f"The crossing-time weights give the chosen plan in {crossing} of the "
@@ -186,15 +213,8 @@ def prose_limits(h: dict) -> str:
                    f"others; the track relevance is on in {sum(b['track'] for b in searches)} of them, and the "
                    f"spread relevance in {sum(bool(b['spread']) for b in searches)}; the track width is "
                    f"{SEARCH_TRACK_WIDTH:g} in {sum(b.get('width') == SEARCH_TRACK_WIDTH for b in searches)}.")
-    un = [r for rows in h.get("unseen", []) for r in rows if r["share"] == r["share"]]
-    if un:
-        ok = [r for r in un if r["budget"] in (1.1, 1.2)]
-        low = "; ".join(f"{r['label']} at +{(r['budget'] - 1) * 100:.0f}%: {100 * r['share']:.1f}%" for r in ok
-                        if r["share"] < 0.9)
-        out.append(f"On {len(h['unseen'])} layouts the planner was never tuned on (diagonal motion, faster "
-                   "obstacles, later crossings, static obstacles, another heading), the time-budget plans reach "
-                   f"{span([100 * r['share'] for r in ok], 0)}% of the limit's reduction at +10% and +20% "
-                   f"({sum(r['share'] >= 0.9 for r in ok)} of {len(ok)} cases at 90% or more"
-                   + (f"; below it: {low}" if low else "") + f"; {sum(r['share'] >= 0.9 for r in un)} of {len(un)} "
-                   "over all the budgets of the table).")
+    for key, what in LAYOUT_SETS.items():
+        sentence = _layout_set(h.get(key, []), what)
+        if sentence:
+            out.append(sentence)
     return " ".join(out) + " "
