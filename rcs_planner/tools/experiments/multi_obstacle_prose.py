@@ -92,7 +92,7 @@ LAYOUT_SETS = {
 def _layout_set(layouts: list[list[dict]], what: str) -> str:
     """The sentence on one set of layouts: the share of the limit's reduction at +10% and +20%, the
     cases below 90%, and the count over all the budgets of the table; empty without rows."""
-    rows = [r for rows in layouts for r in rows if r["share"] == r["share"]]
+    rows = [r for scene_rows in layouts for r in scene_rows if r["share"] == r["share"]]
     ok = [r for r in rows if r["budget"] in (1.1, 1.2)]
     if not ok:
         return ""
