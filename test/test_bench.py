@@ -308,3 +308,20 @@ def test_stopping_a_node_process_escalates_to_its_process_group():
         time.sleep(0.05)
     else:
         pytest.fail("the stubborn process's child outlived stop_processes")
+
+
+def test_the_machine_line_reports_the_measured_load_not_a_fixed_claim(monkeypatch):
+    """The report's machine line gives the load average read when it is written, and nothing about the
+    machine that the run did not measure."""
+    from rcs_planner.tools.bench import report
+
+    monkeypatch.setattr(os, "getloadavg", lambda: (1.25, 0.5, 0.25))
+    line = report.environment()[0]
+    assert f"{os.cpu_count()} logical cores" in line and "1-minute load average 1.25" in line
+    assert "shared with other work" not in line
+
+    def unknown():
+        raise OSError("no load average here")
+
+    monkeypatch.setattr(os, "getloadavg", unknown)
+    assert "load average" not in report.environment()[0]

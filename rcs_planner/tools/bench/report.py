@@ -16,8 +16,16 @@ from rcs_planner.tools.bench.config import SECTIONS, SUMMARY_HEADER, TITLES, Sec
 from rcs_planner.tools.bench.stats import table
 
 
+def _load() -> str:
+    """The machine's 1-minute load average, as a clause of the machine line ("" where it is unknown)."""
+    try:
+        return f"; 1-minute load average {os.getloadavg()[0]:.2f} when the report was written"
+    except (AttributeError, OSError):
+        return ""
+
+
 def environment() -> list[str]:
-    """Machine and library versions."""
+    """Machine (with its load when the report was written) and library versions."""
     import scipy
 
     cpu = None
@@ -29,9 +37,8 @@ def environment() -> list[str]:
     if cpu is None:  # platform.processor() may run a command: only when the CPU model is not known
         cpu = platform.processor() or platform.machine()
     return [
-        f"- {cpu}, {os.cpu_count()} logical cores, {platform.system()}; the machine was shared with other work "
-        "while this ran, so single figures are noisy (medians and p95 are reported; with few runs the p95 is "
-        "close to the largest)",
+        f"- {cpu}, {os.cpu_count()} logical cores, {platform.system()}{_load()}; medians and p95 are reported (with "
+        "few runs the p95 is close to the largest)",
         f"- Python {platform.python_version()}, CasADi {ca.__version__} (Ipopt with MUMPS), NumPy "
         f"{np.__version__}, SciPy {scipy.__version__}",
     ]
