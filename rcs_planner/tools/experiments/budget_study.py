@@ -90,6 +90,17 @@ def held_out_layouts() -> list[Scene]:
     ]
 
 
+def _layout_sets(ctx: Context) -> list[tuple[str, str, list[Scene]]]:
+    """(headline key, set name, layouts) of each set beyond the sigma = 0.1 reading; none in a quick run."""
+    return [("tuned", "tuned on", [] if ctx.quick else tuning_layouts()),
+            ("held_out", "held out", [] if ctx.quick else held_out_layouts())]
+
+
+def steps(ctx: Context, counts: Sequence[int]) -> int:
+    """The progress steps of :func:`sweep`: one per scene."""
+    return len(counts) + sum(len(layouts) for _key, _group, layouts in _layout_sets(ctx))
+
+
 def sweep(ctx: Context, planner: ScenePlanner, counts: Sequence[int], factors: Sequence[float],
           progress: Progress) -> dict:
     """The budget rows of the sigma = 0.1 reading of each multi_n<N> scene and (not in a quick run) of
@@ -100,9 +111,9 @@ def sweep(ctx: Context, planner: ScenePlanner, counts: Sequence[int], factors: S
         sd01.append(budget_rows(planner, scene, factors, label=f"N = {n}, sigma = 0.1", group="sigma = 0.1"))
         progress.step(f"sd01 N={n}")
     out = {"sd01": sd01}
-    for key, group, layouts in (("tuned", "tuned on", tuning_layouts), ("held_out", "held out", held_out_layouts)):
+    for key, group, layouts in _layout_sets(ctx):
         out[key] = []
-        for scene in ([] if ctx.quick else layouts()):
+        for scene in layouts:
             out[key].append(budget_rows(planner, scene, factors, label=scene.name, group=group))
             progress.step(f"{key} {scene.name}")
     return out

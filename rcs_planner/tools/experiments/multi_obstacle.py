@@ -169,7 +169,8 @@ def run(ctx: Context) -> dict:
     planner = ctx.planner(max_starts=MULTI_MAX_STARTS)
     n_sweep = sum(len(settings[k]) for k in ("weights", "naive_weights", "doc_weights", "deltas"))
     progress = Progress("multi_obstacle",
-                        len(counts) * (1 + n_sweep + len(budget_factors) + len(settings["front_factors"])))
+                        len(counts) * (1 + n_sweep + len(budget_factors) + len(settings["front_factors"]))
+                        + budget_study.steps(ctx, counts))
     data = sweep(ctx, planner, settings, progress)
     study = budget_study.sweep(ctx, planner, counts, budget_factors, progress)
     rows, headline = data["rows"], data["headline"]
