@@ -175,7 +175,7 @@ def run(ctx: Context) -> dict:
     study = budget_study.sweep(ctx, planner, counts, budget_factors, progress)
     rows, headline = data["rows"], data["headline"]
     figures = multi_obstacle_plots.plot(ctx, rows, data["plans"], counts, settings["weights"])
-    study_table = budget_study.write_budget_table(ctx, study["sd01"] + study["tuned"] + study["held_out"])
+    study_table = budget_study.write_budget_table(ctx, [scene_rows for part in study.values() for scene_rows in part])
     columns = ["N", "method", "param", "status", "T", "min_clearance", "P_c", "solve_s", "starts"]
     table = write_table(ctx, "multi_obstacle", rows, columns,
                         {**PLAN_HEADERS, "param": "alpha or delta [m]"})
@@ -183,8 +183,7 @@ def run(ctx: Context) -> dict:
     return {"figures": figures,
             "tables": {"multi_obstacle_summary": summary, "multi_obstacle_budgets": study_table,
                        "multi_obstacle": table},
-            "sd01": study["sd01"], "tuned": study["tuned"], "held_out": study["held_out"],
-            "budget_factors": budget_factors,
+            **study, "budget_factors": budget_factors,
             "headline": headline, "rows": rows, "doc_S_max": data["doc_S_max"], "max_starts": MULTI_MAX_STARTS,
             "weights": settings["weights"], "naive_weights": settings["naive_weights"],
             "doc_weights": settings["doc_weights"], "deltas": settings["deltas"]}
