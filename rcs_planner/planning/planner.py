@@ -49,6 +49,7 @@ from rcs_planner.core.transcription import DirectCollocation, MultipleShooting
 from rcs_planner.planning.exact_risk import RiskEstimate, plan_collision_risk
 from rcs_planner.planning.guesses import initial_guesses, shifted_guess
 from rcs_planner.planning.obstacles import crossing_weights, spread_rates, track_normals
+from rcs_planner.planning.penalty import distance_terms
 from rcs_planner.planning.plan import Plan
 from rcs_planner.planning.risk import min_clearance
 from rcs_planner.planning.scene import Scene, validate_scene
@@ -270,19 +271,10 @@ class _SceneProblem:
             g = indicator * (radius**2 - (agent[1] - centre[1]) ** 2)
             weight = scale = None
         else:
-            lam = float(risk.constraint_power)
-            dist2 = ca.sumsqr(agent - centre) + 1e-12
-            g = radius**lam - dist2 ** (lam / 2.0)
-            # the track relevance (risk.track_relevance): 1 near the line the uncertain velocity
-            # component moves the obstacle along, fading off it (a normal 0 makes it 1 everywhere)
-            weight = None
-            if self.track:
-                normal = obstacle.data("track_normal", 2)
-                ratio2 = ca.dot(agent - centre, normal) ** 2 / (obstacle.data("track_width") * radius) ** 2
-                weight = ca.exp(-(ratio2**2))
-            # the spread relevance (risk.relevance_spread k): rho(g / s), s = sqrt(1 + (k sigma t)^2)^lambda
-            # with sigma t the spread of the obstacle's predicted position
-            scale = ca.sqrt(1.0 + (obstacle.data("spread_rate") * ocp.t) ** 2) ** lam if self.spread else None
+            g, weight, scale = distance_terms(
+                agent, centre, radius, float(risk.constraint_power), ocp.t,
+                (obstacle.data("track_normal", 2), obstacle.data("track_width")) if self.track else None,
+                obstacle.data("spread_rate") if self.spread else None)
         obstacle.add_path_constraint(g, name="obstacle", relevance_weight=weight, relevance_scale=scale)
         self.ocp = ocp
         risk_settings = RiskSettings(mode=risk.mode, weight=risk.weight, relevance=risk.relevance,

@@ -16,6 +16,7 @@ from rcs_planner.tools.experiments import (
     relevance,
     sensitivity_map,
     single_obstacle,
+    turns,
 )
 
 #: Section title and prose of each experiment, in the order of RESULTS.md.
@@ -26,6 +27,7 @@ SECTIONS: dict[str, tuple[str, Callable[[dict], str]]] = {
     "constraint_forms": (constraint_forms.TITLE, constraint_forms.prose),
     "car_vs_train": (car_vs_train.TITLE, car_vs_train.prose),
     "multi_obstacle": (multi_obstacle.TITLE, multi_obstacle_prose.prose),
+    "turns": (turns.TITLE, turns.prose),
 }
 
 

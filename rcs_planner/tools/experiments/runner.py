@@ -19,6 +19,7 @@ from rcs_planner.tools.experiments import (
     relevance,
     sensitivity_map,
     single_obstacle,
+    turns,
 )
 from rcs_planner.tools.experiments.common import Context
 from rcs_planner.tools.experiments.results import write_results
@@ -31,6 +32,7 @@ EXPERIMENTS: dict[str, Callable[[Context], dict]] = {
     "constraint_forms": constraint_forms.run,
     "car_vs_train": car_vs_train.run,
     "multi_obstacle": multi_obstacle.run,
+    "turns": turns.run,
 }
 
 
