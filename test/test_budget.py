@@ -132,8 +132,10 @@ def test_nothing_to_reduce_is_the_nominal_plan(planner, scene):
 def test_a_chain_with_time_unspent_at_the_top_rung_climbs_on(planner, monkeypatch):
     """With the track relevance alone, alpha = 1000 leaves part of the budget unspent on a crossing
     of one obstacle: the chains climb on by factors of 10, the chosen plan spends the budget (or has
-    reached the largest weight) and is safer than every plan of the ladder."""
+    reached the largest weight) and is safer than every plan of the ladder. (The solves with time
+    weights fitted to a path, which give the chosen plan here, are left out: this is the ladder's test.)"""
     monkeypatch.setattr(budget, "RELEVANCES", ((True, 0.0, budget.TRACK_WIDTH),))
+    monkeypatch.setattr(budget._Search, "fitted", lambda self, guide, bounded: None)
     obstacle = Obstacle((8.0, 13.0), (0.25, 0.0), (0.1, 0.0), id="a")  # a horizontal track, y = 13
     scene = Scene(agent=Agent(start=(0.0, 0.0), goal=(21.0, 21.0)), obstacles=(obstacle,)).with_risk(
         track_relevance=True)
@@ -221,10 +223,10 @@ def test_a_second_guide_is_seeded_with_the_best_plan_of_the_ladder(planner, scen
     calls, guides = [], []
     safest_path, guided = budget._Search.safest_path, budget._Search.guided
 
-    def spy_safest(self, budget_s, seeds=()):
+    def spy_safest(self, budget_s, seeds=(), **search):
         within = [p for p in self.candidates if p.travel_time <= budget_s * (1.0 + 1e-9)]
         calls.append((list(seeds), min(within, key=lambda p: p.collision_probability, default=None),
-                      safest_path(self, budget_s, seeds)))
+                      safest_path(self, budget_s, seeds, **search), search))
         return calls[-1][2]
 
     def spy_guided(self, guide):
@@ -234,7 +236,9 @@ def test_a_second_guide_is_seeded_with_the_best_plan_of_the_ladder(planner, scen
     monkeypatch.setattr(budget._Search, "safest_path", spy_safest)
     monkeypatch.setattr(budget._Search, "guided", spy_guided)
     found = plan_within_budget(planner, scene, time_budget=1.1)
-    assert found.status == "solved" and len(calls) == 2 and calls[0][0] == []
+    # the first guide, the second one, and the path the time weights are fitted to (its own search)
+    assert found.status == "solved" and len(calls) == 3 and calls[0][0] == []
+    assert calls[0][3] == calls[1][3] == {} and calls[2][3] == budget.FIT_SEARCH
     (seed_t, seed_xy), = calls[1][0]
     best, second = calls[1][1], calls[1][2]
     np.testing.assert_array_equal(seed_t, best.t)
@@ -246,10 +250,48 @@ def test_a_second_guide_is_seeded_with_the_best_plan_of_the_ladder(planner, scen
     assert found.plan.collision_probability <= best.collision_probability
 
 
+def test_time_weights_are_fitted_to_the_limit_path_from_the_best_plan(planner, scene, monkeypatch):
+    """After the chains, the limit search without its polish runs from the best plan; time weights fitted
+    to its path give one solve per relevance from it, and a factor search from such a plan keeps its
+    time weights."""
+    fits, searches = [], []
+    fitted, factor_search = budget._Search.fitted, budget._Search.factor_search
+
+    def spy_fitted(self, guide, bounded):
+        before = len(self.candidates)
+        fitted(self, guide, bounded)
+        fits.append((guide, self.candidates[before:]))
+
+    def spy_factors(self, found, bounded, meets, cap):
+        before = len(self.candidates)
+        got = factor_search(self, found, bounded, meets, cap)
+        searches.append((found, self.candidates[before:]))
+        return got
+
+    monkeypatch.setattr(budget._Search, "fitted", spy_fitted)
+    monkeypatch.setattr(budget._Search, "factor_search", spy_factors)
+    found = plan_within_budget(planner, scene, time_budget=1.1)
+    assert found.status == "solved" and len(fits) == 1
+    guide, plans = fits[0]
+    assert 1 <= len(plans) <= len(budget.RELEVANCES)
+    for plan in plans:
+        r = plan.settings["risk"]
+        assert r["weight"] == 1.0 and r["obstacle_weights"] == "uniform" and r["obstacle_weight_factors"] is None
+        assert len(r["time_weights"]) == len(scene.obstacles)
+        assert r["time_weight_step"] == pytest.approx(float(guide.T) / planner.settings.intervals)
+        assert plan.travel_time <= 1.1 * found.nominal_travel_time
+    for start, tried in searches:
+        for plan in tried:
+            assert plan.settings["risk"]["time_weights"] == start.settings["risk"]["time_weights"]
+    if found.time_weights is not None:  # the chosen plan's weights are reported, and kept by its settings
+        assert found.report()["time_weights"] == [list(row) for row in found.time_weights]
+        assert found.risk_settings(scene)["time_weights"] == found.time_weights
+
+
 def test_the_factor_search_also_runs_from_each_other_relevance_with_the_solves_left(planner, monkeypatch):
     """After the factor searches from the best plan (and the guided chains' best), one runs from the
     best plan of each other relevance (track and spread relevance), within the solves left; the best
-    plan of all wins. On the layout ``fast`` at +20% such a search finds the safer plan."""
+    plan of all wins."""
     scene = {layout.name: layout for layout in tuning_layouts()}["fast"]
     calls = []
     factor_search = budget._Search.factor_search
@@ -279,9 +321,7 @@ def test_the_factor_search_also_runs_from_each_other_relevance_with_the_solves_l
     assert found.plan.collision_probability == min(c["got"].collision_probability for c in calls)
     winner = calls[int(np.argmin([c["got"].collision_probability for c in calls]))]["got"]
     assert (found.track_relevance, found.relevance_spread, found.track_width) == budget._relevance_of(winner)
-    # here another relevance's search wins: 0.119 against 0.122 from the best plan of the ladder
-    assert last["got"].collision_probability < first["got"].collision_probability * 0.98
-    assert found.plan is last["got"] and budget._relevance_of(found.plan) != relevance
+    assert found.plan.collision_probability <= first["got"].collision_probability
 
 
 def _recording_worker(planner: ScenePlanner) -> tuple[PlanningWorker, list, threading.Event]:

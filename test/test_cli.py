@@ -122,6 +122,10 @@ def test_time_budget_gives_the_lowest_risk_plan_within_it(tmp_path):
     assert data["budget"]["relevance_spread"] == data["settings"]["risk"]["relevance_spread"]
     assert data["budget"]["track_width"] == data["settings"]["risk"]["track_width"]
     assert factors is None or (len(factors) == 2 and min(factors) > 0.0)
+    # time weights fitted to a path, if the chosen plan has them: the plan's own, one row per obstacle
+    rows = data["budget"]["time_weights"]
+    assert rows == data["settings"]["risk"]["time_weights"]
+    assert rows is None or (len(rows) == 2 and min(min(row) for row in rows) >= 0.0)
     # lower than the nominal plan's exact P_c
     scene = load_scene(scenario_dir() / "multi_n2.yaml")
     t = np.linspace(0.0, data["nominal_travel_time"], 41)
@@ -136,6 +140,7 @@ def test_risk_budget_is_met_or_reported_unattainable(tmp_path):
     assert data["budget"] == {"kind": "risk", "value": 0.2, "solves": data["budget"]["solves"], "time_limited": False,
                               "obstacle_weights": data["settings"]["risk"]["obstacle_weights"],
                               "obstacle_weight_factors": None, "travel_time_bound": None,
+                              "time_weights": None, "time_weight_start": 0.0, "time_weight_step": 1.0,
                               "track_relevance": data["settings"]["risk"]["track_relevance"],
                               "relevance_spread": data["settings"]["risk"]["relevance_spread"],
                               "track_width": data["settings"]["risk"]["track_width"]}

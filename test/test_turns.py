@@ -8,13 +8,15 @@ import math
 import numpy as np
 import pytest
 
-from rcs_planner.planning.penalty import penalty_terms
-from rcs_planner.planning.planner import PlannerSettings, ScenePlanner, obstacle_weights
+from rcs_planner.planning.penalty import obstacle_weights, penalty_terms
+from rcs_planner.planning.planner import PlannerSettings, ScenePlanner
 from rcs_planner.planning.scene import Agent, MonteCarloConfig, Obstacle, RiskConfig, Scene
 from rcs_planner.tools.experiments.common import scenario
 from rcs_planner.tools.experiments.turns import prose, turn_test
 
-VARIANTS = [{"track_relevance": False}, {"track_relevance": True, "relevance_spread": 0.25, "track_width": 1.25}]
+VARIANTS = [{"track_relevance": False}, {"track_relevance": True, "relevance_spread": 0.25, "track_width": 1.25},
+            {"time_weights": ((0.5, 2.0, 1.0), (1.0, 1.0, 3.0), (2.0, 0.5, 0.25)), "time_weight_start": 2.0,
+             "time_weight_step": 12.0}]
 
 
 @pytest.fixture(scope="module")

@@ -9,7 +9,12 @@ either side of the start-goal line at 2, 4 and 6 safe distances
 crossing-obstacle layouts: homotopy classes the multi-start's continuation does not reach). A time
 budget adds a guided chain: from the safest open-loop path that a quick exact-P_c search finds
 within the budget (:meth:`_Search.guide`), which may pass each obstacle on another side, and after
-the ladder a second guide: the same search seeded with the best plan so far. There is one set of
+the ladder a second guide: the same search seeded with the best plan so far. Then the limit search
+without its stochastic polish (:data:`FIT_SEARCH`) runs from the best plan, and for each relevance
+one solve starts from its path with time-varying obstacle weights fitted to it
+(``risk.time_weights``, :func:`rcs_planner.planning.penalty.fit_time_weights`: the weights that make
+that path as near an RCS optimum as they can; :meth:`_Search.fitted`); a factor search from such a
+plan keeps its time weights. There is one set of
 chains for each variant of the penalty (:func:`variants`: the scene's own first), and a chain that
 reaches the path of another of its set is dropped. The variants are each
 per-obstacle weighting (``risk.obstacle_weights``) with each of three relevances
@@ -57,9 +62,12 @@ from typing import Callable, Sequence
 
 import numpy as np
 
+from rcs_planner.core.solver import Guess
+from rcs_planner.planning.budget_options import check_risk_budget, check_search_time, check_time_budget
 from rcs_planner.planning.exact_risk import exactly_computable
 from rcs_planner.planning.guesses import path_guess, swing_guesses
 from rcs_planner.planning.limit import RiskLimit, risk_limit
+from rcs_planner.planning.penalty import fit_time_weights
 from rcs_planner.planning.plan import Plan
 from rcs_planner.planning.planner import ScenePlanner, attach_risk
 from rcs_planner.planning.scene import OBSTACLE_WEIGHTS, TRACK_WIDTH, Scene
@@ -91,6 +99,9 @@ BISECTIONS = 4
 #: strip-crossing search and stochastic polish: their safer paths guided no safer plan on N = 5 at
 #: +10% nor on N = 10 at +20%, and cost time)
 GUIDE_SEARCH = {"offsets": 21, "fractions": 5, "waypoints": (9, 17), "refine": 5, "crossings": None, "trials": 0}
+#: the limit search whose path the time weights are fitted to (:meth:`_Search.fitted`), seeded with the
+#: best plan: the limit search without its stochastic polish
+FIT_SEARCH = {"trials": 0}
 #: from this rung of :data:`BOUNDED_LADDER` on (alpha = 100), only the better half of a time budget's
 #: unguided chains still climbing, by exact P_c within the budget, climbs each rung (successive
 #: halving): the solves saved go to the second guide and the factor searches
@@ -99,39 +110,6 @@ HALVE_FROM = 2
 REGUIDE_GAIN = 1e-3
 #: the clock of a search's wall-time bound, s
 _clock = time.monotonic
-
-
-def check_time_budget(value: float, name: str = "time_budget") -> float:
-    """``value`` as a time budget factor F >= 1, or ValueError naming ``name``."""
-    try:
-        f = float(value)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name}: expected a number >= 1, got {value!r}") from None
-    if not math.isfinite(f) or f < 1.0:
-        raise ValueError(f"{name}: must be a finite factor >= 1 of the nominal travel time, got {value!r}")
-    return f
-
-
-def check_risk_budget(value: float, name: str = "risk_budget") -> float:
-    """``value`` as a collision probability budget in (0, 1), or ValueError naming ``name``."""
-    try:
-        p = float(value)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name}: expected a probability in (0, 1), got {value!r}") from None
-    if not (0.0 < p < 1.0):
-        raise ValueError(f"{name}: must be a collision probability in (0, 1), got {value!r}")
-    return p
-
-
-def check_search_time(value: float, name: str = "max_time_s") -> float:
-    """``value`` as a bound on a search's wall time, s (finite, > 0), or ValueError naming ``name``."""
-    try:
-        t = float(value)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name}: expected a number of seconds > 0, got {value!r}") from None
-    if not (math.isfinite(t) and t > 0.0):
-        raise ValueError(f"{name}: must be a finite number of seconds > 0, got {value!r}")
-    return t
 
 
 #: the status of a risk budget that no plan found meets (the safest plan is returned)
@@ -181,6 +159,12 @@ class BudgetResult:
     time_limited: bool = False
     #: the width of the chosen plan's track relevance (``risk.track_width``), in safe distances
     track_width: float = TRACK_WIDTH
+    #: the chosen plan's time-varying obstacle weights (``risk.time_weights``, rows in the scene's
+    #: obstacle order; fitted to a guide path), with the time of the first and the time between two;
+    #: None: none
+    time_weights: tuple[tuple[float, ...], ...] | None = None
+    time_weight_start: float = 0.0
+    time_weight_step: float = 1.0
 
     def report(self) -> dict:
         """What the search reports with its plan (JSON types): the budget's kind and value, the
@@ -189,6 +173,8 @@ class BudgetResult:
         return dict(self.budget, solves=self.solves, time_limited=self.time_limited,
                     obstacle_weight_factors=None if self.obstacle_weight_factors is None
                     else list(self.obstacle_weight_factors),
+                    time_weights=None if self.time_weights is None else [list(row) for row in self.time_weights],
+                    time_weight_start=self.time_weight_start, time_weight_step=self.time_weight_step,
                     travel_time_bound=self.travel_time_bound, **self.variant())
 
     def variant(self) -> dict:
@@ -197,20 +183,27 @@ class BudgetResult:
 
     def risk_settings(self, scene: Scene) -> dict:
         """The chosen plan's risk settings for :meth:`Scene.with_risk` of ``scene``, a later scene of
-        the same obstacles. Factors follow the obstacle ids when those are unique (1 for a new
-        obstacle), else the obstacle order when the count is the same; else they are dropped."""
-        return {"weight": self.weight_used, "obstacle_weight_factors": self._factors_for(scene),
-                "travel_time_bound": self.travel_time_bound, **self.variant()}
+        the same obstacles. Factors and rows of time weights follow the obstacle ids when those are
+        unique (1 for a new obstacle), else the obstacle order when the count is the same; else they
+        are dropped. The time weights keep their times: a later scene's caller shifts
+        ``time_weight_start`` by the time since (as it does the travel time bound)."""
+        return {"weight": self.weight_used, "obstacle_weight_factors": self._for(scene, self.obstacle_weight_factors),
+                "time_weights": self._for(scene, self.time_weights), "time_weight_start": self.time_weight_start,
+                "time_weight_step": self.time_weight_step, "travel_time_bound": self.travel_time_bound,
+                **self.variant()}
 
-    def _factors_for(self, scene: Scene) -> tuple[float, ...] | None:
-        factors = self.obstacle_weight_factors
-        if factors is None:
+    def _for(self, scene: Scene, values: tuple | None) -> tuple | None:
+        """Per-obstacle ``values`` (factors, or rows of time weights) for ``scene``'s obstacles: by id
+        when ids are unique (1, or a row of 1, for a new obstacle), else in order when the count is the
+        same; else None."""
+        if values is None:
             return None
         ids = [o.id for o in scene.obstacles]
         if _unique_ids(self.obstacle_ids) and _unique_ids(ids):
-            by_id = dict(zip(self.obstacle_ids, factors))
-            return tuple(float(by_id.get(i, 1.0)) for i in ids)
-        return tuple(factors) if len(ids) == len(factors) else None
+            by_id = dict(zip(self.obstacle_ids, values))
+            new = tuple(1.0 for _ in values[0]) if values and isinstance(values[0], tuple) else 1.0
+            return tuple(by_id.get(i, new) for i in ids)
+        return tuple(values) if len(ids) == len(values) else None
 
 
 def _unique_ids(ids) -> bool:
@@ -234,8 +227,8 @@ def plan_within_budget(planner: ScenePlanner, scene: Scene, *, time_budget: floa
         raise ValueError(f"max_solves: must be an integer >= 2, got {max_solves!r}")
     if max_time_s is not None:
         max_time_s = check_search_time(max_time_s)
-    search = _Search(planner, scene.with_risk(obstacle_weight_factors=None, travel_time_bound=None), max_solves,
-                     interrupt, max_time_s)
+    search = _Search(planner, scene.with_risk(obstacle_weight_factors=None, travel_time_bound=None, time_weights=None),
+                     max_solves, interrupt, max_time_s)
     nominal = search.solve(search.scene.with_risk(weight=0.0), variants(search.scene)[0])
     if not nominal.solved:
         return BudgetResult(nominal, nominal.status.value, 0.0, math.nan, budget, search.solves, search.tried(),
@@ -265,6 +258,7 @@ def plan_within_budget(planner: ScenePlanner, scene: Scene, *, time_budget: floa
     r = found.settings["risk"]  # the risk settings the chosen plan was solved with
     return BudgetResult(found, status, float(r["weight"]), t_nominal, budget, search.solves, search.tried(),
                         obstacle_weight_factors=r["obstacle_weight_factors"],
+                        **{k: r[k] for k in TIME_WEIGHT_KEYS},
                         obstacle_ids=tuple(o.id for o in scene.obstacles),
                         travel_time_bound=r["travel_time_bound"], time_limited=time_limited, **_variant_of(found))
 
@@ -299,10 +293,8 @@ class _Search:
         cold from ``guess`` (the planner's multi-start when both are None), priced and recorded
         when it solves. Raises _Interrupted, before any solve but the first, when ``interrupt`` says so
         or the deadline has passed."""
-        if self.solves and self.interrupt is not None and self.interrupt():
-            raise _Interrupted(time_limited=False)
-        if self.solves and _clock() >= self.deadline:
-            raise _Interrupted(time_limited=True)
+        if self.solves:
+            self.check()
         self.solves += 1
         scene = scene.with_risk(**variant)
         if start is not None:
@@ -313,6 +305,13 @@ class _Search:
             attach_risk(self.scene, plan)
             self.candidates.append(plan)
         return plan
+
+    def check(self) -> None:
+        """Raise _Interrupted when ``interrupt`` says so or the deadline has passed."""
+        if self.interrupt is not None and self.interrupt():
+            raise _Interrupted(time_limited=False)
+        if _clock() >= self.deadline:
+            raise _Interrupted(time_limited=True)
 
     def chains(self, nominal: Plan, guide: object = None) -> list["_Chain"]:
         """For each penalty variant (:func:`variants`), the multi-start continued from ``nominal``,
@@ -328,14 +327,15 @@ class _Search:
         """One guided chain from the ``guide`` guess for each penalty variant."""
         return [_Chain(v, guide, None, guided=True) for v in variants(self.scene)]
 
-    def safest_path(self, budget_s: float, seeds: Sequence[tuple[np.ndarray, np.ndarray]] = ()) -> RiskLimit | None:
-        """The safest open-loop path found quickly within ``budget_s`` (exact P_c, :data:`GUIDE_SEARCH`;
-        never worse than the straight line or the ``seeds``), or None when the exact P_c does not
-        apply or the agent keeps to a line."""
+    def safest_path(self, budget_s: float, seeds: Sequence[tuple[np.ndarray, np.ndarray]] = (),
+                    **search) -> RiskLimit | None:
+        """The safest open-loop path found quickly within ``budget_s`` (exact P_c, :data:`GUIDE_SEARCH`
+        or the limit search's ``search`` settings; never worse than the straight line or the
+        ``seeds``), or None when the exact P_c does not apply or the agent keeps to a line."""
         obstacles = self.scene.obstacles
         if not obstacles or not exactly_computable(obstacles) or self.scene.agent.model == "line":
             return None  # a line agent cannot leave its line
-        return risk_limit(self.scene, budget_s, seeds=seeds, memo=self._priced, **GUIDE_SEARCH)
+        return risk_limit(self.scene, budget_s, seeds=seeds, memo=self._priced, **(search or GUIDE_SEARCH))
 
     def guide(self, budget_s: float) -> object:
         """The guess along :meth:`safest_path` within ``budget_s``, or None where it has none."""
@@ -394,6 +394,11 @@ class _Search:
             self.ascend(again, bounded, meets, bound)
             chains += again
             found = best(self.candidates)
+        self.check()  # before the longer limit search
+        fit_guide = None if self.spent else self.safest_path(bound, seeds=[(found.t, found.positions)], **FIT_SEARCH)
+        if fit_guide is not None:
+            self.fitted(path_guess(self.scene, self.planner.settings.intervals, fit_guide.xy), bounded)
+            found = best(self.candidates)
         guided = best([plan for chain in chains if chain.guided for _w, plan in chain.met])  # alpha >= 1
         starts = [found, *_other_paths([guided], [found])]
         # then, with the solves left, from the best plan of each relevance that is another path:
@@ -405,6 +410,23 @@ class _Search:
                 share = (self.max_solves - self.solves) // (len(group) - k)
                 self.factor_search(start, bounded, meets, self.solves + share)
         return best(self.candidates)
+
+    def fitted(self, guide: Guess | None, bounded: Scene) -> None:
+        """For each relevance (:data:`RELEVANCES`): time weights fitted to the ``guide`` path
+        (:func:`rcs_planner.planning.penalty.fit_time_weights`, which makes it as near an RCS optimum
+        as they can), and one solve of ``bounded`` with them from the guide (uniform obstacle
+        weighting, alpha 1: the weights hold the penalty's whole weight)."""
+        if guide is None or guide.x is None or guide.T is None:
+            return
+        t = np.linspace(0.0, float(guide.T), self.planner.settings.intervals + 1)
+        for track, spread, width in RELEVANCES:
+            if self.spent:
+                return
+            variant = _variant("uniform", track, spread, width)
+            scene = bounded.with_risk(weight=1.0, **variant)
+            fit = fit_time_weights(scene, t, np.asarray(guide.x)[:, :2])
+            if fit is not None:
+                self.solve(scene.with_risk(**fit.settings()), variant, guess=guide)
 
     def ascend(self, chains: list["_Chain"], bounded: Scene, meets: Callable[[Plan], bool], bound: float) -> None:
         """A time budget's ``chains`` up :data:`BOUNDED_LADDER` (halved from rung :data:`HALVE_FROM`),
@@ -425,7 +447,7 @@ class _Search:
         """The per-obstacle factors' coordinate search from ``found`` (a solve of ``bounded``), within
         ``cap`` solves in all; the best plan it reaches."""
         r = found.settings["risk"]
-        scene = bounded.with_risk(weight=r["weight"])
+        scene = bounded.with_risk(weight=r["weight"], **{k: r[k] for k in TIME_WEIGHT_KEYS})
         factors = np.ones(len(self.scene.obstacles))
         step = FACTOR_STEP
         while step >= FACTOR_STEP_MIN and self.solves < cap and found.collision_probability > 0.0:
@@ -504,6 +526,8 @@ def _halve(chains: list[_Chain], meets: Callable[[Plan], bool]) -> None:
         chain.stopped = True
 
 
+#: the risk settings of time-varying obstacle weights (``risk.time_weights``), which a factor search keeps
+TIME_WEIGHT_KEYS = ("time_weights", "time_weight_start", "time_weight_step")
 #: the penalty variants a budget search tries, by the risk settings that make them
 VARIANT_KEYS = ("obstacle_weights", "track_relevance", "relevance_spread", "track_width")
 #: the spread relevance's k (``risk.relevance_spread``) the search tries, with the track relevance

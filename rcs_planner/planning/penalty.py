@@ -1,21 +1,56 @@
-"""The distance form's obstacle constraint, and the RCS penalty of an obstacle in closed form.
+"""The distance form's obstacle constraint, the RCS penalty of an obstacle in closed form, and
+time-varying penalty weights fitted to a path.
 
 :func:`distance_terms` is the constraint g = r^lambda - d^lambda of one obstacle with its relevance
 weight and scale, as the scene planner's problem has them. :func:`penalty_terms` is the RCS penalty
 ||S_r,i||^2_Q of each obstacle as a function of the agent's position and time, with its gradient:
 the obstacles' velocities do not enter the agent's dynamics, so the state sensitivity S is 0 and
 S_g = dg/dv, and the penalty needs no sensitivity equation.
+
+:func:`fit_time_weights` is inverse optimal control on that penalty: per-obstacle weights that vary
+in time (``risk.time_weights``), chosen so that a given full-speed path is as near as they can make
+it to a KKT point of the RCS problem with the travel time at its bound. At each inner knot k of the
+path (positions p_k, segments of unit directions u_k), the KKT conditions of the problem read
+
+    sum_i sum_j W_ij G_ijk + mu_k-1 u_k-1 - mu_k u_k = 0,
+
+with G_ijk the gradient in p_k of the integral of obstacle i's penalty times the hat function of
+time knot j (the points of the two segments at the knot move with it by the hat weights of their
+way), W_ij >= 0 the penalty weights at the time knots and mu >= 0 the multipliers of the speed
+bound. The fit is the least-squares solution of these equations (a QP, qrqp) with the multipliers'
+sum fixed and each of them bounded below (:data:`TENSION`), and the time weights are
+m_ij = sqrt(W_ij). Between the time knots the problem's weight m_i(t)^2 is the square of a linear
+function, where the fit takes a linear W: the two agree at the knots. The solve that follows, from
+the path, finds the RCS optimum of these weights near it: the fit gives the penalty the shape the
+path needs, and the solver keeps the RCS problem's own optimality
+(:mod:`rcs_planner.planning.budget` prices what it finds, as every plan).
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import casadi as ca
+import numpy as np
 
 from rcs_planner.core.relevance import relevance
-from rcs_planner.planning.obstacles import spread_rates, track_normals
+from rcs_planner.planning.obstacles import crossing_weights, spread_rates, track_normals
 from rcs_planner.planning.scene import Scene
 
-__all__ = ["distance_terms", "penalty_terms"]
+__all__ = ["TENSION", "TimeWeights", "distance_terms", "fit_time_weights", "obstacle_weights", "penalty_terms",
+           "time_weight"]
+
+#: the multipliers of the speed bound in a fit: TENSION[0] N / v_max in all over the N segments, so
+#: that the bound on the travel time binds, and at least TENSION[1] of their mean on each segment
+#: (a segment without tension leaves its knots free). On N = 10 at +20% with the narrow track and
+#: spread relevance, sums of 1, 3, 5 and 10 N / v_max gave plans of 35.3, 36.0, 36.3 and 36.3 s of
+#: the 36.3 s (P_c 0.509, 0.483, 0.474, 0.474); 10 without the bound on each, 35.3 s and 0.524
+TENSION = (10.0, 0.3)
+#: points per segment of the integrals of the fit
+_POINTS = 8
+#: the ridge of the fit's least squares (on columns scaled to norm 1), and the share of the largest
+#: column norm below which a weight is left out (it moves no knot)
+_RIDGE, _NEGLIGIBLE = 1e-6, 1e-8
 
 
 def distance_terms(agent, centre, radius, lam: float, t, track=None, spread_rate=None) -> tuple:
@@ -44,10 +79,10 @@ def distance_terms(agent, centre, radius, lam: float, t, track=None, spread_rate
 def penalty_terms(scene: Scene, q_scaling: str = "identity") -> ca.Function:
     """(agent position, t) -> (phi, grad): each obstacle's RCS penalty phi_i = ||S_r,i||^2_Q with
     weight 1 (1, N) and its gradient in the agent's position (2, N), in the distance form of the
-    planner with the scene's relevance, constraint power and relevance variant (track and spread
-    relevance). The obstacles' velocities do not enter the agent's dynamics, so S = 0 and
-    S_g = dg/dv; Q holds 1 for each uncertain velocity component (``q_scaling`` ``variance``: its
-    variance) and 0 for a certain one."""
+    planner with the scene's relevance, constraint power, relevance variant (track and spread
+    relevance) and time weights (``risk.time_weights``: phi_i times m_i(t)^2). The obstacles'
+    velocities do not enter the agent's dynamics, so S = 0 and S_g = dg/dv; Q holds 1 for each
+    uncertain velocity component (``q_scaling`` ``variance``: its variance) and 0 for a certain one."""
     r = scene.risk
     a, t = ca.SX.sym("a", 2), ca.SX.sym("t")
     pos, v, rad, normal, rate, q = (ca.SX.sym(n, k) for n, k in
@@ -58,14 +93,113 @@ def penalty_terms(scene: Scene, q_scaling: str = "identity") -> ca.Function:
     rho = relevance(r.relevance, g if s is None else g / s)
     if w is not None:
         rho = w * rho
+    knots = len(r.time_weights[0]) if r.time_weights else 0
+    values = ca.SX.sym("m", knots)
+    if knots:
+        rho = rho * time_weight(t, float(r.time_weight_start), float(r.time_weight_step), values, knots)
     phi = ca.sum1(q * (rho * ca.jacobian(g, v).T) ** 2)
-    one = ca.Function("phi", [a, t, pos, v, rad, normal, rate, q], [phi, ca.gradient(phi, a)])
+    one = ca.Function("phi", [a, t, pos, v, rad, normal, rate, q, values], [phi, ca.gradient(phi, a)])
     obs = scene.obstacles
     normals, rates = track_normals(obs), spread_rates(obs)
     a_, t_ = ca.MX.sym("a", 2), ca.MX.sym("t")
     terms = [one(a_, t_, ca.DM(o.position), ca.DM(o.velocity), scene.safe_distance_of(o), ca.DM(normals[i]),
                  float(rates[i]), ca.DM([float(x > 0) if q_scaling == "identity" else float(x)
-                                         for x in o.velocity_variance]))
+                                         for x in o.velocity_variance]),
+                 ca.DM(r.time_weights[i]) if knots else ca.DM(0, 1))
              for i, o in enumerate(obs)]
     return ca.Function("terms", [a_, t_], [ca.horzcat(*[p for p, _ in terms]) if terms else ca.MX(1, 0),
                                            ca.horzcat(*[d for _, d in terms]) if terms else ca.MX(2, 0)])
+
+
+def time_weight(t, start, step, values, knots: int):
+    """m(t) of ``risk.time_weights`` (CasADi): ``values`` (``knots`` of them) at the times
+    ``start + j step``, linear between them and constant beyond."""
+    tau = ca.fmin(ca.fmax((t - start) / step, 0.0), knots - 1.0)
+    return sum(values[j] * ca.fmax(0.0, 1.0 - ca.fabs(tau - j)) for j in range(knots))
+
+
+def obstacle_weights(scene: Scene) -> np.ndarray | None:
+    """The per-obstacle penalty weights of the scene: its ``risk.obstacle_weights`` times its
+    ``risk.obstacle_weight_factors``; None when all are 1 (uniform, no factors)."""
+    r, ag = scene.risk, scene.agent
+    if r.obstacle_weights == "uniform" and r.obstacle_weight_factors is None:
+        return None
+    weights = np.ones(len(scene.obstacles)) if r.obstacle_weights == "uniform" \
+        else crossing_weights(scene.obstacles, ag.start, ag.goal, ag.max_speed)
+    if r.obstacle_weight_factors is not None:
+        weights = weights * np.asarray(r.obstacle_weight_factors, float)
+    return weights
+
+
+@dataclass(frozen=True)
+class TimeWeights:
+    """``risk.time_weights`` fitted to a path, and the residual of the fit relative to the size of its
+    terms (0: the path is a KKT point of these weights)."""
+
+    values: tuple[tuple[float, ...], ...]
+    start: float
+    step: float
+    residual: float
+
+    def settings(self) -> dict:
+        """The risk settings of these weights, for :meth:`Scene.with_risk`."""
+        return {"time_weights": self.values, "time_weight_start": self.start, "time_weight_step": self.step}
+
+
+def fit_time_weights(scene: Scene, t: np.ndarray, xy: np.ndarray) -> TimeWeights | None:
+    """Time weights (one per obstacle and knot of the path) that make the full-speed path through
+    ``xy`` at the uniform knot times ``t`` (from 0) as near a KKT point of the RCS problem of
+    ``scene``'s relevance variant as they can; see the module docstring. The weights hold the
+    penalty's whole weight: solve with ``risk.weight`` 1, uniform obstacle weights and no factors.
+    None without obstacles, with fewer than two segments, or when the QP fails."""
+    t = np.asarray(t, float)
+    xy = np.asarray(xy, float)[:, :2]
+    n, N = len(scene.obstacles), t.size - 1
+    if n == 0 or N < 2 or t[-1] <= 0.0:
+        return None
+    step, knots = float(t[-1]) / N, N + 1
+    terms = penalty_terms(scene)
+    seg = np.diff(xy, axis=0)
+    u = seg / np.maximum(np.hypot(seg[:, 0], seg[:, 1]), 1e-12)[:, None]
+    fractions = (np.arange(_POINTS) + 0.5) / _POINTS
+    # the points of the two segments at each inner knot k: a point at s of the way to the neighbour
+    # moves with the knot by 1 - s
+    k, nb, s = (a.ravel() for a in np.meshgrid(np.arange(1, N), [-1, 1], fractions, indexing="ij"))
+    nb = k + nb
+    ts = t[k] + s * (t[nb] - t[k])
+    ps = xy[k] + s[:, None] * (xy[nb] - xy[k])
+    grads = np.asarray(terms.map(ts.size)(ps.T, ts[None, :])[1]).reshape(2, ts.size, n)  # (2, points, n)
+    hats = np.maximum(0.0, 1.0 - np.abs(np.clip(ts / step, 0.0, N)[:, None] - np.arange(knots)[None, :]))
+    scale = (1.0 - s) * np.abs(t[nb] - t[k]) / _POINTS
+    A = np.zeros((2 * (N - 1), n * knots + N))
+    for row, knot in enumerate(range(1, N)):
+        mine = k == knot
+        block = np.einsum("p,dpi,pj->dij", scale[mine], grads[:, mine, :], hats[mine])
+        A[2 * row: 2 * row + 2, : n * knots] = block.reshape(2, -1)
+        A[2 * row: 2 * row + 2, n * knots + knot - 1] += u[knot - 1]
+        A[2 * row: 2 * row + 2, n * knots + knot] -= u[knot]
+    norms = np.linalg.norm(A, axis=0)
+    keep = np.ones(A.shape[1], bool)
+    keep[: n * knots] = norms[: n * knots] > _NEGLIGIBLE * max(float(np.max(norms[: n * knots])), 1e-300)
+    keep &= norms > 0.0
+    if keep[n * knots:].sum() < N:  # a segment that moves no knot: the path is too short to fit
+        return None
+    scaled = A[:, keep] / norms[keep]
+    m, free = scaled.shape[1], int(keep[: n * knots].sum())
+    total = TENSION[0] * N / scene.agent.max_speed
+    lower = np.zeros(m)
+    lower[free:] = TENSION[1] * (total / N) * norms[n * knots:]
+    sum_mu = np.zeros((1, m))
+    sum_mu[0, free:] = 1.0 / norms[n * knots:]
+    H = ca.DM(scaled.T @ scaled + _RIDGE * np.eye(m))
+    qp = ca.conic("time_weights", "qrqp", {"h": H.sparsity(), "a": ca.DM(sum_mu).sparsity()},
+                  {"print_iter": False, "print_header": False, "print_info": False, "error_on_fail": False})
+    sol = qp(h=H, g=np.zeros(m), a=sum_mu, lba=total, uba=total, lbx=lower, ubx=np.inf)
+    if not qp.stats().get("success", False):
+        return None
+    x = np.zeros(A.shape[1])
+    x[keep] = np.asarray(sol["x"]).ravel() / norms[keep]
+    size = float(np.linalg.norm(np.abs(A) @ np.abs(x)))
+    W = np.maximum(x[: n * knots], 0.0).reshape(n, knots)
+    values = tuple(tuple(float(v) for v in row) for row in np.sqrt(W))
+    return TimeWeights(values, 0.0, step, float(np.linalg.norm(A @ x)) / size if size > 0 else 0.0)

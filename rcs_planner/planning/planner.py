@@ -48,8 +48,8 @@ from rcs_planner.core.sqp import SqpOptions, SqpSolver
 from rcs_planner.core.transcription import DirectCollocation, MultipleShooting
 from rcs_planner.planning.exact_risk import RiskEstimate, plan_collision_risk
 from rcs_planner.planning.guesses import initial_guesses, shifted_guess
-from rcs_planner.planning.obstacles import crossing_weights, spread_rates, track_normals
-from rcs_planner.planning.penalty import distance_terms
+from rcs_planner.planning.obstacles import spread_rates, track_normals
+from rcs_planner.planning.penalty import distance_terms, obstacle_weights, time_weight
 from rcs_planner.planning.plan import Plan
 from rcs_planner.planning.risk import min_clearance
 from rcs_planner.planning.scene import Scene, validate_scene
@@ -161,7 +161,8 @@ def _freeze(value):
 #: risk settings that are data of a solve, not structure (whether the track and the spread relevance
 #: are on is structure: :func:`_track_on`, :func:`_spread_on`)
 _RISK_DATA = frozenset({"weight", "obstacle_weights", "obstacle_weight_factors", "travel_time_bound",
-                        "track_relevance", "relevance_spread", "track_width"})
+                        "track_relevance", "relevance_spread", "track_width", "time_weights", "time_weight_start",
+                        "time_weight_step"})
 
 #: settings that do not change the problem (only how plans are made or checked)
 _RUN_SETTINGS = frozenset({"monte_carlo", "max_starts", "workers", "slots", "warm_tol", "warm_feasibility_tol",
@@ -185,8 +186,9 @@ def problem_key(scene: Scene, settings: PlannerSettings) -> tuple:
     structure, the number of obstacle slots and every setting that shapes the NLP.
 
     Obstacle positions, velocities, variances (so which components are uncertain), safe
-    distances, start, goal, speed limit, weight, per-obstacle weights, the travel time bound and
-    the spread relevance's k are data. Whether the track and the spread relevance are on is
+    distances, start, goal, speed limit, weight, per-obstacle weights, the travel time bound, the
+    spread relevance's k and the time weights' values and times are data (their number per obstacle
+    is structure). Whether the track and the spread relevance are on is
     structure, so that a problem without them does not pay for them. The SQP problem has
     ``settings.slots`` obstacle slots (more when a scene has more obstacles); an Ipopt problem has
     exactly the scene's obstacles.
@@ -200,12 +202,19 @@ def problem_key(scene: Scene, settings: PlannerSettings) -> tuple:
     # every risk setting but the weight (data) shapes the problem; the track order only the track form
     risk = tuple((f.name, getattr(r, f.name)) for f in fields(r)
                  if f.name not in _RISK_DATA and (f.name != "super_gaussian_order" or form == "track"))
-    return (scene.agent.model, form, slots, risk, _track_on(scene, form), _spread_on(scene, form), shaping)
+    return (scene.agent.model, form, slots, risk, _track_on(scene, form), _spread_on(scene, form), shaping,
+            _time_knots(scene, form))
 
 
 def _track_on(scene: Scene, form: str) -> bool:
     """Whether the problem of ``scene`` has the track relevance (``risk.track_relevance``)."""
     return form == "distance" and bool(scene.risk.track_relevance)
+
+
+def _time_knots(scene: Scene, form: str) -> int:
+    """The number of factors per obstacle of ``risk.time_weights`` in the problem of ``scene`` (0: none)."""
+    rows = scene.risk.time_weights
+    return len(rows[0]) if form == "distance" and rows else 0
 
 
 def _spread_on(scene: Scene, form: str) -> bool:
@@ -231,6 +240,7 @@ class _SceneProblem:
         self.method = method_of(settings, self.form)
         self.track = _track_on(scene, self.form)
         self.spread = _spread_on(scene, self.form)
+        self.time_knots = _time_knots(scene, self.form)
         risk = scene.risk
         ocp = OptimalControlProblem(FreeTime(guess=10.0, lower=1e-2, upper=1e4), name=f"scene_{self.model}")
         line = self.model == "line"
@@ -275,6 +285,11 @@ class _SceneProblem:
                 agent, centre, radius, float(risk.constraint_power), ocp.t,
                 (obstacle.data("track_normal", 2), obstacle.data("track_width")) if self.track else None,
                 obstacle.data("spread_rate") if self.spread else None)
+            if self.time_knots:  # risk.time_weights: the relevance weight times m_i(t)
+                grid = ocp.data("time_grid", 2)
+                m = time_weight(ocp.t, grid[0], grid[1], obstacle.data("time_weights", self.time_knots),
+                                self.time_knots)
+                weight = m if weight is None else weight * m
         obstacle.add_path_constraint(g, name="obstacle", relevance_weight=weight, relevance_scale=scale)
         self.ocp = ocp
         risk_settings = RiskSettings(mode=risk.mode, weight=risk.weight, relevance=risk.relevance,
@@ -299,6 +314,8 @@ class _SceneProblem:
             "goal": [ag.goal[0]] if line else list(ag.goal),
             "vmax": ag.max_speed,
         }
+        if self.time_knots:
+            data["time_grid"] = [scene.risk.time_weight_start, scene.risk.time_weight_step]
         obs = scene.obstacles
         member_data = {
             "position": np.array([o.position for o in obs], float).reshape(-1, 2),
@@ -310,6 +327,8 @@ class _SceneProblem:
             if self.track:
                 member_data["track_normal"] = track_normals(obs)
                 member_data["track_width"] = np.full((len(obs), 1), float(scene.risk.track_width))
+            if self.time_knots:
+                member_data["time_weights"] = np.array(scene.risk.time_weights, float).reshape(len(obs), -1)
             if self.spread:
                 member_data["spread_rate"] = scene.risk.relevance_spread * spread_rates(obs).reshape(-1, 1)
         members = MemberValues(
@@ -524,19 +543,6 @@ def _solve_starts(solver, guesses: list[Guess], workers: int, kwargs: dict,
     best = pick_best(results)
     best.starts = len(results)
     return best
-
-
-def obstacle_weights(scene: Scene) -> np.ndarray | None:
-    """The per-obstacle penalty weights of the scene: its ``risk.obstacle_weights`` times its
-    ``risk.obstacle_weight_factors``; None when all are 1 (uniform, no factors)."""
-    r, ag = scene.risk, scene.agent
-    if r.obstacle_weights == "uniform" and r.obstacle_weight_factors is None:
-        return None
-    weights = np.ones(len(scene.obstacles)) if r.obstacle_weights == "uniform" \
-        else crossing_weights(scene.obstacles, ag.start, ag.goal, ag.max_speed)
-    if r.obstacle_weight_factors is not None:
-        weights = weights * np.asarray(r.obstacle_weight_factors, float)
-    return weights
 
 
 def time_bounds(scene: Scene) -> tuple[float, float]:

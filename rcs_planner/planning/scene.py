@@ -99,10 +99,20 @@ class RiskConfig:
     #: W: the track relevance's width in safe distances r, its weight exp(-(d / (W r))^4) at a
     #: distance d from the track (the shape of an RCS variant)
     track_width: float = TRACK_WIDTH
+    #: time-varying factors m_i(t) of each obstacle's relevance weight, one row per obstacle in the
+    #: scene's order (the time-budget search fits them: :func:`rcs_planner.planning.penalty.fit_time_weights`):
+    #: the factors at the times ``time_weight_start + j time_weight_step``, linear between them and
+    #: constant beyond; the penalty of obstacle i at time t is times m_i(t)^2 (an RCS variant). None: 1
+    time_weights: tuple[tuple[float, ...], ...] | None = None
+    #: the time (s) of the first of the ``time_weights`` and the time between two of them
+    time_weight_start: float = 0.0
+    time_weight_step: float = 1.0
 
     def __post_init__(self) -> None:
         if self.obstacle_weight_factors is not None:
             object.__setattr__(self, "obstacle_weight_factors", tuple(self.obstacle_weight_factors))
+        if self.time_weights is not None:
+            object.__setattr__(self, "time_weights", tuple(tuple(row) for row in self.time_weights))
 
 
 @dataclass(frozen=True)
@@ -276,6 +286,24 @@ def scene_from_dict(data: Any, source: str | None = None) -> Scene:
     return scene
 
 
+def _time_weights(scene: Scene, source: str | None) -> None:
+    """Check ``risk.time_weights`` and its grid; raises SceneError naming the key."""
+    r = scene.risk
+    _number(r.time_weight_start, "risk.time_weight_start", source)
+    _number(r.time_weight_step, "risk.time_weight_step", source, positive=True)
+    if r.time_weights is None:
+        return
+    if len(r.time_weights) != len(scene.obstacles):
+        raise _err("risk.time_weights", f"needs one row per obstacle ({len(scene.obstacles)}), "
+                   f"got {len(r.time_weights)}", source)
+    lengths = sorted({len(row) for row in r.time_weights})
+    if lengths and (len(lengths) > 1 or lengths[0] < 2):
+        raise _err("risk.time_weights", f"every row needs the same number (>= 2) of factors, got {lengths}", source)
+    for i, row in enumerate(r.time_weights):
+        for j, f in enumerate(row):
+            _number(f, f"risk.time_weights[{i}][{j}]", source, minimum=0.0)
+
+
 def validate_scene(scene: Scene, source: str | None = None) -> None:
     """Check a Scene built in code the way a file is checked; raises SceneError naming the key."""
     ag = scene.agent
@@ -312,6 +340,7 @@ def validate_scene(scene: Scene, source: str | None = None) -> None:
                        f"needs one factor per obstacle ({len(scene.obstacles)}), got {len(factors)}", source)
         for i, f in enumerate(factors):
             _number(f, f"risk.obstacle_weight_factors[{i}]", source, positive=True)
+    _time_weights(scene, source)
     _integer(scene.monte_carlo.samples, "monte_carlo.samples", source, 1)
     _integer(scene.monte_carlo.seed, "monte_carlo.seed", source, 0)
     if ag.model == "line" and (ag.start[1] != 0.0 or ag.goal[1] != 0.0):

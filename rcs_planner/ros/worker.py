@@ -123,10 +123,12 @@ def budget_of(job: PlanJob) -> tuple:
 def budget_risk(found: BudgetResult, job: PlanJob) -> dict:
     """The risk settings of a warm re-solve of a budgeted plan: the search's weights, matched to the
     job's obstacles, and the arrival time of the plan it continues (its travel time bound less the
-    time since it started)."""
+    time since it started), with its time weights' times as far back."""
     settings = found.risk_settings(job.scene)
     bound = job.warm.travel_time_bound
     settings["travel_time_bound"] = None if bound is None else float(bound) - job.shift
+    risk = job.warm.settings.get("risk", {}) if job.warm.settings else {}
+    settings["time_weight_start"] = float(risk.get("time_weight_start", found.time_weight_start)) - job.shift
     return settings
 
 

@@ -303,6 +303,9 @@ def main(argv: list[str] | None = None) -> int:
         if factors is not None:
             print("  weight factors   " + ", ".join(f"{oid or i} {f:.3g}" for i, (oid, f)
                                                     in enumerate(zip(budgeted.obstacle_ids, factors))))
+        if budgeted.time_weights:
+            print(f"  time weights     fitted to a guide path: {len(budgeted.time_weights[0])} per obstacle, "
+                  f"every {budgeted.time_weight_step:.3g} s")
     if args.json is not None:
         data = plan_to_dict(scene, plan, build_time)
         if budgeted is not None:

@@ -35,7 +35,8 @@ def budget_rows(planner: ScenePlanner, scene: Scene, factors: Sequence[float], l
                     "share": red / lim_red if lim_red and lim_red > 0 else math.nan,
                     "lower_bound": lim.lower_bound, "alpha": found.weight_used,
                     "weights": found.obstacle_weights, "track": found.track_relevance,
-                    "spread": found.relevance_spread, "width": found.track_width, "solves": found.solves})
+                    "spread": found.relevance_spread, "width": found.track_width,
+                    "time_weights": found.time_weights is not None, "solves": found.solves})
     return out
 
 
@@ -70,11 +71,16 @@ def tuning_layouts() -> list[Scene]:
 
 
 def held_out_layouts() -> list[Scene]:
-    """Crossing layouts held out from the budget search's design: fixed after its last change, and
-    not used to choose any of its settings. Six obstacles 4 m apart; a safe distance and a speed
-    variance of each obstacle's own; every obstacle from the same side; an oblique start-goal line
-    with obstacles moving along x (one uncertain velocity component each)."""
+    """Crossing layouts held out from the budget search's design, one uncertain velocity component
+    each. The first four were fixed after the search's change of stop 26 and used once since, to
+    reject a candidate change: six obstacles 4 m apart; a safe distance and a speed variance of each
+    obstacle's own; every obstacle from the same side; an oblique start-goal line with obstacles
+    moving along x. The last four were fixed before the time weights fitted to a path
+    (``risk.time_weights``) were tried on them: larger safe distances; speeds from 0.15 to 0.4 m/s;
+    a longer way past seven obstacles; variances from 0.05 to 0.2. No setting of the search was chosen
+    on any of them."""
     oblique = Agent(model="unicycle", start=(0.0, 0.0), goal=(24.0, -12.0), max_speed=1.0)
+    speeds = (0.15, 0.4, 0.2, 0.35)
     return [
         _layout("crowd", [Obstacle((5.0 + 4.0 * i, (7.0 + i % 3) * (-1) ** i),
                                    (0.0, -(0.25 + 0.05 * (i % 3)) * (-1) ** i), (0.0, 0.1), id=str(i))
@@ -87,6 +93,15 @@ def held_out_layouts() -> list[Scene]:
         _layout("oblique", [Obstacle((4.0, -3.0), (0.3, 0.0), (0.1, 0.0), id="0"),
                             Obstacle((16.0, -6.0), (-0.3, 0.0), (0.1, 0.0), id="1"),
                             Obstacle((12.0, -9.0), (0.3, 0.0), (0.1, 0.0), id="2")], agent=oblique),
+        _layout("wide", [Obstacle((7.0 + 5.0 * i, 9.0 * (-1) ** i), (0.0, -0.3 * (-1) ** i), (0.0, 0.1), id=str(i),
+                                  radius=1.5) for i in range(4)]),
+        _layout("speeds", [Obstacle((6.0 + 6.0 * i, v * (6.0 + 6.0 * i) * (-1) ** i), (0.0, -v * (-1) ** i),
+                                    (0.0, 0.1), id=str(i)) for i, v in enumerate(speeds)]),
+        _layout("long", [Obstacle((5.0 + 5.0 * i, (8.0 + i % 2) * (-1) ** i), (0.0, -0.3 * (-1) ** i), (0.0, 0.1),
+                                  id=str(i)) for i in range(7)],
+                agent=Agent(model="unicycle", start=(0.0, 0.0), goal=(40.0, 0.0), max_speed=1.0)),
+        _layout("variances", [Obstacle((9.0 + 7.0 * i, 7.0 * (-1) ** i), (0.0, -0.25 * (-1) ** i), (0.0, var),
+                                       id=str(i)) for i, var in enumerate((0.2, 0.05, 0.2))]),
     ]
 
 
@@ -125,11 +140,11 @@ def write_budget_table(ctx: Context, studies: Sequence[Sequence[dict]]) -> str:
     return write_table(ctx, "multi_obstacle_budgets", study_rows,
                        ["layout", "group", "budget", "nominal_P_c", "rcs_P_c", "rcs_reduction", "limit_P_c",
                         "limit_reduction", "share", "lower_bound", "alpha", "weights", "track", "spread", "width",
-                        "solves"],
+                        "time_weights", "solves"],
                        {"group": "layouts", "budget": "t_f budget [x nominal]", "nominal_P_c": "nominal P_c",
                         "rcs_P_c": "RCS P_c (time budget)", "rcs_reduction": "RCS reduction",
                         "limit_P_c": "limit P_c", "limit_reduction": "limit reduction",
                         "share": "RCS / limit reduction", "lower_bound": "lower bound P_c",
                         "alpha": "alpha chosen", "weights": "obstacle weights", "track": "track relevance",
                         "spread": "spread relevance k", "width": "track width W",
-                        "solves": "solves"})
+                        "time_weights": "time weights", "solves": "solves"})

@@ -58,6 +58,7 @@ def budget_plan(planner: ScenePlanner, base: Scene, samples: int, n: int, factor
     row = plan_row(base, found.plan, samples, N=n, method="rcs_budget", param=factor)
     row["alpha"], row["solves"], row["weights"] = found.weight_used, found.solves, found.obstacle_weights
     row["track"], row["spread"], row["width"] = found.track_relevance, found.relevance_spread, found.track_width
+    row["time_weights"] = found.time_weights is not None
     return row, found.plan
 
 
@@ -119,7 +120,8 @@ def sweep(ctx: Context, planner: ScenePlanner, settings: dict, progress: Progres
                                    "lower_bound": lim.lower_bound, "lb_reduction": 1.0 - lim.lower_bound / p0}
             budgeted[str(factor)] = {"P_c": row["P_c"], "T": row["T"], "reduction": 1.0 - row["P_c"] / p0,
                                      "alpha": row["alpha"], "solves": row["solves"], "weights": row["weights"],
-                                     "track": row["track"], "spread": row["spread"], "width": row["width"]}
+                                     "track": row["track"], "spread": row["spread"], "width": row["width"],
+                                     "time_weights": row["time_weights"]}
             progress.step(f"N={n} budget {factor:g}: RCS P_c={row['P_c']:.3f}, limit {lim.collision_probability:.3f}, "
                           f"bound {lim.lower_bound:.3f}")
         for factor in settings["front_factors"]:  # the rest of the front's budgets

@@ -147,7 +147,15 @@ def prose_limits(h: dict) -> str:
         "class the exact P_c favours. From alpha = 100 on, "
         "only the better half of the unguided chains (by exact P_c) climbs each rung. The quick search then runs "
         "again, seeded with the best plan, and when it finds a safer path one more guided chain per weighting "
-        "starts from it. From the best plan, and from the best plan of the guided chains when that is another "
+        "starts from it. Then the limit search above without its evolution strategy runs, seeded with the best "
+        "plan, and for each relevance (below) the search fits time-varying obstacle weights to its path (the "
+        "variant `risk.time_weights`: the penalty of obstacle i at time t times m_i(t)^2, m_i linear between "
+        "the plan's knot times; `rcs_planner.planning.penalty.fit_time_weights`). The fit is inverse optimal "
+        "control: the least-squares solution of the KKT equations of the problem at that path, in nonnegative "
+        "weights and in multipliers of the speed bound bounded below; one solve from the path then finds the "
+        "RCS optimum of those weights near it (section 7 tests which paths such weights can make). From the "
+        "best plan, and "
+        "from the best plan of the guided chains when that is another "
         "path (the two share the solves left), a coordinate search then sets a weight factor per obstacle (the variant "
         "`risk.obstacle_weight_factors`, Q = alpha diag(w_i f_i)), keeping a change when the exact P_c falls; "
         "with the solves those searches leave, the same search runs from the best plan of each other relevance "
@@ -212,7 +220,8 @@ def prose_limits(h: dict) -> str:
                    f"{len(searches)} budget searches of the tables of this section, the uniform weights in the "
                    f"others; the track relevance is on in {sum(b['track'] for b in searches)} of them, and the "
                    f"spread relevance in {sum(bool(b['spread']) for b in searches)}; the track width is "
-                   f"{SEARCH_TRACK_WIDTH:g} in {sum(b.get('width') == SEARCH_TRACK_WIDTH for b in searches)}.")
+                   f"{SEARCH_TRACK_WIDTH:g} in {sum(b.get('width') == SEARCH_TRACK_WIDTH for b in searches)}; "
+                   f"time weights fitted to a guide path are in {sum(bool(b.get('time_weights')) for b in searches)}.")
     for key, what in LAYOUT_SETS.items():
         sentence = _layout_set(h.get(key, []), what)
         if sentence:

@@ -30,8 +30,8 @@ import numpy as np
 
 from rcs_planner.planning.budget import RELEVANCES, plan_within_budget
 from rcs_planner.planning.limit import risk_limit
-from rcs_planner.planning.penalty import penalty_terms
-from rcs_planner.planning.planner import PlannerSettings, obstacle_weights, plan_risk
+from rcs_planner.planning.penalty import obstacle_weights, penalty_terms
+from rcs_planner.planning.planner import PlannerSettings, plan_risk
 from rcs_planner.planning.scene import Scene
 from rcs_planner.tools.experiments.common import MULTI_MAX_STARTS, Context, Progress, pct, scenario, write_table
 from rcs_planner.tools.experiments.plotting import obstacle_paths, pyplot, save
