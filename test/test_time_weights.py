@@ -103,7 +103,8 @@ def test_the_budget_keeps_the_rows_by_obstacle_id_and_a_warm_resolve_shifts_thei
                                    scene.obstacles[1].__class__(position=(50.0, 5.0), velocity=(0.0, -0.2),
                                                                 velocity_variance=(0.0, 0.1), id="new")))
     settings = found.risk_settings(later)
-    assert settings["time_weights"] == (rows[2], rows[0], (1.0, 1.0))
+    mean = tuple(float(v) for v in np.mean(rows, axis=0))  # a new obstacle: the mean row
+    assert settings["time_weights"] == (rows[2], rows[0], mean)
     assert settings["time_weight_step"] == 5.0
     assert found.report()["time_weights"] == [list(r) for r in rows]
 

@@ -184,8 +184,8 @@ class BudgetResult:
     def risk_settings(self, scene: Scene) -> dict:
         """The chosen plan's risk settings for :meth:`Scene.with_risk` of ``scene``, a later scene of
         the same obstacles. Factors and rows of time weights follow the obstacle ids when those are
-        unique (1 for a new obstacle), else the obstacle order when the count is the same; else they
-        are dropped. The time weights keep their times: a later scene's caller shifts
+        unique (a new obstacle: factor 1, the mean row of time weights), else the obstacle order when
+        the count is the same; else they are dropped. The time weights keep their times: a later scene's caller shifts
         ``time_weight_start`` by the time since (as it does the travel time bound)."""
         return {"weight": self.weight_used, "obstacle_weight_factors": self._for(scene, self.obstacle_weight_factors),
                 "time_weights": self._for(scene, self.time_weights), "time_weight_start": self.time_weight_start,
@@ -194,14 +194,16 @@ class BudgetResult:
 
     def _for(self, scene: Scene, values: tuple | None) -> tuple | None:
         """Per-obstacle ``values`` (factors, or rows of time weights) for ``scene``'s obstacles: by id
-        when ids are unique (1, or a row of 1, for a new obstacle), else in order when the count is the
-        same; else None."""
+        when ids are unique, else in order when the count is the same; else None. A new obstacle gets
+        the factor 1, or the mean row of the time weights (fitted weights have their own scale, which
+        a row of 1 would not match)."""
         if values is None:
             return None
         ids = [o.id for o in scene.obstacles]
         if _unique_ids(self.obstacle_ids) and _unique_ids(ids):
             by_id = dict(zip(self.obstacle_ids, values))
-            new = tuple(1.0 for _ in values[0]) if values and isinstance(values[0], tuple) else 1.0
+            rows = bool(values) and isinstance(values[0], tuple)
+            new = tuple(float(v) for v in np.mean(np.asarray(values, float), axis=0)) if rows else 1.0
             return tuple(by_id.get(i, new) for i in ids)
         return tuple(values) if len(ids) == len(values) else None
 
