@@ -221,6 +221,21 @@ def test_min_clearance_equals_brute_force():
     assert float(np.min(clearance_profile(tt, t, xy, obstacles, r))) == pytest.approx(brute, abs=1e-12)
 
 
+def test_segment_clearances_equal_brute_force_on_each_segment():
+    t, xy, obstacles, r = _random_case()
+    positions, velocities = [o.position for o in obstacles], [o.velocity for o in obstacles]
+    per_segment = risk.segment_clearances(t, xy, positions, velocities, r)
+    assert per_segment.shape == (t.size - 1, len(obstacles))
+    for k in range(t.size - 1):
+        tt = np.linspace(t[k], t[k + 1], 20_001)
+        agent = np.column_stack([np.interp(tt, t, xy[:, 0]), np.interp(tt, t, xy[:, 1])])
+        for i, (ob, rj) in enumerate(zip(obstacles, r)):
+            brute = float(np.min(np.hypot(*(np.asarray(ob.position) + tt[:, None] * np.asarray(ob.velocity)
+                                             - agent).T)) - rj)
+            assert 0.0 <= brute - per_segment[k, i] <= 1e-6
+    np.testing.assert_allclose(np.min(per_segment, axis=0), risk.clearances(t, xy, positions, velocities, r))
+
+
 def test_clearance_profile_values():
     ob = Obstacle(position=(0.0, 3.0), velocity=(1.0, 0.0))
     prof = clearance_profile([0.0, 4.0, 20.0], [0.0, 4.0], [[0.0, 0.0], [4.0, 0.0]], [ob], [1.0])

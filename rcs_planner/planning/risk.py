@@ -41,6 +41,7 @@ __all__ = [
     "min_clearance",
     "plan_min_clearance",
     "sample_velocities",
+    "segment_clearances",
 ]
 
 
@@ -297,8 +298,9 @@ def collision_probability_loop(
 
 
 # ----------------------------------------------------------------------------- clearance
-def clearances(t_knots, xy_knots, positions, velocities, safe_distances) -> np.ndarray:
-    """Exact minimum over the plan of (distance to each nominal obstacle centre - its safe distance), shape (N,).
+def segment_clearances(t_knots, xy_knots, positions, velocities, safe_distances) -> np.ndarray:
+    """Exact minimum on each segment of the plan of (distance to each nominal obstacle centre - its safe
+    distance), shape (K - 1, N) for K knots.
 
     ``positions`` and ``velocities`` are (N, 2) arrays at the plan's time 0. On each segment
     agent and obstacle move linearly, so the relative position is ``a + b s`` for s in [0, dt];
@@ -308,13 +310,11 @@ def clearances(t_knots, xy_knots, positions, velocities, safe_distances) -> np.n
     p0 = np.asarray(positions, dtype=float).reshape(-1, 2)
     v = np.asarray(velocities, dtype=float).reshape(-1, 2)
     r = np.broadcast_to(np.asarray(safe_distances, dtype=float), (p0.shape[0],))
-    if p0.shape[0] == 0:
-        return np.zeros(0)
+    if p0.shape[0] == 0 or t.size == 1:
+        return np.zeros((max(t.size - 1, 0), p0.shape[0]))
     # relative position obstacle - agent at every knot: (K, N, 2)
     rel = p0[None] + t[:, None, None] * v[None] - xy[:, None, :]
     end = np.hypot(rel[-1, :, 0], rel[-1, :, 1])  # the last knot, for round-off at s = dt
-    if t.size == 1:
-        return end - r
     dt = np.diff(t)[:, None, None]
     a = rel[:-1]                                  # (K-1, N, 2)
     b = (rel[1:] - rel[:-1]) / dt                 # relative velocity on each segment
@@ -325,7 +325,23 @@ def clearances(t_knots, xy_knots, positions, velocities, safe_distances) -> np.n
     s = np.clip(s, 0.0, dt[..., 0])
     closest = a + b * s[..., None]
     dist = np.hypot(closest[..., 0], closest[..., 1])
-    return np.minimum(np.min(dist, axis=0), end) - r
+    dist[-1] = np.minimum(dist[-1], end)
+    return dist - r
+
+
+def clearances(t_knots, xy_knots, positions, velocities, safe_distances) -> np.ndarray:
+    """Exact minimum over the plan of (distance to each nominal obstacle centre - its safe distance), shape (N,):
+    the least of :func:`segment_clearances` (at the single knot of a plan of one)."""
+    t, xy = _knots(t_knots, xy_knots)
+    p0 = np.asarray(positions, dtype=float).reshape(-1, 2)
+    if p0.shape[0] == 0:
+        return np.zeros(0)
+    if t.size == 1:
+        v = np.asarray(velocities, dtype=float).reshape(-1, 2)
+        r = np.broadcast_to(np.asarray(safe_distances, dtype=float), (p0.shape[0],))
+        rel = p0 + t[0] * v - xy[0]
+        return np.hypot(rel[:, 0], rel[:, 1]) - r
+    return np.min(segment_clearances(t, xy, p0, velocities, safe_distances), axis=0)
 
 
 def min_clearance(t_knots, xy_knots, obstacles: Sequence[Obstacle], safe_distances) -> float:
