@@ -37,8 +37,8 @@ from rcs_planner.core.relevance import relevance
 from rcs_planner.planning.obstacles import crossing_weights, spread_rates, track_normals
 from rcs_planner.planning.scene import Scene
 
-__all__ = ["TENSION", "TimeWeights", "distance_terms", "fit_time_weights", "obstacle_weights", "penalty_terms",
-           "time_weight"]
+__all__ = ["POINTS", "TENSION", "TimeWeights", "distance_terms", "fit_time_weights", "knot_gradients",
+           "obstacle_weights", "penalty_terms", "time_weight"]
 
 #: the multipliers of the speed bound in a fit: TENSION[0] N / v_max in all over the N segments, so
 #: that the bound on the travel time binds, and at least TENSION[1] of their mean on each segment
@@ -46,8 +46,8 @@ __all__ = ["TENSION", "TimeWeights", "distance_terms", "fit_time_weights", "obst
 #: spread relevance, sums of 1, 3, 5 and 10 N / v_max gave plans of 35.3, 36.0, 36.3 and 36.3 s of
 #: the 36.3 s (P_c 0.509, 0.483, 0.474, 0.474); 10 without the bound on each, 35.3 s and 0.524
 TENSION = (10.0, 0.3)
-#: points per segment of the integrals of the fit
-_POINTS = 8
+#: points per segment of the integrals by which a knot is pulled (:func:`knot_gradients`)
+POINTS = 8
 #: the ridge of the fit's least squares (on columns scaled to norm 1), and the share of the largest
 #: column norm below which a weight is left out (it moves no knot)
 _RIDGE, _NEGLIGIBLE = 1e-6, 1e-8
@@ -111,6 +111,23 @@ def penalty_terms(scene: Scene, q_scaling: str = "identity") -> ca.Function:
                                            ca.horzcat(*[d for _, d in terms]) if terms else ca.MX(2, 0)])
 
 
+def knot_gradients(terms: ca.Function, t: np.ndarray, xy: np.ndarray) -> tuple[np.ndarray, ...]:
+    """The penalty gradients (``terms``: :func:`penalty_terms`) by which each inner knot of the path
+    (knot times ``t``, positions ``xy``) is pulled: at :data:`POINTS` points of each of the two
+    segments at the knot, a point at s of the way to the neighbour moving with the knot by 1 - s.
+    Returns, per point, its knot's index, its time, its weight in the knot's integral
+    ((1 - s) times its share of the segment's time) and the gradients, (2, points, obstacles)."""
+    N = t.size - 1
+    fractions = (np.arange(POINTS) + 0.5) / POINTS
+    k, nb, s = (a.ravel() for a in np.meshgrid(np.arange(1, N), [-1, 1], fractions, indexing="ij"))
+    nb = k + nb
+    ts = t[k] + s * (t[nb] - t[k])
+    ps = xy[k] + s[:, None] * (xy[nb] - xy[k])
+    n = terms.size2_out(1)
+    grads = np.asarray(terms.map(ts.size)(ps.T, ts[None, :])[1]).reshape(2, ts.size, n)
+    return k, ts, (1.0 - s) * np.abs(t[nb] - t[k]) / POINTS, grads
+
+
 def time_weight(t, start, step, values, knots: int):
     """m(t) of ``risk.time_weights`` (CasADi): ``values`` (``knots`` of them) at the times
     ``start + j step``, linear between them and constant beyond."""
@@ -158,19 +175,10 @@ def fit_time_weights(scene: Scene, t: np.ndarray, xy: np.ndarray) -> TimeWeights
     if n == 0 or N < 2 or t[-1] <= 0.0:
         return None
     step, knots = float(t[-1]) / N, N + 1
-    terms = penalty_terms(scene)
     seg = np.diff(xy, axis=0)
     u = seg / np.maximum(np.hypot(seg[:, 0], seg[:, 1]), 1e-12)[:, None]
-    fractions = (np.arange(_POINTS) + 0.5) / _POINTS
-    # the points of the two segments at each inner knot k: a point at s of the way to the neighbour
-    # moves with the knot by 1 - s
-    k, nb, s = (a.ravel() for a in np.meshgrid(np.arange(1, N), [-1, 1], fractions, indexing="ij"))
-    nb = k + nb
-    ts = t[k] + s * (t[nb] - t[k])
-    ps = xy[k] + s[:, None] * (xy[nb] - xy[k])
-    grads = np.asarray(terms.map(ts.size)(ps.T, ts[None, :])[1]).reshape(2, ts.size, n)  # (2, points, n)
+    k, ts, scale, grads = knot_gradients(penalty_terms(scene), t, xy)
     hats = np.maximum(0.0, 1.0 - np.abs(np.clip(ts / step, 0.0, N)[:, None] - np.arange(knots)[None, :]))
-    scale = (1.0 - s) * np.abs(t[nb] - t[k]) / _POINTS
     A = np.zeros((2 * (N - 1), n * knots + N))
     for row, knot in enumerate(range(1, N)):
         mine = k == knot

@@ -30,8 +30,9 @@ import numpy as np
 
 from rcs_planner.planning.budget import RELEVANCES, plan_within_budget
 from rcs_planner.planning.limit import risk_limit
-from rcs_planner.planning.penalty import obstacle_weights, penalty_terms
+from rcs_planner.planning.penalty import knot_gradients, obstacle_weights, penalty_terms
 from rcs_planner.planning.planner import PlannerSettings, plan_risk
+from rcs_planner.planning.risk import segment_clearances
 from rcs_planner.planning.scene import Scene
 from rcs_planner.tools.experiments.common import MULTI_MAX_STARTS, Context, Progress, pct, scenario, write_table
 from rcs_planner.tools.experiments.plotting import obstacle_paths, pyplot, save
@@ -45,8 +46,6 @@ FULL_SPEED = 0.98
 #: a segment whose distance to an obstacle comes within this share of the safe distance r of it
 #: touches it (the constraint holds at the solver's points, and a segment may dip a little between them)
 TOUCH = 1e-2
-#: points per segment of the integral of each knot's penalty gradient
-POINTS = 8
 
 
 @dataclass
@@ -72,14 +71,14 @@ def turn_test(scene: Scene, t: np.ndarray, xy: np.ndarray, weights: Sequence[flo
     multiplier estimate, for a path solved with them."""
     t = np.asarray(t, float)
     xy = np.asarray(xy, float)[:, :2]
-    terms = penalty_terms(scene, q_scaling)
     seg = np.diff(xy, axis=0)
     length = np.hypot(seg[:, 0], seg[:, 1])
     full = length >= FULL_SPEED * scene.agent.max_speed * np.diff(t)
     u = seg / np.maximum(length, 1e-12)[:, None]
-    fractions = (np.arange(POINTS) + 0.5) / POINTS
-    radii = [scene.safe_distance_of(o) for o in scene.obstacles]
-    gaps = _segment_gaps(scene, t, xy, radii)
+    point_knot, _ts, scale, grads = knot_gradients(penalty_terms(scene, q_scaling), t, xy)
+    obs = scene.obstacles
+    radii = np.array([scene.safe_distance_of(o) for o in obs])
+    gaps = segment_clearances(t, xy, [o.position for o in obs], [o.velocity for o in obs], radii)
     turning = bad = against = free = positive = 0.0
     knots = []
     for k in range(1, len(t) - 1):
@@ -91,12 +90,8 @@ def turn_test(scene: Scene, t: np.ndarray, xy: np.ndarray, weights: Sequence[flo
         tangent = u[k - 1] + u[k]
         tangent /= np.linalg.norm(tangent)
         normal = np.array([-tangent[1], tangent[0]])
-        force = np.zeros(len(scene.obstacles))
-        for nb in (k - 1, k + 1):
-            dt = abs(t[nb] - t[k]) / POINTS
-            for s in fractions:  # a point at s of the way to the neighbour moves with the knot by 1 - s
-                g = np.asarray(terms(xy[k] + s * (xy[nb] - xy[k]), t[k] + s * (t[nb] - t[k]))[1])
-                force += (1.0 - s) * dt * (normal @ g)
+        mine = point_knot == k
+        force = np.einsum("p,d,dpi->i", scale[mine], normal, grads[:, mine, :])
         # an obstacle's safe distance, where a segment at the knot touches it, pushes the knot too:
         # its multiplier times dg/dp, toward the obstacle
         touching = [normal @ (np.asarray(o.position_at(float(t[k])), float) - xy[k])
@@ -169,20 +164,6 @@ def _share_of(p0: float, p_limit: float):
     def share(p: float) -> float:
         return (1.0 - p / p0) / (1.0 - p_limit / p0) if p0 > p_limit else math.nan
     return share
-
-
-def _segment_gaps(scene: Scene, t: np.ndarray, xy: np.ndarray, radii: Sequence[float], points: int = 16) -> np.ndarray:
-    """(segments, obstacles): the least distance of each segment to each obstacle, minus its safe distance."""
-    s = np.linspace(0.0, 1.0, points + 1)
-    out = np.empty((len(t) - 1, len(scene.obstacles)))
-    for i, (o, r) in enumerate(zip(scene.obstacles, radii)):
-        tt = t[:-1, None] + s[None, :] * np.diff(t)[:, None]
-        px = xy[:-1, 0, None] + s[None, :] * np.diff(xy[:, 0])[:, None]
-        py = xy[:-1, 1, None] + s[None, :] * np.diff(xy[:, 1])[:, None]
-        cx = o.position[0] + o.velocity[0] * tt
-        cy = o.position[1] + o.velocity[1] * tt
-        out[:, i] = np.min(np.hypot(px - cx, py - cy), axis=1) - r
-    return out
 
 
 def _row(test: TurnTest) -> dict:
