@@ -413,13 +413,11 @@ class _Search:
                 self.factor_search(start, bounded, meets, self.solves + share)
         return best(self.candidates)
 
-    def fitted(self, guide: Guess | None, bounded: Scene) -> None:
+    def fitted(self, guide: Guess, bounded: Scene) -> None:
         """For each relevance (:data:`RELEVANCES`): time weights fitted to the ``guide`` path
         (:func:`rcs_planner.planning.penalty.fit_time_weights`, which makes it as near an RCS optimum
         as they can), and one solve of ``bounded`` with them from the guide (uniform obstacle
         weighting, alpha 1: the weights hold the penalty's whole weight)."""
-        if guide is None or guide.x is None or guide.T is None:
-            return
         t = np.linspace(0.0, float(guide.T), self.planner.settings.intervals + 1)
         for track, spread, width in RELEVANCES:
             if self.spent:
