@@ -919,14 +919,17 @@ def test_failed_solves_keep_the_last_good_plan(static: Static, monkeypatch: pyte
     planner = static.planners["ns2"]
     with restored(planner, "risk.weight"):
         assert spin_until(static.executor, lambda: static.plans("ns2") > 0, FIRST_PLAN_S)
-        spin_for(static.executor, 0.3)
-        good_plan, count = planner.last_plan, static.plans("ns2")
         real_plan = planner.planner.plan
 
         def infeasible(scene, **kwargs):
             return dataclasses.replace(real_plan(scene, **kwargs), status=Status.INFEASIBLE)
 
+        # from here on no solve succeeds: a job already running finishes (and may publish) before the
+        # last good plan is taken, so that nothing published after it comes from before
         monkeypatch.setattr(planner.planner, "plan", infeasible)
+        assert spin_until(static.executor, lambda: not planner._worker.busy, WAIT_S)
+        spin_for(static.executor, 0.3)
+        good_plan, count = planner.last_plan, static.plans("ns2")
         assert planner.set_parameters([Parameter("risk.weight", value=0.5)])[0].successful
         status = static.wait_status("ns2", lambda v: v["status"] == "infeasible")
         assert status is not None and status.level == DiagnosticStatus.ERROR
