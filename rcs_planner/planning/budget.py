@@ -160,7 +160,7 @@ class BudgetResult:
     #: the width of the chosen plan's track relevance (``risk.track_width``), in safe distances
     track_width: float = TRACK_WIDTH
     #: the chosen plan's time-varying obstacle weights (``risk.time_weights``, rows in the scene's
-    #: obstacle order; fitted to a guide path), with the time of the first and the time between two;
+    #: obstacle order; fitted to a path), with the time of the first and the time between two;
     #: None: none
     time_weights: tuple[tuple[float, ...], ...] | None = None
     time_weight_start: float = 0.0

@@ -227,7 +227,7 @@ class Reporter:
                 values["obstacle_weight_factors"] = " ".join(
                     f"{oid or i}:{f:.3g}" for i, (oid, f) in enumerate(zip(b["obstacle_ids"],
                                                                           b["obstacle_weight_factors"])))
-            if b.get("time_weights"):  # fitted to a guide path: their count and spacing
+            if b.get("time_weights"):  # fitted to a path: their count and spacing
                 step = b['time_weight_step']
                 values["time_weights"] = f"{len(b['time_weights'][0])} per obstacle, every {step:.3g} s"
             if b["status"] == RISK_UNATTAINABLE and level == OK:

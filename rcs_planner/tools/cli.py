@@ -304,7 +304,7 @@ def main(argv: list[str] | None = None) -> int:
             print("  weight factors   " + ", ".join(f"{oid or i} {f:.3g}" for i, (oid, f)
                                                     in enumerate(zip(budgeted.obstacle_ids, factors))))
         if budgeted.time_weights:
-            print(f"  time weights     fitted to a guide path: {len(budgeted.time_weights[0])} per obstacle, "
+            print(f"  time weights     fitted to a path: {len(budgeted.time_weights[0])} per obstacle, "
                   f"every {budgeted.time_weight_step:.3g} s")
     if args.json is not None:
         data = plan_to_dict(scene, plan, build_time)

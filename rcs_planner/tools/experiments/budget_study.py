@@ -72,8 +72,8 @@ def tuning_layouts() -> list[Scene]:
 
 def held_out_layouts() -> list[Scene]:
     """Crossing layouts held out from the budget search's design, one uncertain velocity component
-    each. The first four were fixed after the search's change of stop 26 and used once since, to
-    reject a candidate change: six obstacles 4 m apart; a safe distance and a speed variance of each
+    each. The first four were fixed before the search's latest changes, the time weights among them,
+    and used once, to reject a candidate change: six obstacles 4 m apart; a safe distance and a speed variance of each
     obstacle's own; every obstacle from the same side; an oblique start-goal line with obstacles
     moving along x. The last four were fixed before the time weights fitted to a path
     (``risk.time_weights``) were tried on them: larger safe distances; speeds from 0.15 to 0.4 m/s;

@@ -84,8 +84,8 @@ def prose(h: dict) -> str:
 LAYOUT_SETS = {
     "tuned": "layouts the budget search was tuned on beyond the reference ones ({names}; made as unseen "
              "layouts, but the search's settings were since chosen with them in view)",
-    "held_out": "layouts held out from the budget search's design ({names}: fixed after its last change and "
-                "used to choose none of its settings)",
+    "held_out": "layouts held out from the budget search's design ({names}: used to choose none of its "
+                "settings; `budget_study.held_out_layouts` says when each was fixed)",
 }
 
 
@@ -221,7 +221,7 @@ def prose_limits(h: dict) -> str:
                    f"others; the track relevance is on in {sum(b['track'] for b in searches)} of them, and the "
                    f"spread relevance in {sum(bool(b['spread']) for b in searches)}; the track width is "
                    f"{SEARCH_TRACK_WIDTH:g} in {sum(b.get('width') == SEARCH_TRACK_WIDTH for b in searches)}; "
-                   f"time weights fitted to a guide path are in {sum(bool(b.get('time_weights')) for b in searches)}.")
+                   f"time weights fitted to a path are in {sum(bool(b.get('time_weights')) for b in searches)}.")
     for key, what in LAYOUT_SETS.items():
         sentence = _layout_set(h.get(key, []), what)
         if sentence:
