@@ -1,6 +1,6 @@
 """The paper's experiments, rerun on the reference scenarios: figures, tables and RESULTS.md.
 
-``rcs-experiments [--out DIR] [--only NAME ...] [--quick]`` (or ``python -m
+``rcs-experiments [--out DIR] [--only NAME ...] [--quick] [--codegen] [--jobs J]`` (or ``python -m
 rcs_planner.tools.experiments``) runs the experiments of
 :data:`~rcs_planner.tools.experiments.runner.EXPERIMENTS` (all by default) and writes, under
 ``DIR`` (default ``docs``):
@@ -14,9 +14,13 @@ rcs_planner.tools.experiments``) runs the experiments of
 ``--quick`` runs reduced sweeps (fewer weights, obstacles and Monte Carlo samples) for a
 smoke test; its numbers are not the reported ones.
 
-Every collision probability P_c here is the Monte Carlo figure of the scenario schema
-(:func:`rcs_planner.planning.planner.plan_risk`) evaluated in the scene as given in its file, so
-a plan made with an inflated safe distance is scored with the original one.
+``--jobs J`` runs the independent budget searches in J worker processes (:mod:`.tasks`); the
+results are the same as with one.
+
+Every collision probability P_c here is that of :func:`rcs_planner.planning.planner.plan_risk`
+(exact where every obstacle has at most one uncertain velocity component, else the Monte Carlo
+figure of the scenario schema) evaluated in the scene as given in its file, so a plan made with an
+inflated safe distance is scored with the original one.
 
 Modules:
 
@@ -28,6 +32,7 @@ Modules:
   :mod:`.single_obstacle`, :mod:`.relevance`, :mod:`.constraint_forms`, :mod:`.car_vs_train`,
   and the multi-obstacle trade-off in :mod:`.multi_obstacle` (sweep), :mod:`.multi_obstacle_plots`,
   :mod:`.multi_obstacle_prose` and :mod:`.budget_study` (time budgets on other readings and layouts);
+- :mod:`.tasks`: the budget searches as tasks, here or in worker processes;
 - :mod:`.results`: RESULTS.md;
 - :mod:`.runner`: the registry of experiments, results/NAME.json and the command line.
 """

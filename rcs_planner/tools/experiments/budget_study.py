@@ -13,6 +13,7 @@ from rcs_planner.planning.limit import risk_limit
 from rcs_planner.planning.planner import ScenePlanner, plan_risk
 from rcs_planner.planning.scene import Agent, MonteCarloConfig, Obstacle, RiskConfig, Scene
 from rcs_planner.tools.experiments.common import Context, Progress, scenario, write_table
+from rcs_planner.tools.experiments.tasks import run_tasks
 
 
 def budget_rows(planner: ScenePlanner, scene: Scene, factors: Sequence[float], label: str,
@@ -119,18 +120,25 @@ def steps(ctx: Context, counts: Sequence[int]) -> int:
 def sweep(ctx: Context, planner: ScenePlanner, counts: Sequence[int], factors: Sequence[float],
           progress: Progress) -> dict:
     """The budget rows of the sigma = 0.1 reading of each multi_n<N> scene and (not in a quick run) of
-    the :func:`tuning_layouts` and the :func:`held_out_layouts`, one list per scene, by set."""
-    sd01 = []
-    for n in counts:
-        scene = scenario(f"multi_n{n}_sd01")
-        sd01.append(budget_rows(planner, scene, factors, label=f"N = {n}, sigma = 0.1", group="sigma = 0.1"))
-        progress.step(f"sd01 N={n}")
-    out = {"sd01": sd01}
+    the :func:`tuning_layouts` and the :func:`held_out_layouts`, one list per scene, by set; each
+    scene's budgets are tasks of their own (:mod:`.tasks`)."""
+    scenes = [("sd01", scenario(f"multi_n{n}_sd01"), f"N = {n}, sigma = 0.1", "sigma = 0.1", f"sd01 N={n}")
+              for n in counts]
     for key, group, layouts in _layout_sets(ctx):
-        out[key] = []
-        for scene in layouts:
-            out[key].append(budget_rows(planner, scene, factors, label=scene.name, group=group))
-            progress.step(f"{key} {scene.name}")
+        scenes += [(key, scene, scene.name, group, f"{key} {scene.name}") for scene in layouts]
+    out: dict = {"sd01": [], **{key: [] for key, _group, _layouts in _layout_sets(ctx)}}
+    rows: list[dict] = []
+
+    def done(index: int, result: list[dict]) -> None:
+        rows.extend(result)
+        if (index + 1) % len(factors) == 0:  # the scene's last budget
+            key, _scene, _label, _group, detail = scenes[index // len(factors)]
+            out[key].append(list(rows))
+            rows.clear()
+            progress.step(detail)
+
+    items = [(scene, (factor,), label, group) for _key, scene, label, group, _detail in scenes for factor in factors]
+    run_tasks(ctx.executor, budget_rows, planner, items, done)
     return out
 
 

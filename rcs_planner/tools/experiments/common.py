@@ -8,6 +8,7 @@ import csv
 import math
 import sys
 import time
+from concurrent.futures import Executor
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Sequence, TextIO
@@ -19,6 +20,7 @@ from rcs_planner.planning.plan import Plan
 from rcs_planner.planning.planner import PlannerSettings, ScenePlanner, plan_risk
 from rcs_planner.planning.risk import plan_min_clearance
 from rcs_planner.planning.scene import Scene, load_scene, scenario_dir
+from rcs_planner.tools.experiments import tasks
 
 #: Monte Carlo samples of a quick run (a full run uses each scenario's own count)
 QUICK_SAMPLES = 200
@@ -90,7 +92,23 @@ class Context:
     quick: bool = False
     #: solve with compiled functions (the same plans, sooner; needs a C compiler)
     codegen: bool = False
+    #: worker processes for the independent budget searches (1: all in this process)
+    jobs: int = 1
     _planners: dict = field(default_factory=dict, repr=False)
+    _executor: Executor | None = field(default=None, repr=False)
+
+    @property
+    def executor(self) -> Executor | None:
+        """The pool of :attr:`jobs` worker processes (made at first use), or None for one job."""
+        if self.jobs > 1 and self._executor is None:
+            self._executor = tasks.pool(self.jobs)
+        return self._executor
+
+    def close(self) -> None:
+        """End the worker processes, if any (after their current tasks)."""
+        if self._executor is not None:
+            self._executor.shutdown(wait=True, cancel_futures=True)
+            self._executor = None
 
     @property
     def figures(self) -> Path:

@@ -33,6 +33,7 @@ from rcs_planner.tools.experiments.common import (
     scenario,
     write_table,
 )
+from rcs_planner.tools.experiments.tasks import run_tasks
 
 TITLE = "6. Multi-obstacle trade-off (paper Fig. 8)"
 
@@ -60,6 +61,25 @@ def budget_plan(planner: ScenePlanner, base: Scene, samples: int, n: int, factor
     row["track"], row["spread"], row["width"] = found.track_relevance, found.relevance_spread, found.track_width
     row["time_weights"] = found.time_weights is not None
     return row, found.plan
+
+
+def budget_task(planner: ScenePlanner, base: Scene, samples: int, n: int, factor: float,
+                t_nominal: float | None) -> tuple[dict, tuple[float, float, float] | None]:
+    """A task (:mod:`.tasks`): the row of the time-budget plan, and with ``t_nominal`` the risk limit
+    of that budget, polished from the plan too so that it is the best path known: (its travel time,
+    its P_c, the lower bound)."""
+    row, plan = budget_plan(planner, base, samples, n, factor)
+    if t_nominal is None:
+        return row, None
+    lim = risk_limit(base, factor * t_nominal, seeds=[(plan.t, plan.positions)])
+    return row, (float(lim.t[-1]), float(lim.collision_probability), float(lim.lower_bound))
+
+
+def _budget_detail(n: int, row: dict, lim: tuple[float, float, float] | None) -> str:
+    """The progress line of a :func:`budget_task`."""
+    if lim is None:
+        return f"N={n} front budget {row['param']:g}: RCS P_c={row['P_c']:.3f}"
+    return f"N={n} budget {row['param']:g}: RCS P_c={row['P_c']:.3f}, limit {lim[1]:.3f}, bound {lim[2]:.3f}"
 
 
 def sweep(ctx: Context, planner: ScenePlanner, settings: dict, progress: Progress) -> dict:
@@ -104,30 +124,27 @@ def sweep(ctx: Context, planner: ScenePlanner, settings: dict, progress: Progres
             per_method[method] = best_reduction(mrows, nominal)
             per_method[method]["unbounded"] = best_reduction(mrows, nominal, budget=math.inf)
         limits, budgeted = {}, {}
-        for factor in budget_factors:
-            row, plan = budget_plan(planner, base, samples, n, factor)
+        p0 = nominal["P_c"]
+        items = [(base, samples, n, factor, nominal["T"]) for factor in budget_factors]
+        items += [(base, samples, n, factor, None) for factor in settings["front_factors"]]
+        results = run_tasks(ctx.executor, budget_task, planner, items,
+                            lambda _index, result, n=n: progress.step(_budget_detail(n, *result)))
+        for row, lim in results:
             rows.append(row)
-            # polished from the budget plan too, so that the limit is the best path known
-            lim = risk_limit(base, factor * nominal["T"], seeds=[(plan.t, plan.positions)])
-            rows.append({"N": n, "method": "limit", "param": factor, "status": "solved", "T": float(lim.t[-1]),
-                         "min_clearance": math.nan, "P_c": lim.collision_probability, "solve_s": math.nan,
-                         "starts": 0})
+            if lim is None:  # the rest of the front's budgets
+                continue
+            factor, (t_lim, p_lim, bound) = row["param"], lim
+            rows.append({"N": n, "method": "limit", "param": factor, "status": "solved", "T": t_lim,
+                         "min_clearance": math.nan, "P_c": p_lim, "solve_s": math.nan, "starts": 0})
             rows.append({"N": n, "method": "lower_bound", "param": factor, "status": "solved",
-                         "T": factor * nominal["T"], "min_clearance": math.nan, "P_c": lim.lower_bound,
+                         "T": factor * nominal["T"], "min_clearance": math.nan, "P_c": bound,
                          "solve_s": math.nan, "starts": 0})
-            p0 = nominal["P_c"]
-            limits[str(factor)] = {"P_c": lim.collision_probability, "reduction": 1.0 - lim.collision_probability / p0,
-                                   "lower_bound": lim.lower_bound, "lb_reduction": 1.0 - lim.lower_bound / p0}
+            limits[str(factor)] = {"P_c": p_lim, "reduction": 1.0 - p_lim / p0,
+                                   "lower_bound": bound, "lb_reduction": 1.0 - bound / p0}
             budgeted[str(factor)] = {"P_c": row["P_c"], "T": row["T"], "reduction": 1.0 - row["P_c"] / p0,
                                      "alpha": row["alpha"], "solves": row["solves"], "weights": row["weights"],
                                      "track": row["track"], "spread": row["spread"], "width": row["width"],
                                      "time_weights": row["time_weights"]}
-            progress.step(f"N={n} budget {factor:g}: RCS P_c={row['P_c']:.3f}, limit {lim.collision_probability:.3f}, "
-                          f"bound {lim.lower_bound:.3f}")
-        for factor in settings["front_factors"]:  # the rest of the front's budgets
-            row, _plan = budget_plan(planner, base, samples, n, factor)
-            rows.append(row)
-            progress.step(f"N={n} front budget {factor:g}: RCS P_c={row['P_c']:.3f}")
         rcs_points = [(r["T"], r["P_c"]) for r in rows if r["N"] == n and r["method"] in ("rcs", "rcs_budget")
                       and r["status"] == "solved"]
         inflation_points = [(r["T"], r["P_c"]) for r in rows if r["N"] == n and r["method"] == "inflation"

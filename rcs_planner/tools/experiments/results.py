@@ -37,6 +37,8 @@ def write_results(out: Path) -> Path:
     runs = {name: json.loads(path.read_text()) for name in SECTIONS
             if (path := out / "results" / f"{name}.json").exists()}
     flags = " --codegen" if any(h.get("codegen") for h in runs.values()) else ""
+    jobs = max((h.get("jobs", 1) for h in runs.values()), default=1)
+    flags += f" --jobs {jobs}" if jobs > 1 else ""
     lines = [
         "# Results",
         "",
@@ -68,11 +70,12 @@ def write_results(out: Path) -> Path:
                 continue
             lines += [table, ""]
         timings.append((name, h.get("elapsed_s", math.nan), h.get("plans", 0),
-                        "compiled" if h.get("codegen") else "interpreted", h.get("cpu_count")))
+                        "compiled" if h.get("codegen") else "interpreted", h.get("jobs", 1), h.get("cpu_count")))
     if timings:
-        lines += ["## Run time", "", "| experiment | plans | solver functions | wall time [s] |", "|---|---|---|---|"]
-        lines += [f"| {n} | {p or '-'} | {f} | {t:.0f} |" for n, t, p, f, _ in timings]
-        total = sum(t for _, t, _, _, _ in timings)
+        lines += ["## Run time", "", "| experiment | plans | solver functions | wall time [s] | jobs |",
+                  "|---|---|---|---|---|"]
+        lines += [f"| {n} | {p or '-'} | {f} | {t:.0f} | {j} |" for n, t, p, f, j, _ in timings]
+        total = sum(t for _, t, *_ in timings)
         cores = sorted({c for *_, c in timings if c})
         where = f" on a machine with {' or '.join(map(str, cores))} cores" if cores else ""
         lines += ["", f"Total {total:.0f} s{where}; the wall times include the plans' pricing and searches.", ""]

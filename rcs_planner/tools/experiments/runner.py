@@ -59,6 +59,7 @@ def run(name: str, ctx: Context) -> dict:
     headline["quick"] = ctx.quick
     headline["codegen"] = ctx.codegen
     headline["cpu_count"] = os.cpu_count()
+    headline["jobs"] = ctx.jobs
     headline["plans"] = len(headline.get("rows", []))
     text = json.dumps(jsonable(headline), indent=1, allow_nan=True)
     (ctx.results / f"{name}.json").write_text(text)
@@ -79,19 +80,36 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--codegen", action="store_true",
                         help="solve with compiled functions (needs a C compiler; built in the background once per "
                              "problem structure and cached on disk; interpreted until then)")
+    parser.add_argument("--jobs", type=_jobs, default=1, metavar="J",
+                        help="run the independent budget searches in J worker processes (default 1: in this "
+                             "process; the same results, sooner with up to one job per core)")
     return parser
+
+
+def _jobs(text: str) -> int:
+    """The ``--jobs`` count: an integer >= 1."""
+    try:
+        jobs = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--jobs must be an integer >= 1, got {text!r}") from None
+    if jobs < 1:
+        raise argparse.ArgumentTypeError(f"--jobs must be an integer >= 1, got {jobs}")
+    return jobs
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the experiments named on the command line and write RESULTS.md; returns the exit status."""
     args = build_parser().parse_args(argv)
-    ctx = Context(out=args.out, quick=args.quick, codegen=args.codegen)
+    ctx = Context(out=args.out, quick=args.quick, codegen=args.codegen, jobs=args.jobs)
     names = args.only or list(EXPERIMENTS)
     start = time.perf_counter()
-    for name in names:
-        headline = run(name, ctx)
-        print(f"{name}: done in {headline['elapsed_s']:.1f} s, figures {', '.join(headline['figures'])}",
-              flush=True)
+    try:
+        for name in names:
+            headline = run(name, ctx)
+            print(f"{name}: done in {headline['elapsed_s']:.1f} s, figures {', '.join(headline['figures'])}",
+                  flush=True)
+    finally:
+        ctx.close()
     results = write_results(args.out)
     print(f"wrote {results} ({time.perf_counter() - start:.1f} s)", flush=True)
     return 0
