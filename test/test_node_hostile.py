@@ -111,11 +111,12 @@ class Hostile:
         return None if reply is None else reply.values[0]
 
     def set_parameter(self, name: str, value: ParameterValue) -> tuple[bool, str]:
-        """Set one parameter: (successful, reason)."""
-        future = self.set.call_async(SetParameters.Request(parameters=[ParameterMsg(name=name, value=value)]))
-        assert spin_until(self.executor, future.done, 10.0), f"no answer to setting {name}"
-        result = future.result().results[0]
-        return result.successful, result.reason
+        """Set one parameter: (successful, reason). Setting a value is idempotent, so a request is
+        sent again while there is no answer (:func:`call_service`), for up to 20 s."""
+        reply = call_service(self.executor, self.set,
+                             SetParameters.Request(parameters=[ParameterMsg(name=name, value=value)]), 20.0)
+        assert reply is not None, f"no answer to setting {name} within 20 s:\n{self.log()[-3000:]}"
+        return reply.results[0].successful, reply.results[0].reason
 
     def log(self) -> str:
         """Everything the node wrote so far (for the messages of failed checks)."""
@@ -291,17 +292,27 @@ def test_oversized_clouds_are_rejected_whole_and_large_ones_are_planned(hostile:
 
 
 def test_a_burst_of_500_tracks_keeps_every_track(hostile: Hostile):
+    """Every track of a burst of 500 is kept. The tracks stay fresh for as long as the check waits
+    (obstacle_timeout_s = PLAN_S), so that a node slow to read the burst on a loaded machine rejects
+    none as stale: what is checked is that none is lost, not how fast they are read."""
     h = hostile
     h.begin()
-    now = h.probe.now_s()
-    for i in range(500):
-        h.probe.obstacles_pub.publish(odometry(far_track(i), now))
+    timeout = h.parameter("obstacle_timeout_s", 10.0)
+    assert timeout is not None, "no answer to get obstacle_timeout_s"
+    assert h.set_parameter("obstacle_timeout_s", ParameterValue(type=ParameterType.PARAMETER_DOUBLE,
+                                                                double_value=PLAN_S))[0]
+    try:
+        now = h.probe.now_s()
+        for i in range(500):
+            h.probe.obstacles_pub.publish(odometry(far_track(i), now))
 
-    def counted() -> bool:
-        v = h.values()
-        return int(v.get("obstacles", "0")) + int(v.get("dropped_obstacles", "0")) == 502
+        def counted() -> bool:
+            v = h.values()
+            return int(v.get("obstacles", "0")) + int(v.get("dropped_obstacles", "0")) == 502
 
-    assert spin_until(h.executor, counted, PLAN_S), h.values()
+        assert spin_until(h.executor, counted, PLAN_S), h.values()
+    finally:
+        assert h.set_parameter("obstacle_timeout_s", timeout)[0]
     h.recovers("burst of 500 tracks")
 
 
