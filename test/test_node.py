@@ -75,6 +75,7 @@ from rcs_planner.planning.risk import min_clearance
 from rcs_planner.planning.scene import TRACK_WIDTH, Obstacle, Scene, load_scene, resolve_scenario
 from rcs_planner.ros.fake_obstacles import FakeObstaclePublisher, draw_true_velocities
 from rcs_planner.ros.node import PARAMETERS, RcsPlannerNode, check_parameter
+from rcs_planner.ros.runtime import spin_until_shutdown
 from rcs_planner.ros.scheduler import Ticket
 from rcs_planner.ros.tracks import CloudSnapshot, TrackTable
 from rcs_planner.ros.worker import PlanEvent, PlanJob
@@ -243,6 +244,26 @@ def test_fake_publisher_draws_true_velocities_from_the_variances():
     np.testing.assert_array_equal(a[:, 0], nominal[:, 0])  # zero variance: exactly nominal
     assert np.all(a[:, 1] != nominal[:, 1])
     np.testing.assert_array_equal(draw_true_velocities(scene, seed=4, nominal_only=True), nominal)
+
+
+def test_spin_ends_on_a_shutdown_that_wakes_nothing():
+    """rclpy's signal handler shuts the context down from its own thread, without waking the
+    executor; with a sim clock that stands still no timer fires either. The spin must still end
+    (under ``rclpy.spin`` it waits for good)."""
+    with private_context() as context:
+        node = Node("spinner", context=context,
+                    parameter_overrides=[Parameter("use_sim_time", Parameter.Type.BOOL, True)])
+        node.create_timer(1.0, lambda: None)  # sim time, and no /clock: it never fires
+        spinning = threading.Event()
+        node.create_guard_condition(spinning.set).trigger()
+        thread = threading.Thread(target=spin_until_shutdown, args=(node,), daemon=True)
+        thread.start()
+        assert spinning.wait(30.0), "the executor never ran"
+        with context.handle:
+            context.handle.shutdown()  # what the signal handler's thread does: no Python callbacks
+        thread.join(30.0)
+        assert not thread.is_alive(), "spin kept waiting after the shutdown"
+        node.destroy_node()
 
 
 # ============================================================================= fixtures

@@ -7,12 +7,13 @@ import time
 from collections.abc import Callable
 
 import rclpy
+from rclpy.context import Context
 from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.logging import get_logger
 from rclpy.node import Node
 
-__all__ = ["guard_change_state", "run_node"]
+__all__ = ["guard_change_state", "run_node", "spin_until_shutdown"]
 
 
 def run_node(make: Callable[[], Node], name: str, args: list[str] | None = None) -> None:
@@ -31,19 +32,8 @@ def run_node(make: Callable[[], Node], name: str, args: list[str] | None = None)
         except RuntimeError:  # SIGINT or SIGTERM while the node was being built
             if not _shut_down_within(SHUTDOWN_GRACE_S):
                 raise
-        while node is not None and rclpy.ok():
-            try:
-                rclpy.spin(node)
-            except ExternalShutdownException:
-                break
-            except RuntimeError:
-                # rclpy's signal handler shuts the context down from another thread, at any moment: a
-                # publish, a take or the executor's next wait set then raises RCLError (a
-                # RuntimeError), sometimes before the context reads as shut down. That is the
-                # shutdown asked for, not a failure.
-                if _shut_down_within(SHUTDOWN_GRACE_S):
-                    break
-                raise
+        if node is not None:
+            spin_until_shutdown(node)
     except ParameterException as exc:  # bad parameter value at start-up: say which, without a traceback
         get_logger(name).fatal(f"invalid parameters: {exc}")
         failed = True
@@ -57,16 +47,48 @@ def run_node(make: Callable[[], Node], name: str, args: list[str] | None = None)
 
 #: how long an error in spin may wait for the context to read as shut down before it is raised
 SHUTDOWN_GRACE_S = 1.0
+#: the longest the executor waits in one go before it looks at the context again, s (steady time)
+SPIN_PERIOD_S = 0.25
+
+
+def spin_until_shutdown(node: Node, period_s: float = SPIN_PERIOD_S) -> None:
+    """Spin ``node`` on a single-threaded executor until its context is shut down.
+
+    rclpy's signal handler wakes the executor with a guard condition and then, from its own
+    thread, shuts the context down. When the executor takes the wake-up before the shutdown, it
+    finds the context still up and waits again, and nothing need wake it later: with a simulated
+    clock that stands still, no timer fires, and under ``rclpy.spin`` an occasional SIGINT left such
+    a node waiting for good. So each wait lasts at most ``period_s`` of steady time.
+    """
+    context = node.context
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    try:
+        while context.ok():
+            try:
+                executor.spin_once(timeout_sec=period_s)
+            except ExternalShutdownException:
+                break
+            except RuntimeError:
+                # the signal handler's shutdown lands at any moment: a publish, a take or the next
+                # wait set then raises RCLError (a RuntimeError), sometimes before the context reads
+                # as shut down. That is the shutdown asked for, not a failure.
+                if _shut_down_within(SHUTDOWN_GRACE_S, context):
+                    break
+                raise
+    finally:
+        executor.remove_node(node)
+        executor.shutdown()
 
 
 def _ignore_signal(signum: int, frame: object) -> None:
     """A Python-level signal handler that does nothing (rclpy's own handler acts on the signal)."""
 
 
-def _shut_down_within(seconds: float) -> bool:
-    """Whether the context is shut down now or within ``seconds`` (polled every 10 ms)."""
+def _shut_down_within(seconds: float, context: Context | None = None) -> bool:
+    """Whether ``context`` (default: rclpy's) is shut down now or within ``seconds`` (polled every 10 ms)."""
     deadline = time.monotonic() + seconds
-    while rclpy.ok():
+    while rclpy.ok(context=context):
         if time.monotonic() >= deadline:
             return False
         time.sleep(0.01)
