@@ -189,6 +189,7 @@ def test_the_budget_study_takes_one_progress_step_per_scene(tmp_path, monkeypatc
     the sigma = 0.1 reading and, outside a quick run, one per tuned-on and held-out layout."""
     monkeypatch.setattr(budget_study, "scenario", lambda name: name)
     monkeypatch.setattr(budget_study, "budget_rows", lambda *args, **kwargs: [])
+    monkeypatch.setattr(budget_study, "nominal_reference", lambda *args: (0.5, 30.0))
     for quick in (False, True):
         ctx = common.Context(out=tmp_path, quick=quick)
         progress = common.Progress("study", 100, stream=io.StringIO())

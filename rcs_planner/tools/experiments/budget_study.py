@@ -16,18 +16,25 @@ from rcs_planner.tools.experiments.common import Context, Progress, scenario, wr
 from rcs_planner.tools.experiments.tasks import run_tasks
 
 
-def budget_rows(planner: ScenePlanner, scene: Scene, factors: Sequence[float], label: str,
-                group: str = "") -> list[dict]:
-    """The time-budget plan and the limit of ``scene`` at each budget factor (exact P_c); each row
-    names its scene (``label``) and the set of layouts it belongs to (``group``)."""
+def nominal_reference(planner: ScenePlanner, scene: Scene) -> tuple[float, float]:
+    """The exact P_c and the travel time of ``scene``'s nominal plan (no penalty): what its budget
+    rows are measured against."""
     nominal = planner.plan(scene.with_risk(mode="none", weight=0.0))
-    p0 = plan_risk(scene, nominal)
+    return plan_risk(scene, nominal), float(nominal.travel_time)
+
+
+def budget_rows(planner: ScenePlanner, scene: Scene, factors: Sequence[float], label: str,
+                group: str = "", reference: tuple[float, float] | None = None) -> list[dict]:
+    """The time-budget plan and the limit of ``scene`` at each budget factor (exact P_c); each row
+    names its scene (``label``) and the set of layouts it belongs to (``group``). ``reference`` is
+    the scene's :func:`nominal_reference` when the caller has it."""
+    p0, t_nominal = nominal_reference(planner, scene) if reference is None else reference
     out = []
     for factor in factors:
         found = plan_within_budget(planner, scene, time_budget=factor)
         p = plan_risk(scene, found.plan)
         # polished from the budget plan too, so that the limit is the best path known
-        lim = risk_limit(scene, factor * nominal.travel_time, seeds=[(found.plan.t, found.plan.positions)])
+        lim = risk_limit(scene, factor * t_nominal, seeds=[(found.plan.t, found.plan.positions)])
         red = 1.0 - p / p0 if p0 > 0 else math.nan
         lim_red = 1.0 - lim.collision_probability / p0 if p0 > 0 else math.nan
         out.append({"label": label, "group": group, "budget": factor, "nominal_P_c": p0, "rcs_P_c": p,
@@ -121,7 +128,7 @@ def sweep(ctx: Context, planner: ScenePlanner, counts: Sequence[int], factors: S
           progress: Progress) -> dict:
     """The budget rows of the sigma = 0.1 reading of each multi_n<N> scene and (not in a quick run) of
     the :func:`tuning_layouts` and the :func:`held_out_layouts`, one list per scene, by set; each
-    scene's budgets are tasks of their own (:mod:`.tasks`)."""
+    scene's nominal plan, then each of its budgets, is a task of its own (:mod:`.tasks`)."""
     scenes = [("sd01", scenario(f"multi_n{n}_sd01"), f"N = {n}, sigma = 0.1", "sigma = 0.1", f"sd01 N={n}")
               for n in counts]
     for key, group, layouts in _layout_sets(ctx):
@@ -137,7 +144,10 @@ def sweep(ctx: Context, planner: ScenePlanner, counts: Sequence[int], factors: S
             rows.clear()
             progress.step(detail)
 
-    items = [(scene, (factor,), label, group) for _key, scene, label, group, _detail in scenes for factor in factors]
+    # each scene's nominal plan once, then its budgets, each a task of its own
+    references = run_tasks(ctx.executor, nominal_reference, planner, [(scene,) for _key, scene, *_rest in scenes])
+    items = [(scene, (factor,), label, group, reference)
+             for (_key, scene, label, group, _detail), reference in zip(scenes, references) for factor in factors]
     run_tasks(ctx.executor, budget_rows, planner, items, done)
     return out
 
