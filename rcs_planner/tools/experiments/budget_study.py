@@ -23,12 +23,12 @@ def nominal_reference(planner: ScenePlanner, scene: Scene) -> tuple[float, float
     return plan_risk(scene, nominal), float(nominal.travel_time)
 
 
-def budget_rows(planner: ScenePlanner, scene: Scene, factors: Sequence[float], label: str,
-                group: str = "", reference: tuple[float, float] | None = None) -> list[dict]:
-    """The time-budget plan and the limit of ``scene`` at each budget factor (exact P_c); each row
-    names its scene (``label``) and the set of layouts it belongs to (``group``). ``reference`` is
-    the scene's :func:`nominal_reference` when the caller has it."""
-    p0, t_nominal = nominal_reference(planner, scene) if reference is None else reference
+def budget_rows(planner: ScenePlanner, scene: Scene, factors: Sequence[float], label: str, group: str,
+                reference: tuple[float, float]) -> list[dict]:
+    """The time-budget plan and the limit of ``scene`` at each budget factor (exact P_c), measured
+    against ``reference``, the scene's :func:`nominal_reference`; each row names its scene
+    (``label``) and the set of layouts it belongs to (``group``)."""
+    p0, t_nominal = reference
     out = []
     for factor in factors:
         found = plan_within_budget(planner, scene, time_budget=factor)
