@@ -9,7 +9,7 @@ import threading
 import numpy as np
 import pytest
 
-from rcs_planner.planning import budget
+from rcs_planner.planning import budget, budget_variants
 from rcs_planner.planning.budget import BudgetResult, plan_within_budget
 from rcs_planner.planning.exact_risk import exact_collision_probability
 from rcs_planner.planning.guesses import path_guess
@@ -134,7 +134,9 @@ def test_a_chain_with_time_unspent_at_the_top_rung_climbs_on(planner, monkeypatc
     of one obstacle: the chains climb on by factors of 10, the chosen plan spends the budget (or has
     reached the largest weight) and is safer than every plan of the ladder. (The solves with time
     weights fitted to a path, which give the chosen plan here, are left out: this is the ladder's test.)"""
-    monkeypatch.setattr(budget, "RELEVANCES", ((True, 0.0, budget.TRACK_WIDTH),))
+    track_only = ((True, 0.0, budget.TRACK_WIDTH),)
+    monkeypatch.setattr(budget_variants, "RELEVANCES", track_only)  # the variants searched
+    monkeypatch.setattr(budget, "RELEVANCES", track_only)  # and the relevances of the later stages
     monkeypatch.setattr(budget._Search, "fitted", lambda self, guide, bounded: None)
     obstacle = Obstacle((8.0, 13.0), (0.25, 0.0), (0.1, 0.0), id="a")  # a horizontal track, y = 13
     scene = Scene(agent=Agent(start=(0.0, 0.0), goal=(21.0, 21.0)), obstacles=(obstacle,)).with_risk(
@@ -164,7 +166,7 @@ def test_the_guide_follows_the_quick_limit_path(planner, scene):
     assert safest.collision_probability < safest.straight  # the guide leaves the line
     chains = search.chains(None, guide)
     guided = [chain for chain in chains if chain.guided]
-    assert [chain.variant for chain in guided] == budget.variants(scene)
+    assert [chain.variant for chain in guided] == budget_variants.variants(scene)
     assert all(chain.guess is guide and chain.plan is None for chain in guided)
     assert not any(chain.guided for chain in search.chains(None))
     both = scene.with_(obstacles=(Obstacle((10.0, 5.0), (0.0, -0.3), (0.1, 0.1), id="a"),))
@@ -192,7 +194,7 @@ class FakePlan:
 def test_halving_climbs_on_with_the_better_half_of_the_unguided_chains():
     """From rung ``halve_from`` on, each rung is climbed only by the better half of the unguided chains
     still climbing: plans that miss the budget rank last, then by exact P_c; guided chains all climb."""
-    risk = {k: None for k in budget.VARIANT_KEYS}
+    risk = {k: None for k in budget_variants.VARIANT_KEYS}
 
     class Search(budget._Search):
         def solve(self, scene, variant, start=None, guess=None):
@@ -273,7 +275,7 @@ def test_time_weights_are_fitted_to_the_limit_path_from_the_best_plan(planner, s
     found = plan_within_budget(planner, scene, time_budget=1.1)
     assert found.status == "solved" and len(fits) == 1
     guide, plans = fits[0]
-    assert 1 <= len(plans) <= len(budget.RELEVANCES)
+    assert 1 <= len(plans) <= len(budget_variants.RELEVANCES)
     for plan in plans:
         r = plan.settings["risk"]
         assert r["weight"] == 1.0 and r["obstacle_weights"] == "uniform" and r["obstacle_weight_factors"] is None
@@ -309,10 +311,11 @@ def test_the_factor_search_also_runs_from_each_other_relevance_with_the_solves_l
     first = calls[0]
     # the first search starts from the best plan of the ladder
     assert first["start"] is min(first["candidates"], key=lambda p: (p.collision_probability, p.travel_time))
-    relevance = budget._relevance_of(first["start"])
+    relevance = budget_variants.relevance_of(first["start"])
     last = calls[-1]
-    assert budget._relevance_of(last["start"]) != relevance
-    same = [p for p in first["candidates"] if budget._relevance_of(p) == budget._relevance_of(last["start"])]
+    assert budget_variants.relevance_of(last["start"]) != relevance
+    same = [p for p in first["candidates"]
+            if budget_variants.relevance_of(p) == budget_variants.relevance_of(last["start"])]
     assert last["start"] is min(same, key=lambda p: (p.collision_probability, p.travel_time))
     # each search keeps to its share of the bound, and the last one takes what the others left
     assert all(c["after"] <= c["cap"] <= budget.MAX_SOLVES for c in calls)
@@ -320,8 +323,33 @@ def test_the_factor_search_also_runs_from_each_other_relevance_with_the_solves_l
     assert found.solves <= budget.MAX_SOLVES
     assert found.plan.collision_probability == min(c["got"].collision_probability for c in calls)
     winner = calls[int(np.argmin([c["got"].collision_probability for c in calls]))]["got"]
-    assert (found.track_relevance, found.relevance_spread, found.track_width) == budget._relevance_of(winner)
+    assert (found.track_relevance, found.relevance_spread, found.track_width) == budget_variants.relevance_of(winner)
     assert found.plan.collision_probability <= first["got"].collision_probability
+
+
+def test_progress_reports_each_better_plan_and_ends_with_the_chosen_one(planner, scene):
+    """``on_progress`` gets, in order, the plans that meet the budget and beat every earlier one: under
+    a time budget the nominal plan first, then lower and lower P_c; under a risk budget faster and
+    faster plans within it. Its last plan is the search's result."""
+    shown: list = []
+    found = plan_within_budget(planner, scene, time_budget=1.1, max_solves=40, on_progress=shown.append)
+    assert found.status == "solved" and len(shown) >= 2
+    assert shown[0].settings["risk"]["weight"] == 0.0 and shown[-1] is found.plan
+    assert all(p.travel_time <= 1.1 * found.nominal_travel_time for p in shown)
+    ranks = [(p.collision_probability, p.travel_time) for p in shown]
+    assert all(b < a for a, b in zip(ranks, ranks[1:]))
+    # every plan the search solved within the budget and better than all before it was shown
+    best, expected = (float("inf"), float("inf")), 0
+    for _w, t, p in found.tried:
+        if t <= 1.1 * found.nominal_travel_time and (p, t) < best:
+            best, expected = (p, t), expected + 1
+    assert len(shown) == expected
+    shown.clear()
+    found = plan_within_budget(planner, scene, risk_budget=0.25, max_solves=40, on_progress=shown.append)
+    assert found.status == "solved" and shown and shown[-1] is found.plan
+    assert all(p.collision_probability <= 0.25 for p in shown)
+    ranks = [(p.travel_time, p.collision_probability) for p in shown]
+    assert all(b < a for a, b in zip(ranks, ranks[1:]))
 
 
 def _recording_worker(planner: ScenePlanner) -> tuple[PlanningWorker, list, threading.Event]:
@@ -412,6 +440,51 @@ def test_the_worker_stops_a_superseded_budget_search(planner, scene):
     assert events[-1].kind == "interrupted" and "the worker stops" in events[-1].message
 
 
+def test_the_worker_publishes_a_budget_searchs_better_plans_while_it_runs(planner, scene):
+    """A job with ``progress`` publishes each better plan of its budget search at once, each with a
+    ``path`` event, and the chosen plan once (it is the last of them); then the ``risk`` event. Without
+    ``progress`` only the chosen plan is published. A superseded search publishes nothing more."""
+    events: list = []
+    finished = threading.Event()
+    published: list = []
+
+    def post(event) -> None:
+        events.append(event)
+        if event.final:
+            finished.set()
+
+    def publish(job, plan) -> bool:
+        published.append(plan)
+        return True
+
+    worker = PlanningWorker(planner, post, lambda: 0, publish=publish)
+    try:
+        worker.submit(PlanJob(ticket=Ticket("cold", "test", 0, 0.0), scene=scene, time_budget=1.1, max_solves=40,
+                              progress=True))
+        assert finished.wait(300.0), "the worker did not finish the job"
+        kinds = [e.kind for e in events]
+        assert kinds[-1] == "risk" and set(kinds[:-1]) == {"path"} and len(kinds) >= 3
+        paths = [e.plan for e in events[:-1]]
+        assert all(e.published for e in events[:-1]) and [id(p) for p in paths] == [id(p) for p in published]
+        assert events[-1].plan is paths[-1] and paths[-1].budget["status"] == "solved"
+        assert paths[0].settings["risk"]["weight"] == 0.0  # the nominal plan first
+        assert len({id(p) for p in paths}) == len(paths)  # none twice
+        # without progress: the chosen plan alone (the same search, so the same plan)
+        events.clear(), published.clear(), finished.clear()
+        worker.submit(PlanJob(ticket=Ticket("cold", "test", 0, 0.0), scene=scene, time_budget=1.1, max_solves=40))
+        assert finished.wait(300.0), "the worker did not finish the job"
+        assert [e.kind for e in events] == ["path", "risk"] and published == [events[0].plan]
+        np.testing.assert_allclose(events[0].plan.positions, paths[-1].positions, atol=1e-9)
+        # superseded after its first solve: the nominal plan is not published, nor anything after it
+        events.clear(), published.clear(), finished.clear()
+        worker.submit(PlanJob(ticket=Ticket("cold", "test", 0, 0.0), scene=scene, time_budget=1.2, max_solves=40,
+                              progress=True, superseded=lambda: True))
+        assert finished.wait(300.0), "the worker did not finish the job"
+        assert [e.kind for e in events] == ["interrupted"] and published == []
+    finally:
+        assert worker.stop(300.0)
+
+
 def test_the_wall_time_bound_ends_a_search_with_its_best_plan(planner, scene, monkeypatch):
     """``max_time_s``: the deadline is checked before each solve after the nominal one (on a clock
     that here advances 1 s per reading); past it, the best plan so far is the result, time-limited
@@ -434,15 +507,15 @@ def test_the_variants_are_each_weighting_with_each_relevance_the_scenes_own_firs
     and a variant without the track relevance at the default width (a width there would change nothing)."""
     own = scene.with_risk(obstacle_weights="crossing_time", track_relevance=True, relevance_spread=0.5,
                           track_width=3.0)
-    found = budget.variants(own)
+    found = budget_variants.variants(own)
     assert found[0] == {"obstacle_weights": "crossing_time", "track_relevance": True, "relevance_spread": 0.5,
                         "track_width": 3.0}
     rest = {(v["obstacle_weights"], v["track_relevance"], v["relevance_spread"], v["track_width"])
             for v in found[1:]}
     assert rest == {(w, track, spread, width) for w in ("uniform", "crossing_time")
-                    for track, spread, width in budget.RELEVANCES}
-    assert (True, budget.SEARCH_SPREAD, budget.SEARCH_TRACK_WIDTH) in budget.RELEVANCES
-    assert budget.SEARCH_TRACK_WIDTH < scene.risk.track_width
-    plain = budget.variants(scene.with_risk(track_width=5.0))  # the paper's relevance: the width is moot
+                    for track, spread, width in budget_variants.RELEVANCES}
+    assert (True, budget_variants.SEARCH_SPREAD, budget_variants.SEARCH_TRACK_WIDTH) in budget_variants.RELEVANCES
+    assert budget_variants.SEARCH_TRACK_WIDTH < scene.risk.track_width
+    plain = budget_variants.variants(scene.with_risk(track_width=5.0))  # the paper's relevance: the width is moot
     assert plain[0]["track_width"] == scene.risk.track_width and len(plain) == len(found) - 1
     assert len({tuple(sorted(v.items())) for v in found}) == len(found)

@@ -59,7 +59,8 @@ from msg_adapters import (
     stamp_to_seconds,
 )
 from rcs_planner.core.solver import Status
-from rcs_planner.planning.budget import MAX_SOLVES, SEARCH_SPREAD, SEARCH_TRACK_WIDTH
+from rcs_planner.planning.budget import MAX_SOLVES
+from rcs_planner.planning.budget_variants import SEARCH_SPREAD, SEARCH_TRACK_WIDTH
 from rcs_planner.planning.obstacles import (
     ObstacleArrays,
     drift,
@@ -1126,3 +1127,40 @@ def test_a_time_budget_plans_the_lowest_risk_path_within_it(static: Static):
         assert values["budget_status"] == "solved" and values["budget_solves"] == "1"
         assert float(values["weight"]) == 0.0
         assert planner.set_parameters([Parameter("risk.time_budget", value=0.0)])[0].successful
+
+
+def test_a_budget_search_publishes_its_better_plans_while_it_runs(static: Static):
+    """With risk.publish_progress (the default) a budget search publishes the nominal plan at once, then
+    each better plan within the budget, all stamped with the search's start; the chosen plan, which the
+    status reports, is the last of them. With it off, the search publishes its chosen plan alone."""
+    planner, probe = static.planners["ns2"], static.probes["ns2"]
+
+    def search(budget: float) -> tuple[dict, list]:
+        assert planner.set_parameters([Parameter("risk.time_budget", value=budget)])[0].successful
+        status = static.wait_status("ns2", lambda v: v.get("budget") == f"time {budget}"
+                                    and v.get("budget_status") == "solved", FIRST_PLAN_S)
+        assert status is not None
+        values = status_values(status)
+        stamp = float(values["plan_start_s"])
+
+        def mine() -> list:
+            return [p for p in probe.plans if abs(stamp_to_seconds(p.header.stamp) - stamp) < 1e-6]
+
+        # a topic keeps its order: once the chosen plan is in, every plan published before it is too
+        assert spin_until(static.executor, lambda: any(
+            path_xy(p)[0][-1] == pytest.approx(float(values["travel_time_s"]), rel=1e-5) for p in mine()), WAIT_S)
+        return values, mine()
+
+    with restored(planner, "risk.time_budget", "risk.max_solves", "risk.publish_progress"):
+        assert spin_until(static.executor, lambda: static.plans("ns2") > 0, FIRST_PLAN_S)
+        assert planner.set_parameters([Parameter("risk.max_solves", value=40)])[0].successful
+        values, paths = search(1.15)
+        nominal, chosen = float(values["nominal_travel_time_s"]), float(values["travel_time_s"])
+        durations = [float(path_xy(p)[0][-1]) for p in paths]
+        assert len(paths) >= 2 and float(values["weight"]) > 0.0
+        assert durations[0] == pytest.approx(nominal, rel=1e-5)  # the nominal plan first
+        assert durations[-1] == pytest.approx(chosen, rel=1e-5)
+        assert all(d <= 1.15 * nominal * (1 + 1e-5) for d in durations)
+        assert planner.set_parameters([Parameter("risk.publish_progress", value=False)])[0].successful
+        values, paths = search(1.25)
+        assert len(paths) == 1 and float(values["weight"]) > 0.0

@@ -47,6 +47,11 @@ Every solved plan is priced by its exact collision probability
   safest plan found. Each chain climbs :data:`LADDER` with a free final time, and between the last
   rung below the budget and the first within it the weight is refined by bisection on a log scale.
 
+An ``on_progress`` callable is called, in the search's thread, with each plan that meets the budget
+and is better than every one before it (a time budget: lower P_c, the nominal plan first; a risk
+budget: faster): a caller can use a plan before the search ends. Its last plan is the result of a
+search that meets its budget.
+
 An ``interrupt`` callable, asked before every solve after the nominal plan, ends a search early
 (a planner node's goal changed, or it shuts down): the result is then the best plan found so far,
 with the status ``interrupted``. A bound on the search's wall time (``max_time_s``, checked at the
@@ -64,13 +69,22 @@ import numpy as np
 
 from rcs_planner.core.solver import Guess
 from rcs_planner.planning.budget_options import check_risk_budget, check_search_time, check_time_budget
+from rcs_planner.planning.budget_variants import (
+    RELEVANCES,
+    TIME_WEIGHT_KEYS,
+    VARIANT_KEYS,
+    relevance_of,
+    variant,
+    variant_of,
+    variants,
+)
 from rcs_planner.planning.exact_risk import exactly_computable
 from rcs_planner.planning.guesses import path_guess, swing_guesses
 from rcs_planner.planning.limit import RiskLimit, risk_limit
 from rcs_planner.planning.penalty import fit_time_weights
 from rcs_planner.planning.plan import Plan
 from rcs_planner.planning.planner import ScenePlanner, attach_risk
-from rcs_planner.planning.scene import OBSTACLE_WEIGHTS, TRACK_WIDTH, Scene
+from rcs_planner.planning.scene import TRACK_WIDTH, Scene
 
 __all__ = ["INTERRUPTED", "MAX_SOLVES", "RISK_UNATTAINABLE", "BudgetResult", "check_risk_budget",
            "check_search_time", "check_time_budget", "plan_within_budget"]
@@ -215,7 +229,8 @@ def _unique_ids(ids) -> bool:
 
 def plan_within_budget(planner: ScenePlanner, scene: Scene, *, time_budget: float | None = None,
                        risk_budget: float | None = None, max_solves: int = MAX_SOLVES,
-                       max_time_s: float | None = None, interrupt: Callable[[], bool] | None = None) -> BudgetResult:
+                       max_time_s: float | None = None, interrupt: Callable[[], bool] | None = None,
+                       on_progress: Callable[[Plan], None] | None = None) -> BudgetResult:
     """The plan of ``scene`` that meets one budget; see the module docstring."""
     if (time_budget is None) == (risk_budget is None):
         raise ValueError("budget: give exactly one of time_budget and risk_budget")
@@ -239,11 +254,13 @@ def plan_within_budget(planner: ScenePlanner, scene: Scene, *, time_budget: floa
     if time_budget is not None:
         def meets(plan: Plan) -> bool:
             return plan.travel_time <= time_budget * t_nominal
-        choose = _lowest
+        choose, rank = _lowest, _risk_first
     else:
         def meets(plan: Plan) -> bool:
             return plan.collision_probability <= risk_budget
-        choose = _fastest
+        choose, rank = _fastest, _time_first
+    if on_progress is not None:
+        search.follow(meets, rank, on_progress)
     status, time_limited = "solved", False
     try:
         if time_budget is not None:
@@ -262,7 +279,7 @@ def plan_within_budget(planner: ScenePlanner, scene: Scene, *, time_budget: floa
                         obstacle_weight_factors=r["obstacle_weight_factors"],
                         **{k: r[k] for k in TIME_WEIGHT_KEYS},
                         obstacle_ids=tuple(o.id for o in scene.obstacles),
-                        travel_time_bound=r["travel_time_bound"], time_limited=time_limited, **_variant_of(found))
+                        travel_time_bound=r["travel_time_bound"], time_limited=time_limited, **variant_of(found))
 
 
 class _Search:
@@ -279,6 +296,9 @@ class _Search:
         #: the exact prices of the paths the quick limit searches have priced (the second guide
         #: repeats the first one's scan, and prices only its seed's paths anew)
         self._priced: dict = {}
+        #: (meets, rank, on_progress) of :meth:`follow`, and the best plan reported to it
+        self._follow: tuple | None = None
+        self._leader: Plan | None = None
 
     @property
     def spent(self) -> bool:
@@ -306,7 +326,25 @@ class _Search:
         if plan.solved:
             attach_risk(self.scene, plan)
             self.candidates.append(plan)
+            self._offer(plan)
         return plan
+
+    def follow(self, meets: Callable[[Plan], bool], rank: Callable[[Plan], tuple],
+               on_progress: Callable[[Plan], None]) -> None:
+        """From now on (the plans so far first), call ``on_progress`` with each plan that ``meets`` the
+        budget and comes before every earlier one by ``rank``."""
+        self._follow = (meets, rank, on_progress)
+        for plan in list(self.candidates):
+            self._offer(plan)
+
+    def _offer(self, plan: Plan) -> None:
+        """Report ``plan`` to :meth:`follow`'s callable when it is the best that meets the budget so far."""
+        if self._follow is None:
+            return
+        meets, rank, on_progress = self._follow
+        if meets(plan) and (self._leader is None or rank(plan) < rank(self._leader)):
+            self._leader = plan
+            on_progress(plan)
 
     def check(self) -> None:
         """Raise _Interrupted when ``interrupt`` says so or the deadline has passed."""
@@ -406,7 +444,7 @@ class _Search:
         # then, with the solves left, from the best plan of each relevance that is another path:
         # the factors reshape the penalties differently
         penalized = [plan for plan in self.candidates if plan.settings["risk"]["weight"] > 0.0]
-        more = [best([plan for plan in penalized if _relevance_of(plan) == relevance]) for relevance in RELEVANCES]
+        more = [best([plan for plan in penalized if relevance_of(plan) == relevance]) for relevance in RELEVANCES]
         for group in (starts, _other_paths(more, starts)):
             for k, start in enumerate(group):
                 share = (self.max_solves - self.solves) // (len(group) - k)
@@ -422,11 +460,11 @@ class _Search:
         for track, spread, width in RELEVANCES:
             if self.spent:
                 return
-            variant = _variant("uniform", track, spread, width)
-            scene = bounded.with_risk(weight=1.0, **variant)
+            uniform = variant("uniform", track, spread, width)
+            scene = bounded.with_risk(weight=1.0, **uniform)
             fit = fit_time_weights(scene, t, np.asarray(guide.x)[:, :2])
             if fit is not None:
-                self.solve(scene.with_risk(**fit.settings()), variant, guess=guide)
+                self.solve(scene.with_risk(**fit.settings()), uniform, guess=guide)
 
     def ascend(self, chains: list["_Chain"], bounded: Scene, meets: Callable[[Plan], bool], bound: float) -> None:
         """A time budget's ``chains`` up :data:`BOUNDED_LADDER` (halved from rung :data:`HALVE_FROM`),
@@ -459,7 +497,7 @@ class _Search:
                     trial = factors.copy()
                     trial[i] *= change
                     plan = self.solve(scene.with_risk(obstacle_weight_factors=tuple(float(f) for f in trial)),
-                                      _variant_of(found), start=found)
+                                      variant_of(found), start=found)
                     if plan.solved and meets(plan) \
                             and plan.collision_probability < found.collision_probability * (1.0 - 1e-6):
                         found, factors, kept = plan, trial, True
@@ -490,14 +528,24 @@ class _Search:
         return _fastest([plan for plan in self.candidates if meets(plan)])
 
 
+def _risk_first(plan: Plan) -> tuple[float, float]:
+    """A time budget's order of plans: by P_c, then the faster."""
+    return plan.collision_probability, plan.travel_time
+
+
+def _time_first(plan: Plan) -> tuple[float, float]:
+    """A risk budget's order of plans: by travel time, then the safer."""
+    return plan.travel_time, plan.collision_probability
+
+
 def _lowest(plans: Sequence[Plan]) -> Plan | None:
     """The plan of lowest P_c (then the faster), or None without plans."""
-    return min(plans, key=lambda plan: (plan.collision_probability, plan.travel_time), default=None)
+    return min(plans, key=_risk_first, default=None)
 
 
 def _fastest(plans: Sequence[Plan]) -> Plan | None:
     """The fastest plan (then the safer), or None without plans."""
-    return min(plans, key=lambda plan: (plan.travel_time, plan.collision_probability), default=None)
+    return min(plans, key=_time_first, default=None)
 
 
 @dataclass
@@ -524,56 +572,6 @@ def _halve(chains: list[_Chain], meets: Callable[[Plan], bool]) -> None:
     ranked = sorted(chains, key=lambda chain: (not meets(chain.plan), chain.plan.collision_probability))
     for chain in ranked[math.ceil(len(ranked) / 2):]:
         chain.stopped = True
-
-
-#: the risk settings of time-varying obstacle weights (``risk.time_weights``), which a factor search keeps
-TIME_WEIGHT_KEYS = ("time_weights", "time_weight_start", "time_weight_step")
-#: the penalty variants a budget search tries, by the risk settings that make them
-VARIANT_KEYS = ("obstacle_weights", "track_relevance", "relevance_spread", "track_width")
-#: the spread relevance's k (``risk.relevance_spread``) the search tries, with the track relevance
-SEARCH_SPREAD = 0.25
-#: the track relevance's width (``risk.track_width``, in safe distances) the search tries with the
-#: spread relevance: narrower than the default, it counts an obstacle's sensitivity mostly while
-#: the path is in the obstacle's strip, whose collision probability grows with the time spent there
-#: (with it, N = 10 at +10% came to 91.5% of the limit's reduction from 89.4%; alone, it lost the
-#: layout ``late`` at +10%: 80% against 93%)
-SEARCH_TRACK_WIDTH = 1.25
-#: the relevances the search tries, as (``risk.track_relevance``, ``risk.relevance_spread``,
-#: ``risk.track_width``): the paper's, the track relevance, and the narrower track relevance with
-#: the spread relevance
-RELEVANCES = ((False, 0.0, TRACK_WIDTH), (True, 0.0, TRACK_WIDTH), (True, SEARCH_SPREAD, SEARCH_TRACK_WIDTH))
-
-
-def _variant(weighting: str, track: bool, spread: float, width: float) -> dict:
-    """The risk settings of one penalty variant (a width without the track relevance is moot: the
-    default's)."""
-    return {"obstacle_weights": weighting, "track_relevance": track, "relevance_spread": spread,
-            "track_width": width if track else TRACK_WIDTH}
-
-
-def variants(scene: Scene) -> list[dict]:
-    """The penalty variants of a budget search of ``scene``, its own first: each per-obstacle
-    weighting (``risk.obstacle_weights``) with each of :data:`RELEVANCES`."""
-    out = [_variant(*(getattr(scene.risk, k) for k in VARIANT_KEYS))]
-    for track, spread, width in RELEVANCES:
-        for weighting in OBSTACLE_WEIGHTS:
-            v = _variant(weighting, track, spread, width)
-            if v not in out:
-                out.append(v)
-    return out
-
-
-def _relevance_of(plan: Plan) -> tuple[bool, float, float]:
-    """The (track relevance, spread relevance, track width) a plan was solved with."""
-    r = plan.settings["risk"]
-    v = _variant(r["obstacle_weights"], r["track_relevance"], r["relevance_spread"], r["track_width"])
-    return v["track_relevance"], v["relevance_spread"], v["track_width"]
-
-
-def _variant_of(plan: Plan) -> dict:
-    """The penalty variant a plan was solved with, from its risk settings."""
-    r = plan.settings["risk"]
-    return {k: r[k] for k in VARIANT_KEYS}
 
 
 def _other_paths(plans: Sequence[Plan | None], known: Sequence[Plan]) -> list[Plan]:

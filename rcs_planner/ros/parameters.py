@@ -147,6 +147,9 @@ PLANNER_PARAMETERS: tuple[ParameterSpec, ...] = (
     _P("risk.max_search_time_s", 10.0, "bound on a budget search's wall time, s (checked before each solve; 0: "
        "none): the best plan found by then is published, with budget_time_limited true (a plan published long "
        "after its start is stale for a moving robot)", floats=(0.0, 3600.0), on_change="replan"),
+    _P("risk.publish_progress", True, "publish each better plan a budget search finds while it runs (each meets "
+       "the budget; the nominal plan first under a time budget), so that a new goal has a plan at once; false: "
+       "only the search's chosen plan"),
     _P("intervals", 40, "control intervals of the transcription", ints=(2, 400), read_only=True),
     _P("substeps", 4, "RK4 sub-steps per interval; the collision constraints hold at each", ints=(1, 20),
        read_only=True),
@@ -343,6 +346,7 @@ class NodeSettings:
     risk_budget: float
     max_solves: int
     max_search_time: float
+    publish_progress: bool
     goal_heading: str
     goal_heading_tolerance: float
 
@@ -364,6 +368,7 @@ class NodeSettings:
             default_variance=get("default_velocity_variance"),
             time_budget=get("risk.time_budget"), risk_budget=get("risk.max_collision_probability"),
             max_solves=get("risk.max_solves"), max_search_time=get("risk.max_search_time_s"),
+            publish_progress=get("risk.publish_progress"),
             goal_heading=get("goal_heading"), goal_heading_tolerance=get("goal_heading_tolerance"),
         )
 

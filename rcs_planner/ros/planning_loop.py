@@ -140,6 +140,7 @@ class PlanningLoop:
                        time_budget=s.time_budget if s.time_budget >= 1.0 else None,
                        risk_budget=s.risk_budget if 0.0 < s.risk_budget < 1.0 else None,
                        max_solves=s.max_solves, max_search_time=s.max_search_time or None,
+                       progress=s.publish_progress,
                        superseded=lambda aim=self._aim: self._aim != aim)
 
     def _scene(self, robot: tuple[float, float], goal: tuple[float, float], yaw: float | None, now: float,

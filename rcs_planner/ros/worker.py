@@ -7,7 +7,9 @@ node's side), in order:
 
 1. ``path``: the plan is solved; publish it now (or, with a ``publish`` callable, it was
    already published from the worker thread, before the collision probability is computed:
-   ``PlanEvent.published`` says whether);
+   ``PlanEvent.published`` says whether). A budget search of a job with ``progress`` (and a
+   ``publish`` callable) publishes each better plan that meets the budget while it runs, each with
+   a ``path`` event; the chosen plan, when it is the last of them, has no second one;
 2. ``risk``: the same plan with its Monte Carlo collision probability (the job's last event);
 
 or, when the solve fails, one of
@@ -19,8 +21,8 @@ or, when the solve fails, one of
 - ``error``: the planner raised;
 
 or ``interrupted``: a budget search ended early, when the job's ``superseded`` said so (a newer
-goal, another budget) or the worker stops; its best plan so far is not published, and the next job
-searches again.
+goal, another budget) or the worker stops; its best plan so far is not published (with ``progress``,
+the better plans it found before it was superseded were), and the next job searches again.
 
 A job that has not started yet is replaced by a newer one (the newest data wins; nothing is
 queued). Nothing here imports ROS.
@@ -76,6 +78,8 @@ class PlanJob:
     #: asked, from the worker thread, before each solve of a budget search: True ends the search (an
     #: ``interrupted`` event), when what it plans for is gone (a newer goal or budget); None: never
     superseded: Callable[[], bool] | None = None
+    #: publish each better plan of a budget search while it runs (``path`` events before the last one)
+    progress: bool = False
 
 
 @dataclass
@@ -239,13 +243,24 @@ class PlanningWorker:
         budgeted = job.time_budget is not None or job.risk_budget is not None
         if not budgeted:  # a budget set again later searches again
             self.budget_search = self._searched_for = None
+        shown: list[Plan] = []  # the plans a budget search published while it ran
+
+        def superseded() -> bool:
+            return self._stop or bool(job.superseded and job.superseded())
+
+        def progress(plan: Plan) -> None:
+            if superseded() or self._publish is None or not plan.travel_time <= job.max_travel_time:
+                return
+            if self._publish(job, plan):
+                shown.append(plan)
+                self._post(PlanEvent(job, "path", plan, published=True))
         try:
             if budgeted and (ticket.kind == "cold" or job.warm is None or self.budget_search is None
                              or self._searched_for != budget_of(job)):
                 found = plan_within_budget(self.planner, job.scene, time_budget=job.time_budget,
                                            risk_budget=job.risk_budget, max_solves=job.max_solves,
-                                           max_time_s=job.max_search_time,
-                                           interrupt=lambda: self._stop or bool(job.superseded and job.superseded()))
+                                           max_time_s=job.max_search_time, interrupt=superseded,
+                                           on_progress=progress if job.progress else None)
                 if found.status == INTERRUPTED:
                     self.budget_search = self._searched_for = None
                     self._post(PlanEvent(job, "interrupted", found.plan,
@@ -282,15 +297,16 @@ class PlanningWorker:
             else:
                 self._post(PlanEvent(job, "failed", plan, f"solve {plan.status.value}", final=True))
             return
-        published = None
-        if self._publish is not None:
-            try:
-                published = bool(self._publish(job, plan))
-            except Exception as exc:  # a failed publish is reported with the path event
-                detail = traceback.format_exception_only(type(exc), exc)[-1].strip()
-                self._post(PlanEvent(job, "error", None, f"publishing the plan failed: {detail}", final=True))
-                return
-        self._post(PlanEvent(job, "path", plan, published=published))
+        if not (shown and shown[-1] is plan):  # else published while the search ran, with its path event
+            published = None
+            if self._publish is not None:
+                try:
+                    published = bool(self._publish(job, plan))
+                except Exception as exc:  # a failed publish is reported with the path event
+                    detail = traceback.format_exception_only(type(exc), exc)[-1].strip()
+                    self._post(PlanEvent(job, "error", None, f"publishing the plan failed: {detail}", final=True))
+                    return
+            self._post(PlanEvent(job, "path", plan, published=published))
         message = ""
         if job.samples > 0:
             try:

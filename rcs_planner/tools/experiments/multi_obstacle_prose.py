@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import math
 
-from rcs_planner.planning.budget import SEARCH_SPREAD, SEARCH_TRACK_WIDTH
+from rcs_planner.planning.budget_variants import SEARCH_SPREAD, SEARCH_TRACK_WIDTH
 from rcs_planner.planning.limit import polish_stages
 from rcs_planner.planning.scene import TRACK_WIDTH
 from rcs_planner.tools.experiments.common import PAPER_REDUCTION, TIME_BUDGET, metres, pct, span

@@ -17,7 +17,7 @@ or a safe distance it touches on that side: a turn without one is made by no wei
 penalty (:func:`turn_test`). The test is run on the time-budget
 plans with their own weights, which are optima of the solver and must pass it (their mu estimated
 from the equation must be positive), and on the limit paths with each relevance the budget search
-tries (:data:`rcs_planner.planning.budget.RELEVANCES`).
+tries (:data:`rcs_planner.planning.budget_variants.RELEVANCES`).
 """
 
 from __future__ import annotations
@@ -28,7 +28,8 @@ from typing import Sequence
 
 import numpy as np
 
-from rcs_planner.planning.budget import RELEVANCES, plan_within_budget
+from rcs_planner.planning.budget import plan_within_budget
+from rcs_planner.planning.budget_variants import RELEVANCES
 from rcs_planner.planning.limit import risk_limit
 from rcs_planner.planning.penalty import knot_gradients, obstacle_weights, penalty_terms
 from rcs_planner.planning.planner import PlannerSettings, plan_risk
