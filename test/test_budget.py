@@ -134,9 +134,7 @@ def test_a_chain_with_time_unspent_at_the_top_rung_climbs_on(planner, monkeypatc
     of one obstacle: the chains climb on by factors of 10, the chosen plan spends the budget (or has
     reached the largest weight) and is safer than every plan of the ladder. (The solves with time
     weights fitted to a path, which give the chosen plan here, are left out: this is the ladder's test.)"""
-    track_only = ((True, 0.0, budget.TRACK_WIDTH),)
-    monkeypatch.setattr(budget_variants, "RELEVANCES", track_only)  # the variants searched
-    monkeypatch.setattr(budget, "RELEVANCES", track_only)  # and the relevances of the later stages
+    monkeypatch.setattr(budget_variants, "RELEVANCES", ((True, 0.0, budget.TRACK_WIDTH),))
     monkeypatch.setattr(budget._Search, "fitted", lambda self, guide, bounded: None)
     obstacle = Obstacle((8.0, 13.0), (0.25, 0.0), (0.1, 0.0), id="a")  # a horizontal track, y = 13
     scene = Scene(agent=Agent(start=(0.0, 0.0), goal=(21.0, 21.0)), obstacles=(obstacle,)).with_risk(
@@ -352,8 +350,9 @@ def test_progress_reports_each_better_plan_and_ends_with_the_chosen_one(planner,
     assert all(b < a for a, b in zip(ranks, ranks[1:]))
 
 
-def _recording_worker(planner: ScenePlanner) -> tuple[PlanningWorker, list, threading.Event]:
-    """A planning worker whose events are recorded in order; the event is set by each job's last one."""
+def _recording_worker(planner: ScenePlanner, publish=None) -> tuple[PlanningWorker, list, threading.Event]:
+    """A planning worker whose events are recorded in order; the event is set by each job's last one.
+    ``publish``: the worker's publish callable, if any."""
     events: list = []
     finished = threading.Event()
 
@@ -362,7 +361,7 @@ def _recording_worker(planner: ScenePlanner) -> tuple[PlanningWorker, list, thre
         if event.final:
             finished.set()
 
-    return PlanningWorker(planner, post, lambda: 0), events, finished
+    return PlanningWorker(planner, post, lambda: 0, publish=publish), events, finished
 
 
 def test_the_worker_reuses_a_budget_search_for_its_own_budget_only(planner, scene):
@@ -444,20 +443,13 @@ def test_the_worker_publishes_a_budget_searchs_better_plans_while_it_runs(planne
     """A job with ``progress`` publishes each better plan of its budget search at once, each with a
     ``path`` event, and the chosen plan once (it is the last of them); then the ``risk`` event. Without
     ``progress`` only the chosen plan is published. A superseded search publishes nothing more."""
-    events: list = []
-    finished = threading.Event()
     published: list = []
-
-    def post(event) -> None:
-        events.append(event)
-        if event.final:
-            finished.set()
 
     def publish(job, plan) -> bool:
         published.append(plan)
         return True
 
-    worker = PlanningWorker(planner, post, lambda: 0, publish=publish)
+    worker, events, finished = _recording_worker(planner, publish)
     try:
         worker.submit(PlanJob(ticket=Ticket("cold", "test", 0, 0.0), scene=scene, time_budget=1.1, max_solves=40,
                               progress=True))

@@ -18,7 +18,7 @@ plan keeps its time weights. There is one set of
 chains for each variant of the penalty (:func:`variants`: the scene's own first), and a chain that
 reaches the path of another of its set is dropped. The variants are each
 per-obstacle weighting (``risk.obstacle_weights``) with each of three relevances
-(:data:`RELEVANCES`): the paper's; the track relevance (``risk.track_relevance``, which counts an
+(:data:`budget_variants.RELEVANCES`): the paper's; the track relevance (``risk.track_relevance``, which counts an
 obstacle's sensitivity where the path is near the obstacle's track, the line its uncertain speed
 moves it along: where a collision can happen); and a narrower track relevance
 (``risk.track_width``) with the spread relevance (``risk.relevance_spread``, which lets the
@@ -68,9 +68,9 @@ from typing import Callable, Sequence
 import numpy as np
 
 from rcs_planner.core.solver import Guess
+from rcs_planner.planning import budget_variants
 from rcs_planner.planning.budget_options import check_risk_budget, check_search_time, check_time_budget
 from rcs_planner.planning.budget_variants import (
-    RELEVANCES,
     TIME_WEIGHT_KEYS,
     VARIANT_KEYS,
     relevance_of,
@@ -413,7 +413,7 @@ class _Search:
         :data:`HALVE_FROM`), then a second guide, then the per-obstacle factors' coordinate search
         from the best plan, and from the guided chains' best when that is another path (the solves
         left are shared between the two), then from the best plan of each relevance
-        (:data:`RELEVANCES`) that is another path still, with the solves those leave. The second
+        (:data:`budget_variants.RELEVANCES`) that is another path still, with the solves those leave. The second
         guide is the quick limit search again, seeded with the best plan: when it finds a safer
         path, one more guided chain per variant climbs from that path."""
         def best(plans: list[Plan]) -> Plan | None:
@@ -444,7 +444,8 @@ class _Search:
         # then, with the solves left, from the best plan of each relevance that is another path:
         # the factors reshape the penalties differently
         penalized = [plan for plan in self.candidates if plan.settings["risk"]["weight"] > 0.0]
-        more = [best([plan for plan in penalized if relevance_of(plan) == relevance]) for relevance in RELEVANCES]
+        more = [best([plan for plan in penalized if relevance_of(plan) == relevance])
+                for relevance in budget_variants.RELEVANCES]
         for group in (starts, _other_paths(more, starts)):
             for k, start in enumerate(group):
                 share = (self.max_solves - self.solves) // (len(group) - k)
@@ -452,12 +453,12 @@ class _Search:
         return best(self.candidates)
 
     def fitted(self, guide: Guess, bounded: Scene) -> None:
-        """For each relevance (:data:`RELEVANCES`): time weights fitted to the ``guide`` path
+        """For each relevance (:data:`budget_variants.RELEVANCES`): time weights fitted to the ``guide`` path
         (:func:`rcs_planner.planning.penalty.fit_time_weights`, which makes it as near an RCS optimum
         as they can), and one solve of ``bounded`` with them from the guide (uniform obstacle
         weighting, alpha 1: the weights hold the penalty's whole weight)."""
         t = np.linspace(0.0, float(guide.T), self.planner.settings.intervals + 1)
-        for track, spread, width in RELEVANCES:
+        for track, spread, width in budget_variants.RELEVANCES:
             if self.spent:
                 return
             uniform = variant("uniform", track, spread, width)
