@@ -441,8 +441,9 @@ def test_the_worker_stops_a_superseded_budget_search(planner, scene):
 
 def test_the_worker_publishes_a_budget_searchs_better_plans_while_it_runs(planner, scene):
     """A job with ``progress`` publishes each better plan of its budget search at once, each with a
-    ``path`` event, and the chosen plan once (it is the last of them); then the ``risk`` event. Without
-    ``progress`` only the chosen plan is published. A superseded search publishes nothing more."""
+    ``path`` event marked ``searching``, and the chosen plan once (it is the last of them); then the
+    ``risk`` event. Without ``progress`` only the chosen plan is published. A superseded search
+    publishes nothing more."""
     published: list = []
 
     def publish(job, plan) -> bool:
@@ -457,7 +458,8 @@ def test_the_worker_publishes_a_budget_searchs_better_plans_while_it_runs(planne
         kinds = [e.kind for e in events]
         assert kinds[-1] == "risk" and set(kinds[:-1]) == {"path"} and len(kinds) >= 3
         paths = [e.plan for e in events[:-1]]
-        assert all(e.published for e in events[:-1]) and [id(p) for p in paths] == [id(p) for p in published]
+        assert all(e.published and e.searching for e in events[:-1])
+        assert [id(p) for p in paths] == [id(p) for p in published]
         assert events[-1].plan is paths[-1] and paths[-1].budget["status"] == "solved"
         assert paths[0].settings["risk"]["weight"] == 0.0  # the nominal plan first
         assert len({id(p) for p in paths}) == len(paths)  # none twice
@@ -466,6 +468,7 @@ def test_the_worker_publishes_a_budget_searchs_better_plans_while_it_runs(planne
         worker.submit(PlanJob(ticket=Ticket("cold", "test", 0, 0.0), scene=scene, time_budget=1.1, max_solves=40))
         assert finished.wait(300.0), "the worker did not finish the job"
         assert [e.kind for e in events] == ["path", "risk"] and published == [events[0].plan]
+        assert not events[0].searching
         np.testing.assert_allclose(events[0].plan.positions, paths[-1].positions, atol=1e-9)
         # superseded after its first solve: the nominal plan is not published, nor anything after it
         events.clear(), published.clear(), finished.clear()

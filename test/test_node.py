@@ -1131,8 +1131,9 @@ def test_a_time_budget_plans_the_lowest_risk_path_within_it(static: Static):
 
 def test_a_budget_search_publishes_its_better_plans_while_it_runs(static: Static):
     """With risk.publish_progress (the default) a budget search publishes the nominal plan at once, then
-    each better plan within the budget, all stamped with the search's start; the chosen plan, which the
-    status reports, is the last of them. With it off, the search publishes its chosen plan alone."""
+    each better plan within the budget, all stamped with the search's start, each reported on
+    /diagnostics as ``searching`` and shown by markers; the chosen plan, which the status then reports,
+    is the last of them. With it off, the search publishes its chosen plan alone."""
     planner, probe = static.planners["ns2"], static.probes["ns2"]
 
     def search(budget: float) -> tuple[dict, list]:
@@ -1161,6 +1162,19 @@ def test_a_budget_search_publishes_its_better_plans_while_it_runs(static: Static
         assert durations[0] == pytest.approx(nominal, rel=1e-5)  # the nominal plan first
         assert durations[-1] == pytest.approx(chosen, rel=1e-5)
         assert all(d <= 1.15 * nominal * (1 + 1e-5) for d in durations)
+        # while it ran, the status reported each of them as the search's, and markers showed them
+        stamp = float(values["plan_start_s"])
+        running = [status_values(st) for st in probe.statuses("ns2/rcs_planner")
+                   if status_values(st).get("status") == "searching"
+                   and float(status_values(st)["plan_start_s"]) == pytest.approx(stamp, abs=1e-6)]
+        assert running and all(v["budget"] == "time 1.15" and v["budget_status"] == "searching" for v in running)
+        assert float(running[0]["weight"]) == 0.0 and float(running[-1]["weight"]) > 0.0  # the nominal plan first
+        reported = [float(v["travel_time_s"]) for v in running]
+        assert all(any(r == pytest.approx(d, rel=1e-5) for r in reported) for d in durations)
+        assert all(any(r == pytest.approx(d, rel=1e-5) for d in durations) for r in reported)
+        shown = [m for m in probe.markers if m.markers
+                 and stamp_to_seconds(m.markers[0].header.stamp) == pytest.approx(stamp, abs=1e-6)]
+        assert len(shown) >= 2  # a better plan's while the search ran, then the chosen plan's
         assert planner.set_parameters([Parameter("risk.publish_progress", value=False)])[0].successful
         values, paths = search(1.25)
         assert len(paths) == 1 and float(values["weight"]) > 0.0

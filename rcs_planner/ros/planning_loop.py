@@ -199,6 +199,12 @@ class PlanningLoop:
                                                           goal_yaw=job.info.get("goal_yaw")))
         return True
 
+    def _show(self, plan: Plan, scene: Scene, now: float) -> None:
+        """Publish the markers of a published ``plan`` (started at ``now``) among ``scene``'s obstacles."""
+        self._markers_pub.publish(markers_from_plan(plan, scene.obstacles,
+                                                    [scene.safe_distance_of(o) for o in scene.obstacles],
+                                                    self.frame_id, now, namespace=self.status_name))
+
     def _post(self, event) -> None:
         """Called by the worker thread: queue ``event`` and wake the executor."""
         self._events.put(event)
@@ -269,16 +275,19 @@ class PlanningLoop:
             self.history.append((now, plan, job.scene))
             self._plan_goal = job.scene.agent.goal
             self.published_plans += 1
+            if event.searching:  # a budget search's better plan: shown and reported while it runs
+                self._show(plan, job.scene, now)
+                budget = f"time {job.time_budget:g}" if job.time_budget is not None else f"risk {job.risk_budget:g}"
+                self.report.plan(plan, OK, f"budget search ({budget}) running: a better plan of "
+                                           f"{plan.travel_time:.2f} s with {info['obstacles']} obstacles", now, info,
+                                 status=NodeStatus.SEARCHING.value, searching=budget)
             return
         if event.kind == "risk":
             if event.message:
                 self.report.warn("risk_failed", event.message)
             published = self.last_plan is plan
             if published:
-                scene = job.scene
-                self._markers_pub.publish(markers_from_plan(plan, scene.obstacles,
-                                                            [scene.safe_distance_of(o) for o in scene.obstacles],
-                                                            self.frame_id, now, namespace=self.status_name))
+                self._show(plan, job.scene, now)
                 self.report.plan(plan, OK, f"plan {plan.travel_time:.2f} s with {info['obstacles']} obstacles",
                                   now, info)
             self._scheduler.finish(ticket, "solved")

@@ -52,6 +52,7 @@ class NodeStatus(str, Enum):
     READY = "ready"
     INACTIVE = "inactive"
     PLANNING = "planning"
+    SEARCHING = "searching"
     WAITING_FOR_GOAL = "waiting_for_goal"
     GOAL_REACHED = "goal_reached"
     ROBOT_IN_OBSTACLE = "robot_in_obstacle"
@@ -203,8 +204,11 @@ class Reporter:
         self._last_time = now
 
     def plan(self, plan: Plan, level: bytes | None, message: str, now: float, info: dict,
-             status: str | None = None) -> None:
-        """Report a plan's figures (and its budget); ``level`` None: the plan's own level."""
+             status: str | None = None, searching: str | None = None) -> None:
+        """Report a plan's figures (and its budget); ``level`` None: the plan's own level.
+        ``searching``: the budget (``time F`` or ``risk P``) of the search still running that
+        published the plan, which has no budget report yet (``budget_status`` ``searching``; ``weight``
+        the plan's own)."""
         msg = diagnostics_from_plan(plan, self.status_name, level=level, message=message,
                                     obstacles=info["obstacles"], mode=info["mode"], weight=info["weight"],
                                     stamp_s=now)
@@ -213,7 +217,10 @@ class Reporter:
         if status is not None:
             values["status"] = status
         level_out = first.level
-        if plan.budget:
+        if searching is not None:  # the weight of this plan's penalty, not the parameter's
+            weight = ((plan.settings or {}).get("risk") or {}).get("weight", info["weight"])
+            values.update(budget=searching, budget_status=NodeStatus.SEARCHING.value, weight=f"{float(weight):.6g}")
+        elif plan.budget:
             b = plan.budget
             values.update(weight=f"{b['weight_used']:.6g}", budget=f"{b['kind']} {b['value']:g}",
                           budget_status=b["status"], nominal_travel_time_s=f"{b['nominal_travel_time']:.6g}",

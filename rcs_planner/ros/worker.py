@@ -9,7 +9,8 @@ node's side), in order:
    already published from the worker thread, before the collision probability is computed:
    ``PlanEvent.published`` says whether). A budget search of a job with ``progress`` (and a
    ``publish`` callable) publishes each better plan that meets the budget while it runs, each with
-   a ``path`` event; the chosen plan, when it is the last of them, has no second one;
+   a ``path`` event marked ``searching``; the chosen plan, when it is the last of them, has no second
+   one;
 2. ``risk``: the same plan with its Monte Carlo collision probability (the job's last event);
 
 or, when the solve fails, one of
@@ -94,6 +95,9 @@ class PlanEvent:
     final: bool = False
     #: ``path`` events with a ``publish`` callable: whether it published the plan (None: no callable)
     published: bool | None = None
+    #: ``path`` events: a better plan a budget search published while it runs (its last may be the
+    #: chosen one, which the ``risk`` event then reports)
+    searching: bool = False
 
 
 def still_safe(plan: Plan, shift: float, scene: Scene, substeps: int = 1,
@@ -253,7 +257,7 @@ class PlanningWorker:
                 return
             if self._publish(job, plan):
                 shown.append(plan)
-                self._post(PlanEvent(job, "path", plan, published=True))
+                self._post(PlanEvent(job, "path", plan, published=True, searching=True))
         try:
             if budgeted and (ticket.kind == "cold" or job.warm is None or self.budget_search is None
                              or self._searched_for != budget_of(job)):
