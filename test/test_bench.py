@@ -22,7 +22,7 @@ from rcs_planner.planning.planner import PlannerSettings, ScenePlanner, time_bou
 from rcs_planner.planning.scene import load_scene, scenario_dir, validate_scene
 from rcs_planner.tools.bench import main as bench_main
 from rcs_planner.tools.bench.config import TITLES, VARIANT_TITLES
-from rcs_planner.tools.bench.levers import fatrop_solver, stage_ordered_nlp
+from rcs_planner.tools.bench.levers import LEVER_VERDICTS, fatrop_solver, lever_figures, stage_ordered_nlp
 from rcs_planner.tools.bench.peers import (
     _NUMPY_RELEVANCE,
     CasadiSingleShooting,
@@ -325,3 +325,20 @@ def test_the_machine_line_reports_the_measured_load_not_a_fixed_claim(monkeypatc
 
     monkeypatch.setattr(os, "getloadavg", unknown)
     assert "load average" not in report.environment()[0]
+
+
+def test_the_levers_verdicts_state_the_runs_figures():
+    """Section 2's verdicts give the ranges measured in the run (interpreted over compiled time,
+    Fatrop's time per iteration over the SQP solver's, mu_strategy adaptive's changes in percent),
+    and say so when the run did not measure them."""
+    figures = lever_figures([(1.43, 1.9), (3.42, 3.25)], [1.33, 2.16], [(0.556, 0.754), (0.742, 1.117)])
+    assert figures == {"compiled": "1.4-3.4x on warm re-solves and 1.9-3.2x on cold plans", "fatrop": "1.3-2.2x",
+                       "adaptive": "iterations by -44 % to -26 % and its time by -25 % to +12 %"}
+    assert lever_figures([(2.0, 2.04)], [3.0], [(0.5, 0.5)]) == {
+        "compiled": "2.0x on warm re-solves and 2.0x on cold plans", "fatrop": "3.0x",
+        "adaptive": "iterations by -50 % and its time by -50 %"}
+    missing = lever_figures([], [], [])
+    assert all("not measured in this run" in text for text in missing.values())
+    verdicts = [verdict.format(**figures) for verdict in LEVER_VERDICTS]
+    assert not any("{" in v or "}" in v for v in verdicts)
+    assert any("1.4-3.4x on warm re-solves" in v for v in verdicts)

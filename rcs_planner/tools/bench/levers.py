@@ -221,6 +221,62 @@ def _qp_lever(qps: list[tuple], repeats: int) -> list[list[Any]]:
     return rows
 
 
+#: the verdicts of section 2, with the run's figures (:func:`lever_figures`) filled in
+LEVER_VERDICTS = (
+    "- **Kept: a condensed SQP solver** (`rcs_planner/core/sqp.py`) instead of Ipopt on the full NLP: exact "
+    "Hessians of small per-interval and per-obstacle functions, a dense QP per iteration of 1 + N_u x K "
+    "variables, warm starts from the previous plan and its multipliers. It reaches Ipopt's t_f (section 1, "
+    "and a test to 1e-5) at a fraction of the time per start.",
+    "- **Kept: compiled functions** (C, `-O2`, built in a background process, cached on disk by "
+    "structure): {compiled}; the on-disk cache is the solver kept across processes (`rcs-plan "
+    "--codegen`, and every node start after the first).",
+    "- **Kept: fewer inequality rows** by screening: rows far from their bound stay out of the QP (still "
+    "evaluated), no structure change; the QPs hold a few percent of the rows.",
+    "- **Kept: DAQP** for the dense QPs; the other conic plugins are slower on these QPs or less accurate.",
+    "- **Kept: real-time tolerances** for warm updates (a step of 1e-4, a violation of 1e-5 m; the next "
+    "update goes on from there). **Dropped: 1-2 SQP iterations per update** (acados-style RTI): fastest, "
+    "but the plans then violate the safe distance by millimetres to centimetres, beyond the 1e-3 of r a "
+    "published plan may lose.",
+    "- **Dropped: Fatrop** on the stage-ordered NLP: it solves every start, faster than Ipopt on the same "
+    "NLP, but each iteration evaluates the full NLP's exact Hessian through CasADi and costs {fatrop} "
+    "an SQP iteration here; as an interior-point method it cannot use a warm start well either.",
+    "- **Dropped: CasADi's `sqpmethod`** with qrqp: it needs a regularised Hessian and then converges "
+    "slowly (it stops at its iteration limit, seconds per start).",
+    "- **Dropped: HPIPM** as the QP solver: the condensed QP has no stage structure left, and as one dense "
+    "stage HPIPM is slower than DAQP; a sparse multiple-shooting QP for HPIPM would mean the sensitivity "
+    "states as QP variables, many times the variables of the condensed QP.",
+    "- **Ipopt options:** `mu_strategy adaptive` changes Ipopt's {adaptive}; Ipopt now "
+    "plans only the collocation and track forms, which keep the default (the monotone strategy the "
+    "experiments were run with). A limited-memory Hessian needs more iterations and time.",
+    "- **Dropped for the SQP solver: forked workers** for the starts: a start takes milliseconds, a fork "
+    "and its result pickling more (`rcs-plan --workers 2` is kept for Ipopt).",
+)
+
+
+def _span(values: list[float], unit: str = "x") -> str:
+    """The range of ``values`` as text: ``1.2-3.4x`` (``unit`` ``"%"``: signed changes in percent)."""
+    lo, hi = min(values), max(values)
+    if unit == "%":
+        a, b = (round(100.0 * (v - 1.0)) for v in (lo, hi))
+        return f"{a:+d} %" if a == b else f"{a:+d} % to {b:+d} %"
+    return f"{lo:.1f}x" if f"{lo:.1f}" == f"{hi:.1f}" else f"{lo:.1f}-{hi:.1f}x"
+
+
+def lever_figures(compiled: list[tuple[float, float]], fatrop: list[float],
+                  adaptive: list[tuple[float, float]]) -> dict[str, str]:
+    """The figures of the levers' verdicts, from this run: the speed-ups of compiled functions
+    (interpreted over compiled time, warm and cold), Fatrop's time per iteration over the SQP
+    solver's, and ``mu_strategy adaptive``'s iterations and time over Ipopt's defaults."""
+    missing = "not measured in this run"
+    return {
+        "compiled": (f"{_span([w for w, _c in compiled])} on warm re-solves and {_span([c for _w, c in compiled])} "
+                     f"on cold plans" if compiled else missing),
+        "fatrop": f"{_span(fatrop)}" if fatrop else f"({missing})",
+        "adaptive": (f"iterations by {_span([i for i, _t in adaptive], '%')} and its time by "
+                     f"{_span([t for _i, t in adaptive], '%')}" if adaptive else f"iterations and time ({missing})"),
+    }
+
+
 def section_levers(bench: Bench) -> SectionOutput:
     """Section 2: the levers of the issue measured side by side, kept or dropped."""
     cfg = bench.cfg
@@ -230,37 +286,14 @@ def section_levers(bench: Bench) -> SectionOutput:
         f"ships, the {base} variant of section 1. Times in ms; *t_f diff.*: relative to the shipped solve from "
         "the same point.",
         "",
-        "What was kept, and what was dropped and why (the tables below are the evidence):",
+        "What was kept, and what was dropped and why (the tables below are the evidence; the figures in "
+        "the verdicts are this run's):",
         "",
-        "- **Kept: a condensed SQP solver** (`rcs_planner/core/sqp.py`) instead of Ipopt on the full NLP: exact "
-        "Hessians of small per-interval and per-obstacle functions, a dense QP per iteration of 1 + N_u x K "
-        "variables, warm starts from the previous plan and its multipliers. It reaches Ipopt's t_f (section 1, "
-        "and a test to 1e-5) at a fraction of the time per start.",
-        "- **Kept: compiled functions** (C, `-O2`, built in a background process, cached on disk by "
-        "structure): 2-4x on every solve; the on-disk cache is the solver kept across processes (`rcs-plan "
-        "--codegen`, and every node start after the first).",
-        "- **Kept: fewer inequality rows** by screening: rows far from their bound stay out of the QP (still "
-        "evaluated), no structure change; the QPs hold a few percent of the rows.",
-        "- **Kept: DAQP** for the dense QPs; the other conic plugins are slower on these QPs or less accurate.",
-        "- **Kept: real-time tolerances** for warm updates (a step of 1e-4, a violation of 1e-5 m; the next "
-        "update goes on from there). **Dropped: 1-2 SQP iterations per update** (acados-style RTI): fastest, "
-        "but the plans then violate the safe distance by millimetres to centimetres, beyond the 1e-3 of r a "
-        "published plan may lose.",
-        "- **Dropped: Fatrop** on the stage-ordered NLP: it solves every start, faster than Ipopt on the same "
-        "NLP, but each iteration evaluates the full NLP's exact Hessian through CasADi and costs several times "
-        "an SQP iteration here; as an interior-point method it cannot use a warm start well either.",
-        "- **Dropped: CasADi's `sqpmethod`** with qrqp: it needs a regularised Hessian and then converges "
-        "slowly (it stops at its iteration limit, seconds per start).",
-        "- **Dropped: HPIPM** as the QP solver: the condensed QP has no stage structure left, and as one dense "
-        "stage HPIPM is slower than DAQP; a sparse multiple-shooting QP for HPIPM would mean the sensitivity "
-        "states as QP variables, many times the variables of the condensed QP.",
-        "- **Ipopt options:** `mu_strategy adaptive` saves 15-35 % of Ipopt's iterations and time; Ipopt now "
-        "plans only the collocation and track forms, which keep the default (the monotone strategy the "
-        "experiments were run with). A limited-memory Hessian needs more iterations and time.",
-        "- **Dropped for the SQP solver: forked workers** for the starts: a start takes milliseconds, a fork "
-        "and its result pickling more (`rcs-plan --workers 2` is kept for Ipopt).",
     ]
     summary: list[list[str]] = []
+    verdict_at = len(lines)  # the verdicts go here, with the run's figures
+    per_iteration: dict[tuple[int, str], float] = {}  # (N, solver): s per iteration
+    adaptive: list[tuple[float, float]] = []  # mu_strategy adaptive over the defaults: (iterations, time)
 
     # ---- Fatrop, Ipopt and the SQP solver per start
     rows_f = []
@@ -304,6 +337,7 @@ def section_levers(bench: Bench) -> SectionOutput:
                 Ts.append(stage.final_time(np.asarray(sol["x"])))
                 ok += bool(st.get("success", False))
             best = min(Ts)
+            per_iteration[(n, name)] = sum(secs) / max(sum(its), 1)
             rows_f.append([n, f"{name} (stage-ordered NLP)", ms(build, 0), f"{ok}/{len(x0s)}",
                            ms(float(np.median(secs))), ms(sum(secs)), sum(its), ms(sum(secs) / max(sum(its), 1), 2),
                            f"{abs(best - ours.single_T) / ours.single_T:.1e}"])
@@ -317,6 +351,7 @@ def section_levers(bench: Bench) -> SectionOutput:
             its.append(r.iterations)
             Ts.append(r.T if r.success else math.inf)
             ok += r.success
+        per_iteration[(n, "sqp")] = sum(secs) / max(sum(its), 1)
         rows_f.append([n, f"our SQP ({base}), full tolerance", "see section 1", f"{ok}/{len(guesses)}",
                        ms(float(np.median(secs))), ms(sum(secs)), sum(its), ms(sum(secs) / max(sum(its), 1), 2),
                        f"{abs(min(Ts) - ours.single_T) / ours.single_T:.1e}"])
@@ -488,6 +523,7 @@ def section_levers(bench: Bench) -> SectionOutput:
         ref = bench.ours(n, variant="ipopt")
         if ours is None or ref is None:
             continue
+        default = None
         for label, ipopt in (("defaults of the planner", {}), ("mu_strategy adaptive", {"mu_strategy": "adaptive"}),
                              ("limited-memory Hessian", {"hessian_approximation": "limited-memory"})):
             log(f"levers: Ipopt {label}, N = {n}")
@@ -498,6 +534,10 @@ def section_levers(bench: Bench) -> SectionOutput:
             runs = [prob.solver.solve(guess=ours.best_guess, time_bounds=time_bounds(ours.scene), **kw)
                     for _ in range(2)]
             r = runs[-1]
+            if label == "defaults of the planner":
+                default = r
+            elif label == "mu_strategy adaptive" and r.success and default is not None and default.success:
+                adaptive.append((r.iterations / max(default.iterations, 1), r.solve_time / default.solve_time))
             rows_i.append([n, label, "solved" if r.success else r.return_status, ms(r.solve_time), r.iterations,
                            f"{abs(r.T - ours.single_T) / ours.single_T:.1e}"])
     lines += [
@@ -512,10 +552,12 @@ def section_levers(bench: Bench) -> SectionOutput:
 
     # ---- compiled functions
     rows_c = []
+    compiled: list[tuple[float, float]] = []  # interpreted over compiled: (warm, cold)
     for n in cfg.obstacles:
         a, b = bench.ours(n, variant="sqp"), bench.ours(n, variant="sqp_compiled")
         if a is None or b is None:
             continue
+        compiled.append((a.warm.median / b.warm.median, a.cold.median / b.cold.median))
         rows_c.append([n, ms(a.warm.median), ms(b.warm.median), ratio(a.warm.median, b.warm.median),
                        ms(a.cold.median), ms(b.cold.median), ratio(a.cold.median, b.cold.median),
                        ms(b.compile_s, 0)])
@@ -531,6 +573,10 @@ def section_levers(bench: Bench) -> SectionOutput:
         *table(["N", "warm, interpreted", "warm, compiled", "speed-up", "cold, interpreted", "cold, compiled",
                 "speed-up", "compile"], rows_c),
     ]
+    fatrop = [per_iteration[(n, "fatrop")] / per_iteration[(n, "sqp")] for n in cfg.lever_obstacles
+              if (n, "fatrop") in per_iteration and (n, "sqp") in per_iteration]
+    figures = lever_figures(compiled, fatrop, adaptive)
+    lines[verdict_at:verdict_at] = [verdict.format(**figures) for verdict in LEVER_VERDICTS]
     for row in rows_f:
         if row[1].startswith("fatrop") and row[4] not in ("", None):
             summary.append([f"Fatrop per start, N = {row[0]}", row[4], "", "", "",
