@@ -3,11 +3,13 @@ this process, in the order of the tasks, and a task's error reaches the caller."
 
 from __future__ import annotations
 
+from concurrent.futures import ProcessPoolExecutor
+
 import pytest
 
 from rcs_planner.planning.planner import PlannerSettings, ScenePlanner, plan_risk
 from rcs_planner.planning.scene import Scene
-from rcs_planner.tools.experiments import runner, tasks
+from rcs_planner.tools.experiments import runner, tasks, turns
 from rcs_planner.tools.experiments.common import Context, scenario
 
 
@@ -41,6 +43,36 @@ def test_workers_give_the_results_of_this_process_in_task_order():
     assert [r[0] for r in there] == ["multi_n2", "multi_n3", "multi_n2"]
     assert there == here
     assert here[0][2] < here[2][2]  # the penalty lowers the collision probability: the tasks differ
+
+
+@pytest.mark.slow
+def test_the_turn_tests_cases_run_in_workers_with_the_rows_of_this_process(tmp_path, monkeypatch):
+    """The turn test's cases (``turns.turn_case``) in two workers give the rows and tested paths that
+    they give in this process, in the same order."""
+    pools: list = []
+
+    def spy(executor, fn, planner, items, done=None):
+        pools.append(executor)
+        return tasks.run_tasks(executor, fn, planner, items, done)
+
+    monkeypatch.setattr(turns, "run_tasks", spy)
+    here = turns.sweep(Context(out=tmp_path, quick=True))
+    ctx = Context(out=tmp_path, quick=True, jobs=2)
+    try:
+        there = turns.sweep(ctx)
+    finally:
+        ctx.close()
+    assert pools[0] is None and isinstance(pools[1], ProcessPoolExecutor)  # here, then in the workers
+    assert there["counts"] == here["counts"] and there["factors"] == here["factors"]
+    assert [(r["N"], r["budget"], r["path"], r["relevance"]) for r in there["rows"]] == \
+        [(r["N"], r["budget"], r["path"], r["relevance"]) for r in here["rows"]]
+    for a, b in zip(there["rows"], here["rows"]):
+        assert {k: v for k, v in a.items() if isinstance(v, float)} == \
+            pytest.approx({k: v for k, v in b.items() if isinstance(v, float)}, rel=1e-6, nan_ok=True)
+    assert there["paths"].keys() == here["paths"].keys()
+    for key, (_t, xy, test) in here["paths"].items():
+        assert there["paths"][key][1] == pytest.approx(xy, abs=1e-6)
+        assert there["paths"][key][2].inadmissible == pytest.approx(test.inadmissible, abs=1e-9, nan_ok=True)
 
 
 def test_jobs_are_checked_by_name(tmp_path):

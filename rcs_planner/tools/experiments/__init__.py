@@ -14,8 +14,8 @@ rcs_planner.tools.experiments``) runs the experiments of
 ``--quick`` runs reduced sweeps (fewer weights, obstacles and Monte Carlo samples) for a
 smoke test; its numbers are not the reported ones.
 
-``--jobs J`` runs the independent budget searches in J worker processes (:mod:`.tasks`); the
-results are the same as with one.
+``--jobs J`` runs the independent budget searches, and the turn test's cases, in J worker processes
+(:mod:`.tasks`); the results are the same as with one.
 
 Every collision probability P_c here is that of :func:`rcs_planner.planning.planner.plan_risk`
 (exact where every obstacle has at most one uncertain velocity component, else the Monte Carlo

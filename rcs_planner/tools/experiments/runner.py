@@ -81,8 +81,9 @@ def build_parser() -> argparse.ArgumentParser:
                         help="solve with compiled functions (needs a C compiler; built in the background once per "
                              "problem structure and cached on disk; interpreted until then)")
     parser.add_argument("--jobs", type=_jobs, default=1, metavar="J",
-                        help="run the independent budget searches in J worker processes (default 1: in this "
-                             "process; the same results, sooner with up to one job per core)")
+                        help="run the independent budget searches (and the turn test's cases) in J worker "
+                             "processes (default 1: in this process; the same results, sooner with up to one job "
+                             "per core)")
     return parser
 
 

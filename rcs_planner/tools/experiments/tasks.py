@@ -1,4 +1,4 @@
-"""Independent tasks of an experiment (the budget searches), run in this process or, with
+"""Independent tasks of an experiment (the budget searches, the turn test's cases), run in this process or, with
 ``rcs-experiments --jobs J``, in J worker processes.
 
 A task is a module-level function ``fn(planner, *args)`` with picklable arguments and result. In

@@ -32,11 +32,12 @@ from rcs_planner.planning.budget import plan_within_budget
 from rcs_planner.planning.budget_variants import RELEVANCES
 from rcs_planner.planning.limit import risk_limit
 from rcs_planner.planning.penalty import knot_gradients, obstacle_weights, penalty_terms
-from rcs_planner.planning.planner import PlannerSettings, plan_risk
+from rcs_planner.planning.planner import PlannerSettings, ScenePlanner, plan_risk
 from rcs_planner.planning.risk import segment_clearances
 from rcs_planner.planning.scene import Scene
 from rcs_planner.tools.experiments.common import MULTI_MAX_STARTS, Context, Progress, pct, scenario, write_table
 from rcs_planner.tools.experiments.plotting import obstacle_paths, pyplot, save
+from rcs_planner.tools.experiments.tasks import run_tasks
 
 TITLE = "7. The limit paths and the RCS penalty: the turns that no weighting of it makes"
 
@@ -115,49 +116,63 @@ def turn_test(scene: Scene, t: np.ndarray, xy: np.ndarray, weights: Sequence[flo
 
 # ----------------------------------------------------------------------------- sweep
 def sweep(ctx: Context, progress: Progress | None = None) -> dict:
-    """For each reference scene and budget: the time-budget plan, the limit path (seeded with it, as in
-    the multi-obstacle experiment) and the limit search's path before its stochastic polish, each
-    tested and priced (its share of the limit's reduction of the nominal P_c); the rows and the
-    tested paths."""
+    """For each reference scene and budget (:func:`turn_case`, the cases in ``ctx``'s worker processes
+    with ``--jobs``): the rows and the tested paths."""
     counts = [2] if ctx.quick else [2, 3, 5, 10]
     factors = [1.1] if ctx.quick else [1.1, 1.2]
-    quick = {"trials": 0, "crossings": None} if ctx.quick else {}
     planner = ctx.planner(max_starts=MULTI_MAX_STARTS)
+    rows, paths = [], {}
+
+    def done(_index: int, result: tuple) -> None:
+        case_rows, case_paths, message = result
+        rows.extend(case_rows)
+        paths.update(case_paths)
+        if progress is not None:
+            progress.step(message)
+
+    run_tasks(ctx.executor, turn_case, planner, [(n, factor, ctx.quick) for n in counts for factor in factors], done)
+    return {"rows": rows, "paths": paths, "counts": counts, "factors": factors}
+
+
+def turn_case(planner: ScenePlanner, n: int, factor: float, quick: bool) -> tuple[list[dict], dict, str]:
+    """One case of :func:`sweep` (a task of :mod:`.tasks`): the time-budget plan of the reference scene of
+    ``n`` obstacles within ``factor`` times its nominal travel time, the limit path (seeded with it, as
+    in the multi-obstacle experiment) and the limit search's path before its stochastic polish, each
+    tested and priced (its share of the limit's reduction of the nominal P_c); its rows, its tested
+    paths and a progress line."""
+    search = {"trials": 0, "crossings": None} if quick else {}
     q_scaling = PlannerSettings().q_scaling
     rows, paths = [], {}
-    for n in counts:
-        base = scenario(f"multi_n{n}")
-        p0 = plan_risk(base, planner.plan(base.with_risk(mode="none", weight=0.0)))
-        for factor in factors:
-            found = plan_within_budget(planner, base, time_budget=factor, **({"max_solves": 40} if ctx.quick else {}))
-            plan = found.plan
-            own = base.with_risk(**found.risk_settings(base))
-            weights = obstacle_weights(own)
-            weights = found.weight_used * (np.ones(len(base.obstacles)) if weights is None else weights)
-            budget_s = factor * found.nominal_travel_time
-            seeds = [(plan.t, plan.positions)]
-            lim = risk_limit(base, budget_s, seeds=seeds, **quick)
-            unpolished = risk_limit(base, budget_s, seeds=seeds, **{**quick, "trials": 0})
+    base = scenario(f"multi_n{n}")
+    p0 = plan_risk(base, planner.plan(base.with_risk(mode="none", weight=0.0)))
+    found = plan_within_budget(planner, base, time_budget=factor, **({"max_solves": 40} if quick else {}))
+    plan = found.plan
+    own = base.with_risk(**found.risk_settings(base))
+    weights = obstacle_weights(own)
+    weights = found.weight_used * (np.ones(len(base.obstacles)) if weights is None else weights)
+    budget_s = factor * found.nominal_travel_time
+    seeds = [(plan.t, plan.positions)]
+    lim = risk_limit(base, budget_s, seeds=seeds, **search)
+    unpolished = risk_limit(base, budget_s, seeds=seeds, **{**search, "trials": 0})
 
-            share = _share_of(p0, lim.collision_probability)
-            common = {"N": n, "budget": factor}
-            test = turn_test(own, plan.t, plan.positions, weights, q_scaling)
-            p_plan = plan_risk(base, plan)
-            rows.append({**common, "path": "budget plan", "relevance": _relevance_name(own), "P_c": p_plan,
-                         "share": share(p_plan), **_row(test)})
-            paths[n, factor, "plan"] = (plan.t, plan.positions[:, :2], test)
-            for label, path in (("limit", lim), ("limit unpolished", unpolished)):
-                for track, spread, width in RELEVANCES:
-                    scene = base.with_risk(track_relevance=track, relevance_spread=spread, track_width=width)
-                    test = turn_test(scene, path.t, path.xy, None, q_scaling)
-                    rows.append({**common, "path": label, "relevance": _relevance_name(scene),
-                                 "P_c": path.collision_probability, "share": share(path.collision_probability),
-                                 **_row(test)})
-                    paths[n, factor, label, (track, spread, width)] = (path.t, path.xy, test)
-            if progress is not None:
-                progress.step(f"N={n} budget {factor:g}: plan {pct(share(p_plan))} of the limit's reduction, "
-                              f"unpolished limit {pct(share(unpolished.collision_probability))}")
-    return {"rows": rows, "paths": paths, "counts": counts, "factors": factors}
+    share = _share_of(p0, lim.collision_probability)
+    common = {"N": n, "budget": factor}
+    test = turn_test(own, plan.t, plan.positions, weights, q_scaling)
+    p_plan = plan_risk(base, plan)
+    rows.append({**common, "path": "budget plan", "relevance": _relevance_name(own), "P_c": p_plan,
+                 "share": share(p_plan), **_row(test)})
+    paths[n, factor, "plan"] = (plan.t, plan.positions[:, :2], test)
+    for label, path in (("limit", lim), ("limit unpolished", unpolished)):
+        for track, spread, width in RELEVANCES:
+            scene = base.with_risk(track_relevance=track, relevance_spread=spread, track_width=width)
+            test = turn_test(scene, path.t, path.xy, None, q_scaling)
+            rows.append({**common, "path": label, "relevance": _relevance_name(scene),
+                         "P_c": path.collision_probability, "share": share(path.collision_probability),
+                         **_row(test)})
+            paths[n, factor, label, (track, spread, width)] = (path.t, path.xy, test)
+    message = (f"N={n} budget {factor:g}: plan {pct(share(p_plan))} of the limit's reduction, "
+               f"unpolished limit {pct(share(unpolished.collision_probability))}")
+    return rows, paths, message
 
 
 def _share_of(p0: float, p_limit: float):
