@@ -26,7 +26,7 @@ from rcs_planner.planning.obstacles import (
 from rcs_planner.planning.plan import Plan
 from rcs_planner.planning.scene import Agent, MonteCarloConfig, Scene, validate_scene
 from rcs_planner.ros.parameters import NodeSettings
-from rcs_planner.ros.reporting import ERROR, OK, WARN, NodeStatus
+from rcs_planner.ros.reporting import ERROR, OK, WARN, NodeStatus, budget_label
 from rcs_planner.ros.scheduler import Ticket
 from rcs_planner.ros.worker import PlanEvent, PlanJob
 
@@ -277,8 +277,9 @@ class PlanningLoop:
             self.published_plans += 1
             if event.searching:  # a budget search's better plan: shown and reported while it runs
                 self._show(plan, job.scene, now)
-                budget = f"time {job.time_budget:g}" if job.time_budget is not None else f"risk {job.risk_budget:g}"
-                self.report.plan(plan, OK, f"budget search ({budget}) running: a better plan of "
+                budget = ({"kind": "time", "value": job.time_budget} if job.time_budget is not None
+                          else {"kind": "risk", "value": job.risk_budget})
+                self.report.plan(plan, OK, f"budget search ({budget_label(budget)}) running: a better plan of "
                                            f"{plan.travel_time:.2f} s with {info['obstacles']} obstacles", now, info,
                                  status=NodeStatus.SEARCHING.value, searching=budget)
             return

@@ -24,7 +24,8 @@ from rcs_planner.planning.budget import RISK_UNATTAINABLE
 from rcs_planner.planning.plan import Plan
 from rcs_planner.ros.qos import DIAGNOSTICS_QOS
 
-__all__ = ["DIAGNOSTICS_PERIOD_S", "EXTRA_DIAGNOSTIC_KEYS", "ERROR", "OK", "WARN", "NodeStatus", "Reporter"]
+__all__ = ["DIAGNOSTICS_PERIOD_S", "EXTRA_DIAGNOSTIC_KEYS", "ERROR", "OK", "WARN", "NodeStatus", "Reporter",
+           "budget_label"]
 
 OK, WARN, ERROR = DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR
 
@@ -61,6 +62,12 @@ class NodeStatus(str, Enum):
     REFUSED = "refused"
     RISK_UNATTAINABLE = RISK_UNATTAINABLE
     ERROR = "error"
+
+
+def budget_label(budget: dict) -> str:
+    """The ``budget`` value of the diagnostics: ``time F`` or ``risk P`` (``budget``: its ``kind`` and
+    ``value``)."""
+    return f"{budget['kind']} {budget['value']:g}"
 
 
 def _nan_values() -> dict[str, str]:
@@ -204,11 +211,11 @@ class Reporter:
         self._last_time = now
 
     def plan(self, plan: Plan, level: bytes | None, message: str, now: float, info: dict,
-             status: str | None = None, searching: str | None = None) -> None:
+             status: str | None = None, searching: dict | None = None) -> None:
         """Report a plan's figures (and its budget); ``level`` None: the plan's own level.
-        ``searching``: the budget (``time F`` or ``risk P``) of the search still running that
-        published the plan, which has no budget report yet (``budget_status`` ``searching``; ``weight``
-        the plan's own)."""
+        ``searching``: the budget (``{"kind": "time" | "risk", "value": F or P}``) of the search still
+        running that published the plan, which has no budget report yet (``budget_status``
+        ``searching``; ``weight`` the plan's own)."""
         msg = diagnostics_from_plan(plan, self.status_name, level=level, message=message,
                                     obstacles=info["obstacles"], mode=info["mode"], weight=info["weight"],
                                     stamp_s=now)
@@ -219,10 +226,11 @@ class Reporter:
         level_out = first.level
         if searching is not None:  # the weight of this plan's penalty, not the parameter's
             weight = ((plan.settings or {}).get("risk") or {}).get("weight", info["weight"])
-            values.update(budget=searching, budget_status=NodeStatus.SEARCHING.value, weight=f"{float(weight):.6g}")
+            values.update(budget=budget_label(searching), budget_status=NodeStatus.SEARCHING.value,
+                          weight=f"{float(weight):.6g}")
         elif plan.budget:
             b = plan.budget
-            values.update(weight=f"{b['weight_used']:.6g}", budget=f"{b['kind']} {b['value']:g}",
+            values.update(weight=f"{b['weight_used']:.6g}", budget=budget_label(b),
                           budget_status=b["status"], nominal_travel_time_s=f"{b['nominal_travel_time']:.6g}",
                           budget_solves=str(b["solves"]), budget_time_limited=str(b["time_limited"]).lower(),
                           obstacle_weights=b["obstacle_weights"],

@@ -339,7 +339,7 @@ def section_levers(bench: Bench) -> SectionOutput:
             best = min(Ts)
             per_iteration[(n, name)] = sum(secs) / max(sum(its), 1)
             rows_f.append([n, f"{name} (stage-ordered NLP)", ms(build, 0), f"{ok}/{len(x0s)}",
-                           ms(float(np.median(secs))), ms(sum(secs)), sum(its), ms(sum(secs) / max(sum(its), 1), 2),
+                           ms(float(np.median(secs))), ms(sum(secs)), sum(its), ms(per_iteration[(n, name)], 2),
                            f"{abs(best - ours.single_T) / ours.single_T:.1e}"])
         solver = bench.planner(cfg.base_intervals, base).problem(scene).solver
         kw = bench.planner(cfg.base_intervals, base).problem(scene).solve_kwargs(scene)
@@ -353,7 +353,7 @@ def section_levers(bench: Bench) -> SectionOutput:
             ok += r.success
         per_iteration[(n, "sqp")] = sum(secs) / max(sum(its), 1)
         rows_f.append([n, f"our SQP ({base}), full tolerance", "see section 1", f"{ok}/{len(guesses)}",
-                       ms(float(np.median(secs))), ms(sum(secs)), sum(its), ms(sum(secs) / max(sum(its), 1), 2),
+                       ms(float(np.median(secs))), ms(sum(secs)), sum(its), ms(per_iteration[(n, "sqp")], 2),
                        f"{abs(min(Ts) - ours.single_T) / ours.single_T:.1e}"])
         # CasADi's own SQP on the full NLP, from the best start (the smallest N only: it is slow)
         if n != min(cfg.lever_obstacles):
