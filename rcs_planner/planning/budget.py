@@ -89,10 +89,12 @@ from rcs_planner.planning.scene import TRACK_WIDTH, Scene
 __all__ = ["INTERRUPTED", "MAX_SOLVES", "RISK_UNATTAINABLE", "BudgetResult", "check_risk_budget",
            "check_search_time", "check_time_budget", "plan_within_budget"]
 
-#: the default bound on a search's solves: the chains of the six penalty variants take about half of
-#: it on N = 10 and the factor searches the rest (with 200, the layout ``late`` at +10% lost
-#: its best plan: P_c 0.225 against 0.218)
-MAX_SOLVES = 300
+#: the default bound on a search's solves: the chains of the six penalty variants take about 150 on
+#: N = 10 and the factor searches the rest (with 200, the layout ``late`` at +10% lost its best plan:
+#: P_c 0.225 against 0.218; on the reference and tuned-on layouts at +10% and +20%, 450 instead of
+#: 300 found a safer plan in 5 of 18 cases, by 0.15 to 0.42 points of the limit's reduction, and a
+#: riskier one in none)
+MAX_SOLVES = 450
 #: the weights tried in turn by a risk budget's chains, after the nominal plan
 LADDER = (0.03, 0.1, 0.3, 1.0, 3.0, 10.0, 30.0, 100.0, 300.0, 1000.0)
 #: the weights tried in turn by a time budget's chains, whose travel time is bounded by the budget
