@@ -307,13 +307,10 @@ def segment_clearances(t_knots, xy_knots, positions, velocities, safe_distances)
     its smallest norm is taken in closed form, for every obstacle and segment at once.
     """
     t, xy = _knots(t_knots, xy_knots)
-    p0 = np.asarray(positions, dtype=float).reshape(-1, 2)
-    v = np.asarray(velocities, dtype=float).reshape(-1, 2)
-    r = np.broadcast_to(np.asarray(safe_distances, dtype=float), (p0.shape[0],))
+    p0, v, r = _motion(positions, velocities, safe_distances)
     if p0.shape[0] == 0 or t.size == 1:
         return np.zeros((max(t.size - 1, 0), p0.shape[0]))
-    # relative position obstacle - agent at every knot: (K, N, 2)
-    rel = p0[None] + t[:, None, None] * v[None] - xy[:, None, :]
+    rel = _relative(t, xy, p0, v)
     end = np.hypot(rel[-1, :, 0], rel[-1, :, 1])  # the last knot, for round-off at s = dt
     dt = np.diff(t)[:, None, None]
     a = rel[:-1]                                  # (K-1, N, 2)
@@ -333,15 +330,25 @@ def clearances(t_knots, xy_knots, positions, velocities, safe_distances) -> np.n
     """Exact minimum over the plan of (distance to each nominal obstacle centre - its safe distance), shape (N,):
     the least of :func:`segment_clearances` (at the single knot of a plan of one)."""
     t, xy = _knots(t_knots, xy_knots)
-    p0 = np.asarray(positions, dtype=float).reshape(-1, 2)
+    p0, v, r = _motion(positions, velocities, safe_distances)
     if p0.shape[0] == 0:
         return np.zeros(0)
     if t.size == 1:
-        v = np.asarray(velocities, dtype=float).reshape(-1, 2)
-        r = np.broadcast_to(np.asarray(safe_distances, dtype=float), (p0.shape[0],))
-        rel = p0 + t[0] * v - xy[0]
+        rel = _relative(t, xy, p0, v)[0]
         return np.hypot(rel[:, 0], rel[:, 1]) - r
-    return np.min(segment_clearances(t, xy, p0, velocities, safe_distances), axis=0)
+    return np.min(segment_clearances(t, xy, p0, v, r), axis=0)
+
+
+def _motion(positions, velocities, safe_distances) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Obstacle positions and velocities at the plan's time 0 as (N, 2) arrays, and safe distances (N,)."""
+    p0 = np.asarray(positions, dtype=float).reshape(-1, 2)
+    v = np.asarray(velocities, dtype=float).reshape(-1, 2)
+    return p0, v, np.broadcast_to(np.asarray(safe_distances, dtype=float), (p0.shape[0],))
+
+
+def _relative(t: np.ndarray, xy: np.ndarray, p0: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """Relative position obstacle - agent at every time of ``t``: (K, N, 2)."""
+    return p0[None] + t[:, None, None] * v[None] - xy[:, None, :]
 
 
 def min_clearance(t_knots, xy_knots, obstacles: Sequence[Obstacle], safe_distances) -> float:
@@ -368,7 +375,7 @@ def clearance_profile(t, t_knots, xy_knots, obstacles: Sequence[Obstacle], safe_
     if times.ndim != 1:
         raise ValueError(f"t: expected a 1-D array of times, got shape {times.shape}")
     agent = np.column_stack([np.interp(times, tk, xy[:, 0]), np.interp(times, tk, xy[:, 1])])
-    rel = p0[None] + times[:, None, None] * v[None] - agent[:, None, :]
+    rel = _relative(times, agent, p0, v)
     return np.hypot(rel[..., 0], rel[..., 1]) - r[None]
 
 
