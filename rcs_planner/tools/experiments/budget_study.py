@@ -86,7 +86,9 @@ def held_out_layouts() -> list[Scene]:
     moving along x. The last four were fixed before the time weights fitted to a path
     (``risk.time_weights``) were tried on them: larger safe distances; speeds from 0.15 to 0.4 m/s;
     a longer way past seven obstacles; variances from 0.05 to 0.2. No setting of the search was chosen
-    on any of them."""
+    on any of them. The bound of 450 solves was chosen on the reference and tuned-on layouts alone,
+    but after these layouts' results with 300 were known (``crowd`` at +10%: 89.7% of the limit's
+    reduction, the one case below 90%)."""
     oblique = Agent(model="unicycle", start=(0.0, 0.0), goal=(24.0, -12.0), max_speed=1.0)
     speeds = (0.15, 0.4, 0.2, 0.35)
     return [
