@@ -164,6 +164,9 @@ def test_each_set_of_layouts_gets_its_sentence_computed_from_its_rows():
     assert "reach 85-97% of the limit's reduction" in text
     assert "(3 of 4 cases at 90% or more; below it: a at +20%: 85.0%; 5 of 7 over all the budgets" in text
     assert prose._layout_set([], prose.LAYOUT_SETS["tuned"]) == ""
+    # a share just below 90% reads below it, in the range and by name
+    near = prose._layout_set([rows("c", [0.95, 0.8997, 0.93, 0.94])], prose.LAYOUT_SETS["held_out"])
+    assert "reach 89.97-93% of the limit's reduction" in near and "below it: c at +10%: 89.97%;" in near
 
 
 def test_codegen_reaches_the_planners_and_results_md_says_how_it_ran(tmp_path):

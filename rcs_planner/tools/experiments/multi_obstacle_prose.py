@@ -89,6 +89,16 @@ LAYOUT_SETS = {
 }
 
 
+def _short_of(share: float, decimals: int, target: float = 0.9) -> str:
+    """A share below ``target`` as a percentage with at least ``decimals`` decimals, and as many more
+    (up to 4) as it takes to read below the target: 0.8997 is 89.97, not 90.0."""
+    for d in range(decimals, 5):
+        text = f"{100 * share:.{d}f}"
+        if float(text) < 100 * target:
+            return text
+    return text
+
+
 def _layout_set(layouts: list[list[dict]], what: str) -> str:
     """The sentence on one set of layouts: the share of the limit's reduction at +10% and +20%, the
     cases below 90%, and the count over all the budgets of the table; empty without rows."""
@@ -97,10 +107,14 @@ def _layout_set(layouts: list[list[dict]], what: str) -> str:
     if not ok:
         return ""
     names = ", ".join(dict.fromkeys(r["label"] for r in rows))
-    low = "; ".join(f"{r['label']} at +{(r['budget'] - 1) * 100:.0f}%: {100 * r['share']:.1f}%" for r in ok
+    low = "; ".join(f"{r['label']} at +{(r['budget'] - 1) * 100:.0f}%: {_short_of(r['share'], 1)}%" for r in ok
                     if r["share"] < 0.9)
+    shares = [r["share"] for r in ok]
+    reach = span([100 * s for s in shares], 0)
+    if min(shares) < 0.9:  # the low end as it is, not rounded up to the target
+        reach = f"{_short_of(min(shares), 0)}-{100 * max(shares):.0f}"
     return (f"On {len(layouts)} {what.format(names=names)}, the time-budget plans reach "
-            f"{span([100 * r['share'] for r in ok], 0)}% of the limit's reduction at +10% and +20% "
+            f"{reach}% of the limit's reduction at +10% and +20% "
             f"({sum(r['share'] >= 0.9 for r in ok)} of {len(ok)} cases at 90% or more"
             + (f"; below it: {low}" if low else "") + f"; {sum(r['share'] >= 0.9 for r in rows)} of {len(rows)} "
             "over all the budgets of the table).")
