@@ -29,6 +29,7 @@ from rcs_planner.planning.planner import (
 from rcs_planner.tools.bench.config import SectionOutput
 from rcs_planner.tools.bench.measure import Bench, stop_build, warm_sequence, warm_step
 from rcs_planner.tools.bench.stats import log, ms, ratio, repeat, table, timed
+from rcs_planner.tools.experiments.common import span
 
 
 @dataclass
@@ -259,7 +260,7 @@ def _span(values: list[float], unit: str = "x") -> str:
     if unit == "%":
         a, b = (round(100.0 * (v - 1.0)) for v in (lo, hi))
         return f"{a:+d} %" if a == b else f"{a:+d} % to {b:+d} %"
-    return f"{lo:.1f}x" if f"{lo:.1f}" == f"{hi:.1f}" else f"{lo:.1f}-{hi:.1f}x"
+    return f"{span(values, 1)}x"
 
 
 def lever_figures(compiled: list[tuple[float, float]], fatrop: list[float],

@@ -35,6 +35,7 @@ from rcs_planner.planning.penalty import knot_gradients, obstacle_weights, penal
 from rcs_planner.planning.planner import PlannerSettings, ScenePlanner, plan_risk
 from rcs_planner.planning.risk import segment_clearances
 from rcs_planner.planning.scene import Scene
+from rcs_planner.tools.experiments.budget_study import nominal_reference
 from rcs_planner.tools.experiments.common import MULTI_MAX_STARTS, Context, Progress, pct, scenario, write_table
 from rcs_planner.tools.experiments.plotting import obstacle_paths, pyplot, save
 from rcs_planner.tools.experiments.tasks import run_tasks
@@ -144,7 +145,7 @@ def turn_case(planner: ScenePlanner, n: int, factor: float, quick: bool) -> tupl
     q_scaling = PlannerSettings().q_scaling
     rows, paths = [], {}
     base = scenario(f"multi_n{n}")
-    p0 = plan_risk(base, planner.plan(base.with_risk(mode="none", weight=0.0)))
+    p0, _t_nominal = nominal_reference(planner, base)
     found = plan_within_budget(planner, base, time_budget=factor, **({"max_solves": 40} if quick else {}))
     plan = found.plan
     own = base.with_risk(**found.risk_settings(base))
