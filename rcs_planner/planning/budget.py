@@ -86,7 +86,7 @@ from rcs_planner.planning.plan import Plan
 from rcs_planner.planning.planner import ScenePlanner, attach_risk
 from rcs_planner.planning.scene import TRACK_WIDTH, Scene
 
-__all__ = ["INTERRUPTED", "MAX_SOLVES", "RISK_UNATTAINABLE", "BudgetResult", "check_risk_budget",
+__all__ = ["INTERRUPTED", "MAX_SOLVES", "RISK_UNATTAINABLE", "BudgetResult", "budget_spec", "check_risk_budget",
            "check_search_time", "check_time_budget", "plan_within_budget"]
 
 #: the default bound on a search's solves: the chains of the six penalty variants take about 150 on
@@ -229,6 +229,14 @@ def _unique_ids(ids) -> bool:
     return all(ids) and len(set(ids)) == len(ids)
 
 
+def budget_spec(time_budget: float | None, risk_budget: float | None) -> dict:
+    """A budget as results and reports give it: ``{"kind": "time", "value": F}``, or without a time
+    budget ``{"kind": "risk", "value": P}``."""
+    if time_budget is not None:
+        return {"kind": "time", "value": time_budget}
+    return {"kind": "risk", "value": risk_budget}
+
+
 def plan_within_budget(planner: ScenePlanner, scene: Scene, *, time_budget: float | None = None,
                        risk_budget: float | None = None, max_solves: int = MAX_SOLVES,
                        max_time_s: float | None = None, interrupt: Callable[[], bool] | None = None,
@@ -238,10 +246,9 @@ def plan_within_budget(planner: ScenePlanner, scene: Scene, *, time_budget: floa
         raise ValueError("budget: give exactly one of time_budget and risk_budget")
     if time_budget is not None:
         time_budget = check_time_budget(time_budget)
-        budget = {"kind": "time", "value": time_budget}
     else:
         risk_budget = check_risk_budget(risk_budget)
-        budget = {"kind": "risk", "value": risk_budget}
+    budget = budget_spec(time_budget, risk_budget)
     if not isinstance(max_solves, int) or max_solves < 2:
         raise ValueError(f"max_solves: must be an integer >= 2, got {max_solves!r}")
     if max_time_s is not None:

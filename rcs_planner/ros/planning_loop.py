@@ -16,6 +16,7 @@ import queue
 import rclpy
 
 from msg_adapters import markers_from_plan, path_from_plan, trajectory_from_plan
+from rcs_planner.planning.budget import budget_spec
 from rcs_planner.planning.obstacles import (
     ObstacleArrays,
     drift,
@@ -277,8 +278,7 @@ class PlanningLoop:
             self.published_plans += 1
             if event.searching:  # a budget search's better plan: shown and reported while it runs
                 self._show(plan, job.scene, now)
-                budget = ({"kind": "time", "value": job.time_budget} if job.time_budget is not None
-                          else {"kind": "risk", "value": job.risk_budget})
+                budget = budget_spec(job.time_budget, job.risk_budget)
                 self.report.plan(plan, OK, f"budget search ({budget_label(budget)}) running: a better plan of "
                                            f"{plan.travel_time:.2f} s with {info['obstacles']} obstacles", now, info,
                                  status=NodeStatus.SEARCHING.value, searching=budget)
