@@ -9,7 +9,7 @@ import threading
 import numpy as np
 import pytest
 
-from rcs_planner.planning import budget, budget_variants
+from rcs_planner.planning import budget, budget_chains, budget_variants
 from rcs_planner.planning.budget import BudgetResult, plan_within_budget
 from rcs_planner.planning.exact_risk import exact_collision_probability
 from rcs_planner.planning.guesses import path_guess
@@ -202,7 +202,7 @@ def test_halving_climbs_on_with_the_better_half_of_the_unguided_chains():
             return FakePlan(k, 0.1 * k - 0.01 * np.log10(weight), {"risk": dict(risk, weight=weight)})
 
     search = Search(None, Scene(agent=Agent(start=(0.0, 0.0), goal=(30.0, 0.0))), max_solves=1000)
-    chains = [budget._Chain(dict(risk), k, None, guided=k >= 6) for k in range(8)]
+    chains = [budget_chains.Chain(dict(risk), k, None, guided=k >= 6) for k in range(8)]
     solves = []
     for weight in (1.0, 10.0, 100.0, 1000.0):  # one rung at a time, to count who climbs each
         before = search.solves

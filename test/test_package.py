@@ -75,6 +75,7 @@ PURE_CORE = [
     "rcs_planner.planning.exact_risk",
     "rcs_planner.planning.limit",
     "rcs_planner.planning.budget",
+    "rcs_planner.planning.budget_chains",
     "rcs_planner.core.sqp",
     "rcs_planner.core.sqp_calls",
     "rcs_planner.core.sqp_qp",

@@ -69,6 +69,16 @@ import numpy as np
 
 from rcs_planner.core.solver import Guess
 from rcs_planner.planning import budget_variants
+from rcs_planner.planning.budget_chains import (
+    Chain,
+    fastest,
+    halve,
+    lowest,
+    other_paths,
+    risk_first,
+    same_path,
+    time_first,
+)
 from rcs_planner.planning.budget_options import check_risk_budget, check_search_time, check_time_budget
 from rcs_planner.planning.budget_variants import (
     TIME_WEIGHT_KEYS,
@@ -263,11 +273,11 @@ def plan_within_budget(planner: ScenePlanner, scene: Scene, *, time_budget: floa
     if time_budget is not None:
         def meets(plan: Plan) -> bool:
             return plan.travel_time <= time_budget * t_nominal
-        choose, rank = _lowest, _risk_first
+        choose, rank = lowest, risk_first
     else:
         def meets(plan: Plan) -> bool:
             return plan.collision_probability <= risk_budget
-        choose, rank = _fastest, _time_first
+        choose, rank = fastest, time_first
     if on_progress is not None:
         search.follow(meets, rank, on_progress)
     status, time_limited = "solved", False
@@ -281,7 +291,7 @@ def plan_within_budget(planner: ScenePlanner, scene: Scene, *, time_budget: floa
         status = "solved" if time_limited else INTERRUPTED
         found = choose([plan for plan in search.candidates if meets(plan)])
     if found is None:  # risk budget missed by every plan: the safest one
-        found = _lowest(search.candidates)
+        found = lowest(search.candidates)
         status = RISK_UNATTAINABLE if status == "solved" else status
     r = found.settings["risk"]  # the risk settings the chosen plan was solved with
     return BudgetResult(found, status, float(r["weight"]), t_nominal, budget, search.solves, search.tried(),
@@ -362,19 +372,19 @@ class _Search:
         if _clock() >= self.deadline:
             raise _Interrupted(time_limited=True)
 
-    def chains(self, nominal: Plan, guide: object = None) -> list["_Chain"]:
+    def chains(self, nominal: Plan, guide: object = None) -> list["Chain"]:
         """For each penalty variant (:func:`variants`), the multi-start continued from ``nominal``,
         one chain from each swing guess and, given a ``guide`` guess, one chain from it (guided)."""
         scene = self.scene
         swings = [g for d in SWING_OFFSETS for g in swing_guesses(scene, self.planner.settings.intervals,
                                                                   d * scene.safe_distance)]
-        out = [_Chain(v, None if k == 0 else swings[k - 1], nominal if k == 0 else None)
+        out = [Chain(v, None if k == 0 else swings[k - 1], nominal if k == 0 else None)
                for v in variants(scene) for k in range(len(swings) + 1)]
         return out + ([] if guide is None else self.guided(guide))
 
-    def guided(self, guide: object) -> list["_Chain"]:
+    def guided(self, guide: object) -> list["Chain"]:
         """One guided chain from the ``guide`` guess for each penalty variant."""
-        return [_Chain(v, guide, None, guided=True) for v in variants(self.scene)]
+        return [Chain(v, guide, None, guided=True) for v in variants(self.scene)]
 
     def safest_path(self, budget_s: float, seeds: Sequence[tuple[np.ndarray, np.ndarray]] = (),
                     **search) -> RiskLimit | None:
@@ -391,15 +401,15 @@ class _Search:
         safest = self.safest_path(budget_s)
         return None if safest is None else path_guess(self.scene, self.planner.settings.intervals, safest.xy)
 
-    def climb(self, chains: list["_Chain"], ladder, scene: Scene, meets: Callable[[Plan], bool],
-              done: Callable[["_Chain"], bool], halve_from: int | None = None) -> None:
+    def climb(self, chains: list["Chain"], ladder, scene: Scene, meets: Callable[[Plan], bool],
+              done: Callable[["Chain"], bool], halve_from: int | None = None) -> None:
         """Each chain up ``ladder`` (weights of ``scene``), warm-started along it; a chain that is
         ``done`` stops, and one that joins another of its weighting is merged. From rung
         ``halve_from`` on, only the better half of the unguided chains still climbing climbs each
-        rung (:func:`_halve`)."""
+        rung (:func:`rcs_planner.planning.budget_chains.halve`)."""
         for k, weight in enumerate(ladder):
             if halve_from is not None and k >= halve_from:
-                _halve([chain for chain in chains if not chain.guided and not chain.merged
+                halve([chain for chain in chains if not chain.guided and not chain.merged
                         and not chain.stopped and chain.plan is not None and not done(chain)], meets)
             reached: list[tuple[dict, Plan]] = []
             for chain in chains:
@@ -412,7 +422,7 @@ class _Search:
                 chain.plan = plan
                 (chain.met if meets(plan) else chain.missed).append((weight, plan))
                 # a chain that has joined another of its variant repeats it from here on
-                if any(v == chain.variant and _same_path(plan, other) for v, other in reached):
+                if any(v == chain.variant and same_path(plan, other) for v, other in reached):
                     chain.merged = True
                 else:
                     reached.append((chain.variant, plan))
@@ -426,7 +436,7 @@ class _Search:
         guide is the quick limit search again, seeded with the best plan: when it finds a safer
         path, one more guided chain per variant climbs from that path."""
         def best(plans: list[Plan]) -> Plan | None:
-            return _lowest([plan for plan in plans if meets(plan)])
+            return lowest([plan for plan in plans if meets(plan)])
 
         if nominal.collision_probability <= 0.0:  # nothing to reduce
             return best(self.candidates)
@@ -449,13 +459,13 @@ class _Search:
             self.fitted(path_guess(self.scene, self.planner.settings.intervals, fit_guide.xy), bounded)
             found = best(self.candidates)
         guided = best([plan for chain in chains if chain.guided for _w, plan in chain.met])  # alpha >= 1
-        starts = [found, *_other_paths([guided], [found])]
+        starts = [found, *other_paths([guided], [found])]
         # then, with the solves left, from the best plan of each relevance that is another path:
         # the factors reshape the penalties differently
         penalized = [plan for plan in self.candidates if plan.settings["risk"]["weight"] > 0.0]
         more = [best([plan for plan in penalized if relevance_of(plan) == relevance])
                 for relevance in budget_variants.RELEVANCES]
-        for group in (starts, _other_paths(more, starts)):
+        for group in (starts, other_paths(more, starts)):
             for k, start in enumerate(group):
                 share = (self.max_solves - self.solves) // (len(group) - k)
                 self.factor_search(start, bounded, meets, self.solves + share)
@@ -476,7 +486,7 @@ class _Search:
             if fit is not None:
                 self.solve(scene.with_risk(**fit.settings()), uniform, guess=guide)
 
-    def ascend(self, chains: list["_Chain"], bounded: Scene, meets: Callable[[Plan], bool], bound: float) -> None:
+    def ascend(self, chains: list["Chain"], bounded: Scene, meets: Callable[[Plan], bool], bound: float) -> None:
         """A time budget's ``chains`` up :data:`BOUNDED_LADDER` (halved from rung :data:`HALVE_FROM`),
         and on by factors of 10 for a chain that leaves time unspent at the top: a penalty whose
         relevance fades fast off the obstacles' tracks needs a larger alpha to spend the budget."""
@@ -535,65 +545,4 @@ class _Search:
                     break
                 lo, hi = (lo, mid) if meets(plan) else (mid, hi)
                 start = plan
-        return _fastest([plan for plan in self.candidates if meets(plan)])
-
-
-def _risk_first(plan: Plan) -> tuple[float, float]:
-    """A time budget's order of plans: by P_c, then the faster."""
-    return plan.collision_probability, plan.travel_time
-
-
-def _time_first(plan: Plan) -> tuple[float, float]:
-    """A risk budget's order of plans: by travel time, then the safer."""
-    return plan.travel_time, plan.collision_probability
-
-
-def _lowest(plans: Sequence[Plan]) -> Plan | None:
-    """The plan of lowest P_c (then the faster), or None without plans."""
-    return min(plans, key=_risk_first, default=None)
-
-
-def _fastest(plans: Sequence[Plan]) -> Plan | None:
-    """The fastest plan (then the safer), or None without plans."""
-    return min(plans, key=_time_first, default=None)
-
-
-@dataclass
-class _Chain:
-    """One chain of the search: its penalty variant, the swing guess it starts from (None: the
-    planner's multi-start, continued from the nominal plan) and where it has got to."""
-
-    variant: dict
-    guess: object
-    plan: Plan | None
-    met: list[tuple[float, Plan]] = field(default_factory=list)
-    missed: list[tuple[float, Plan]] = field(default_factory=list)
-    #: it reached the path of another chain of its variant, and would repeat it
-    merged: bool = False
-    #: it starts from the guide, the safest open-loop path found quickly
-    guided: bool = False
-    #: it fell into the worse half of a halving (:func:`_halve`) and climbs no further
-    stopped: bool = False
-
-
-def _halve(chains: list[_Chain], meets: Callable[[Plan], bool]) -> None:
-    """Stop the worse half of ``chains`` (fewer when their count is odd): the plans that miss the
-    budget first, then by exact P_c."""
-    ranked = sorted(chains, key=lambda chain: (not meets(chain.plan), chain.plan.collision_probability))
-    for chain in ranked[math.ceil(len(ranked) / 2):]:
-        chain.stopped = True
-
-
-def _other_paths(plans: Sequence[Plan | None], known: Sequence[Plan]) -> list[Plan]:
-    """The ``plans`` (None skipped) that follow no path of ``known`` nor an earlier one of them."""
-    out: list[Plan] = []
-    for plan in plans:
-        if plan is not None and not any(_same_path(plan, other) for other in [*known, *out]):
-            out.append(plan)
-    return out
-
-
-def _same_path(a: Plan, b: Plan, tol: float = 1e-3) -> bool:
-    """Whether two plans follow the same path: the same knots to ``tol`` (m, s)."""
-    return (a.t.shape == b.t.shape and abs(float(a.travel_time) - float(b.travel_time)) <= tol
-            and float(np.max(np.abs(a.positions - b.positions))) <= tol)
+        return fastest([plan for plan in self.candidates if meets(plan)])

@@ -1,0 +1,75 @@
+"""The bookkeeping of a budget search (:mod:`rcs_planner.planning.budget`): its chains of solves,
+the halving of them, and the orders in which it ranks plans."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Callable, Sequence
+
+import numpy as np
+
+from rcs_planner.planning.plan import Plan
+
+__all__ = ["Chain", "fastest", "halve", "lowest", "other_paths", "risk_first", "same_path", "time_first"]
+
+
+def risk_first(plan: Plan) -> tuple[float, float]:
+    """A time budget's order of plans: by P_c, then the faster."""
+    return plan.collision_probability, plan.travel_time
+
+
+def time_first(plan: Plan) -> tuple[float, float]:
+    """A risk budget's order of plans: by travel time, then the safer."""
+    return plan.travel_time, plan.collision_probability
+
+
+def lowest(plans: Sequence[Plan]) -> Plan | None:
+    """The plan of lowest P_c (then the faster), or None without plans."""
+    return min(plans, key=risk_first, default=None)
+
+
+def fastest(plans: Sequence[Plan]) -> Plan | None:
+    """The fastest plan (then the safer), or None without plans."""
+    return min(plans, key=time_first, default=None)
+
+
+@dataclass
+class Chain:
+    """One chain of the search: its penalty variant, the swing guess it starts from (None: the
+    planner's multi-start, continued from the nominal plan) and where it has got to."""
+
+    variant: dict
+    guess: object
+    plan: Plan | None
+    met: list[tuple[float, Plan]] = field(default_factory=list)
+    missed: list[tuple[float, Plan]] = field(default_factory=list)
+    #: it reached the path of another chain of its variant, and would repeat it
+    merged: bool = False
+    #: it starts from the guide, the safest open-loop path found quickly
+    guided: bool = False
+    #: it fell into the worse half of a halving (:func:`halve`) and climbs no further
+    stopped: bool = False
+
+
+def halve(chains: list[Chain], meets: Callable[[Plan], bool]) -> None:
+    """Stop the worse half of ``chains`` (fewer when their count is odd): the plans that miss the
+    budget first, then by exact P_c."""
+    ranked = sorted(chains, key=lambda chain: (not meets(chain.plan), chain.plan.collision_probability))
+    for chain in ranked[math.ceil(len(ranked) / 2):]:
+        chain.stopped = True
+
+
+def other_paths(plans: Sequence[Plan | None], known: Sequence[Plan]) -> list[Plan]:
+    """The ``plans`` (None skipped) that follow no path of ``known`` nor an earlier one of them."""
+    out: list[Plan] = []
+    for plan in plans:
+        if plan is not None and not any(same_path(plan, other) for other in [*known, *out]):
+            out.append(plan)
+    return out
+
+
+def same_path(a: Plan, b: Plan, tol: float = 1e-3) -> bool:
+    """Whether two plans follow the same path: the same knots to ``tol`` (m, s)."""
+    return (a.t.shape == b.t.shape and abs(float(a.travel_time) - float(b.travel_time)) <= tol
+            and float(np.max(np.abs(a.positions - b.positions))) <= tol)
