@@ -43,6 +43,11 @@ Every solved plan is priced by its exact collision probability
   penalties differently, and the better start before the search need not be the better one after
   it). Which obstacle deserves how much of the penalty depends on when and how near the
   path passes it, which no fixed weighting captures on every layout.
+  The factors are visited by each obstacle's own P_c along the start plan, highest first, so that a
+  search the bound on solves cuts short has tried the obstacles that carry the risk. (In the
+  scene's order, the reference and tuned-on layouts at +10% and +20% lost 0.39 points of the
+  limit's reduction on N = 10 at +20%, 0.06 on N = 3 at +20% and 0.02 on N = 5 at +10%, and gained
+  0.02 on N = 10 at +10%.)
 - ``risk_budget`` P: the fastest plan with P_c <= P, or the status ``risk_unattainable`` with the
   safest plan found. Each chain climbs :data:`LADDER` with a free final time, and between the last
   rung below the budget and the first within it the weight is refined by bisection on a log scale.
@@ -74,6 +79,7 @@ from rcs_planner.planning.budget_chains import (
     fastest,
     halve,
     lowest,
+    obstacles_by_risk,
     other_paths,
     risk_first,
     same_path,
@@ -503,14 +509,16 @@ class _Search:
 
     def factor_search(self, found: Plan, bounded: Scene, meets: Callable[[Plan], bool], cap: int) -> Plan:
         """The per-obstacle factors' coordinate search from ``found`` (a solve of ``bounded``), within
-        ``cap`` solves in all; the best plan it reaches."""
+        ``cap`` solves in all; the best plan it reaches. Each pass visits the obstacles by their own
+        P_c along ``found``, highest first (:func:`rcs_planner.planning.budget_chains.obstacles_by_risk`)."""
         r = found.settings["risk"]
         scene = bounded.with_risk(weight=r["weight"], **{k: r[k] for k in TIME_WEIGHT_KEYS})
         factors = np.ones(len(self.scene.obstacles))
+        order = obstacles_by_risk(self.scene, found)
         step = FACTOR_STEP
         while step >= FACTOR_STEP_MIN and self.solves < cap and found.collision_probability > 0.0:
             kept = False
-            for i in range(factors.size):
+            for i in order:
                 for change in (step, 1.0 / step):
                     if self.solves >= cap:
                         break

@@ -1,5 +1,6 @@
 """The bookkeeping of a budget search (:mod:`rcs_planner.planning.budget`): its chains of solves,
-the halving of them, and the orders in which it ranks plans."""
+the halving of them, the orders in which it ranks plans, and the order in which its factor search
+visits obstacles."""
 
 from __future__ import annotations
 
@@ -9,9 +10,12 @@ from typing import Callable, Sequence
 
 import numpy as np
 
+from rcs_planner.planning.exact_risk import plan_collision_risk
 from rcs_planner.planning.plan import Plan
+from rcs_planner.planning.scene import Scene
 
-__all__ = ["Chain", "fastest", "halve", "lowest", "other_paths", "risk_first", "same_path", "time_first"]
+__all__ = ["Chain", "fastest", "halve", "lowest", "obstacles_by_risk", "other_paths", "risk_first", "same_path",
+           "time_first"]
 
 
 def risk_first(plan: Plan) -> tuple[float, float]:
@@ -32,6 +36,14 @@ def lowest(plans: Sequence[Plan]) -> Plan | None:
 def fastest(plans: Sequence[Plan]) -> Plan | None:
     """The fastest plan (then the safer), or None without plans."""
     return min(plans, key=time_first, default=None)
+
+
+def obstacles_by_risk(scene: Scene, plan: Plan) -> list[int]:
+    """The indices of ``scene``'s obstacles by each one's own collision probability along ``plan``
+    (the obstacle alone, priced as :func:`~rcs_planner.planning.exact_risk.plan_collision_risk` prices
+    a plan), highest first; ties keep the scene's order."""
+    own = [plan_collision_risk(scene.with_(obstacles=(ob,)), plan.t, plan.positions).value for ob in scene.obstacles]
+    return sorted(range(len(own)), key=lambda i: -own[i])
 
 
 @dataclass
