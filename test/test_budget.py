@@ -288,6 +288,54 @@ def test_time_weights_are_fitted_to_the_limit_path_from_the_best_plan(planner, s
         assert found.risk_settings(scene)["time_weights"] == found.time_weights
 
 
+@dataclasses.dataclass
+class PathPlan:
+    """What a factor search reads of its start plan: a straight path along y = 0 at 1 m/s."""
+
+    collision_probability: float
+    settings: dict
+    solved: bool = True
+    travel_time: float = 30.0
+    t: np.ndarray = dataclasses.field(default_factory=lambda: np.linspace(0.0, 30.0, 61))
+
+    @property
+    def positions(self) -> np.ndarray:
+        return np.column_stack([self.t, np.zeros_like(self.t)])
+
+
+def test_the_factor_search_visits_obstacles_by_their_own_risk_highest_first():
+    """Each pass of the factor search tries the obstacles by their own exact P_c along its start plan,
+    highest first (each obstacle's P_c computed alone), the obstacles without risk last in the scene's
+    order; each obstacle's factor is multiplied by the step, then divided."""
+    obstacles = (Obstacle((10.0, 8.0), (0.0, -1.0), (0.0, 0.04), id="far"),  # at x = 10 at t = 8
+                 Obstacle((50.0, 6.0), (0.0, -0.5), (0.0, 0.01), id="never"),  # beyond the goal
+                 Obstacle((20.0, 10.0), (0.0, -0.5), (0.0, 0.01), id="on_time"),  # at x = 20 when the agent is
+                 Obstacle((60.0, 6.0), (0.0, -0.5), (0.0, 0.01), id="nor_this"),
+                 Obstacle((15.0, 8.0), (0.0, -0.5), (0.0, 0.02), id="near"))  # at x = 15 at t = 16
+    scene = Scene(agent=Agent(start=(0.0, 0.0), goal=(30.0, 0.0)), obstacles=obstacles)
+    risk = {f.name: getattr(scene.risk, f.name) for f in dataclasses.fields(scene.risk)}
+    start = PathPlan(0.5, {"risk": dict(risk, weight=1.0)})
+    own = [exact_collision_probability(start.t, start.positions, [ob], scene.safe_distance) for ob in obstacles]
+    assert own[1] == own[3] == 0.0 and own[2] > own[4] > own[0] > 0.0
+    assert budget_chains.obstacles_by_risk(scene, start) == [2, 4, 0, 1, 3]
+
+    tried = []
+
+    class Search(budget._Search):
+        def solve(self, scene, variant, start=None, guess=None):
+            """No change pays: the search makes whole passes until its step is spent."""
+            self.solves += 1
+            tried.append(scene.risk.obstacle_weight_factors)
+            return PathPlan(0.9, {"risk": dict(risk, weight=1.0)})
+
+    search = Search(None, scene, max_solves=1000)
+    assert search.factor_search(start, scene, lambda plan: True, 1000) is start
+    step = budget.FACTOR_STEP
+    first_pass = [int(np.flatnonzero(np.asarray(f) != 1.0)[0]) for f in tried[:10]]
+    assert first_pass == [2, 2, 4, 4, 0, 0, 1, 1, 3, 3]
+    assert [tried[k][first_pass[k]] for k in range(2)] == pytest.approx([step, 1.0 / step])
+
+
 def test_the_factor_search_also_runs_from_each_other_relevance_with_the_solves_left(planner, monkeypatch):
     """After the factor searches from the best plan (and the guided chains' best), one runs from the
     best plan of each other relevance (track and spread relevance), within the solves left; the best
