@@ -7,6 +7,7 @@ import math
 import numpy as np
 import pytest
 
+from rcs_planner.planning import exact_risk
 from rcs_planner.planning.exact_risk import exact_collision_probability, exactly_computable, plan_collision_risk
 from rcs_planner.planning.risk import collision_probability
 from rcs_planner.planning.scene import Agent, Obstacle, RiskConfig, Scene, load_scene, scenario_dir
@@ -42,6 +43,44 @@ def test_exact_probability_agrees_with_monte_carlo_on_random_paths(seed: int):
     mc = collision_probability(t, xy, obstacles, radii, samples=n, seed=seed)
     se = math.sqrt(max(exact * (1.0 - exact), 1e-12) / n)
     assert abs(mc - exact) <= 3.0 * se + 1e-4, (exact, mc, se)
+
+
+def whole_grid_probability(t, xy, obstacles, radii, refine: int = 50) -> float:
+    """The exact P_c evaluated obstacle by obstacle on the whole fine grid (what
+    exact_collision_probability does only where the agent can be in a strip, all obstacles at once)."""
+    axes = [exact_risk._uncertain_axis(ob) for ob in obstacles]
+    coarse = exact_risk._coarse_grid(t, xy, obstacles, axes, np.asarray(radii, float))
+    grid = exact_risk._fine_times(coarse, 0, coarse.size - 1, refine)
+    agent = exact_risk._agent_at(grid, t, xy)
+    free = 1.0
+    for ob, (e, sigma), r in zip(obstacles, axes, radii):
+        free *= 1.0 - min(1.0, exact_risk._merged_mass(exact_risk._obstacle_intervals(grid, agent, ob, e, r), sigma))
+    return 1.0 - free
+
+
+def weaving_case(rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray, list[Obstacle], list[float]]:
+    """A path that zigzags across the track of an obstacle moving along x (several stays in its
+    strip), one that starts inside the strip of another, and the time axis shifted."""
+    t = np.linspace(0.0, 24.0, 25) + float(rng.choice([0.0, 1.5]))
+    xy = np.column_stack([np.linspace(0.0, 24.0, 25), 1.5 * np.sin(np.linspace(0.0, 5.0 * math.pi, 25))])
+    track = (float(rng.uniform(0.0, 10.0)), float(rng.uniform(-0.3, 0.3)))
+    obstacles = [Obstacle(track, (0.5, 0.0), (0.05, 0.0), id="along"),
+                 Obstacle((float(rng.uniform(-0.5, 0.5)), -3.0), (0.0, 0.4), (0.0, 0.1), id="at-start"),
+                 Obstacle((12.0, 6.0), (0.0, -0.5), (0.0, 0.0), id="certain")]
+    return t, xy, obstacles, [1.0, float(rng.uniform(0.5, 3.5)), 0.8]
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_the_windowed_evaluation_equals_the_whole_grid_bit_for_bit(seed: int):
+    rng = np.random.default_rng(100 + seed)
+    cases = [random_case(rng) for _ in range(5)] + [weaving_case(rng) for _ in range(3)]
+    for refine in (10, 50):
+        for t, xy, obstacles, radii in cases:
+            assert exact_collision_probability(t, xy, obstacles, radii, refine) == \
+                whole_grid_probability(t, xy, obstacles, radii, refine)
+    t, xy, obstacles, radii = cases[-1]
+    one = exact_collision_probability(t[:1], xy[:1], obstacles, radii)  # a plan of one knot
+    assert one == whole_grid_probability(t[:1], xy[:1], obstacles, radii)
 
 
 def test_exact_probability_of_the_reference_scenes_matches_the_evaluators_figures():

@@ -66,15 +66,84 @@ def _uncertain_axis(ob: Obstacle) -> tuple[np.ndarray, float]:
     return np.array([0.0, 1.0]), math.sqrt(vy)
 
 
-def _fine_grid(t: np.ndarray, xy: np.ndarray, obstacles: Sequence[Obstacle],
-               axes: Sequence[tuple[np.ndarray, float]], radii: np.ndarray, refine: int = _REFINE) -> np.ndarray:
-    """The Monte Carlo check grid with every step split ``refine`` times (6-sigma speeds bound it);
-    ``axes`` are the obstacles' :func:`_uncertain_axis`."""
+def _coarse_grid(t: np.ndarray, xy: np.ndarray, obstacles: Sequence[Obstacle],
+                 axes: Sequence[tuple[np.ndarray, float]], radii: np.ndarray) -> np.ndarray:
+    """The Monte Carlo check grid, with 6-sigma speeds bounding the obstacles' motion; ``axes`` are
+    the obstacles' :func:`_uncertain_axis`. It holds every knot, so the path is linear between two
+    of its times."""
     v = [np.asarray(ob.velocity, float) + 6.0 * s * e for ob, (e, s) in zip(obstacles, axes)]
-    coarse = _check_times(t, xy, np.array(v).reshape(-1, 2), radii, 1 << 40)
+    return _check_times(t, xy, np.array(v).reshape(-1, 2), radii, 1 << 40)
+
+
+def _fine_times(coarse: np.ndarray, c0: int, c1: int, refine: int) -> np.ndarray:
+    """The times of the fine grid (every step of ``coarse`` split ``refine`` times) from coarse time
+    ``c0`` to coarse time ``c1``, both included."""
     frac = np.arange(refine) / refine
-    grid = (coarse[:-1, None] + np.diff(coarse)[:, None] * frac[None, :]).ravel()
-    return np.append(grid, coarse[-1])
+    steps = coarse[c0:c1, None] + np.diff(coarse[c0:c1 + 1])[:, None] * frac[None, :]
+    return np.append(steps.ravel(), coarse[c1])
+
+
+def _across(agent: np.ndarray, times: np.ndarray, ob: Obstacle, k: int) -> np.ndarray:
+    """The agent's offset from the nominal obstacle across its uncertain axis ``k`` (the
+    coordinate of e), perp = (-e_y, e_x)."""
+    p0, v0 = ob.position, ob.velocity
+    d_perp = agent[:, 1 - k] - (float(p0[1 - k]) + times * float(v0[1 - k]))
+    return -d_perp if k == 1 else d_perp
+
+
+@dataclass(frozen=True)
+class _Tracks:
+    """The obstacles as arrays: the coordinate ``k`` of each one's uncertain axis, its nominal
+    position and velocity across that axis (``p_perp``, ``v_perp``) and along it (``p_e``, ``v_e``),
+    and its safe distance."""
+
+    k: np.ndarray
+    p_perp: np.ndarray
+    v_perp: np.ndarray
+    p_e: np.ndarray
+    v_e: np.ndarray
+    radii: np.ndarray
+
+    @classmethod
+    def of(cls, obstacles: Sequence[Obstacle], axes: Sequence[tuple[np.ndarray, float]],
+           radii: np.ndarray) -> _Tracks:
+        k = np.array([0 if e[0] else 1 for e, _s in axes])
+        pos = np.array([ob.position for ob in obstacles], float)
+        vel = np.array([ob.velocity for ob in obstacles], float)
+        rows = np.arange(k.size)
+        return cls(k, pos[rows, 1 - k], vel[rows, 1 - k], pos[rows, k], vel[rows, k], radii)
+
+    def offsets(self, ax: np.ndarray, ay: np.ndarray, times: np.ndarray,
+                owner: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(d_perp, d_e) of the agent at (``ax``, ``ay``) from obstacle ``owner`` at ``times``
+        (broadcast together): the arithmetic of :func:`_across`."""
+        along_x = self.k[owner] == 0
+        d_perp = np.where(along_x, ay, ax) - (self.p_perp[owner] + times * self.v_perp[owner])
+        d_e = np.where(along_x, ax, ay) - (self.p_e[owner] + times * self.v_e[owner])
+        return np.where(along_x, d_perp, -d_perp), d_e
+
+
+def _windows(coarse: np.ndarray, ax: np.ndarray, ay: np.ndarray,
+             tracks: _Tracks) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Ranges [c0, c1] of coarse times whose fine grid holds every stay of the agent (at ``ax``,
+    ``ay``) in an obstacle's strip, each with a point outside the strip at either end (or the
+    grid's end): (obstacle, c0, c1), by obstacle and then in time.
+
+    Between two coarse times d_perp is linear in t, so a step can hold a point of the strip only
+    when d_perp changes sign over it or an end is nearer than r (with a margin for rounding); each
+    run of such steps is widened by one step on each side, whose points are all outside, so every
+    stay lies in one window."""
+    rows = np.arange(tracks.k.size)
+    if coarse.size == 1:
+        return rows, np.zeros_like(rows), np.zeros_like(rows)
+    d, _ = tracks.offsets(ax[None, :], ay[None, :], coarse[None, :], rows[:, None])
+    near = np.abs(d) < tracks.radii[:, None] * (1.0 + 1e-9) + 1e-9
+    steps = np.zeros((rows.size, coarse.size + 1), np.int8)
+    steps[:, 1:-1] = near[:, :-1] | near[:, 1:] | (np.sign(d[:, :-1]) != np.sign(d[:, 1:]))
+    edges = np.diff(steps, axis=1)
+    owner, first = np.nonzero(edges == 1)
+    last = np.nonzero(edges == -1)[1]  # the run of steps first .. last - 1
+    return owner, np.maximum(first - 1, 0), np.minimum(last + 1, coarse.size - 1)
 
 
 def _stays(dperp: np.ndarray, grid: np.ndarray, r: float) -> list[tuple[int, int]]:
@@ -98,13 +167,13 @@ def _stays(dperp: np.ndarray, grid: np.ndarray, r: float) -> list[tuple[int, int
 def _obstacle_intervals(grid: np.ndarray, agent: np.ndarray, ob: Obstacle, e: np.ndarray,
                         r: float) -> list[tuple[float, float]]:
     """The intervals of colliding deviations u of one obstacle, whose uncertain direction is the
-    coordinate axis ``e`` (one interval per stay in its strip)."""
+    coordinate axis ``e`` (one interval per stay in its strip), on the times ``grid`` (agent
+    positions ``agent``): the whole grid, or a stretch of it with a point outside the strip at
+    either end."""
     # d = a - p0 - v0 t along e and across it (perp = (-e_y, e_x)); e is a coordinate axis
     k = 0 if e[0] else 1
     p0, v0 = ob.position, ob.velocity
-    d_perp = agent[:, 1 - k] - (float(p0[1 - k]) + grid * float(v0[1 - k]))
-    if k == 1:
-        d_perp = -d_perp
+    d_perp = _across(agent, grid, ob, k)
     stays = _stays(d_perp, grid, r)
     if not stays:
         return []
@@ -165,19 +234,96 @@ def exact_collision_probability(t_knots, xy_knots, obstacles: Sequence[Obstacle]
                                 refine: int = _REFINE) -> float:
     """Exact P_c of the plan (knots ``t_knots``, ``xy_knots``), see the module docstring; obstacles
     may have at most one uncertain velocity component each (ValueError otherwise). ``refine`` is the
-    time grid's refinement of the Monte Carlo check grid: a coarser one is cheaper and less precise."""
+    time grid's refinement of the Monte Carlo check grid: a coarser one is cheaper and less precise.
+
+    The fine grid is built only where the agent can be in an obstacle's strip (:func:`_windows`),
+    and the stays of all obstacles are evaluated together (:func:`_batch_intervals`), with the
+    arithmetic of :func:`_obstacle_intervals` on the whole grid."""
     t, xy = _knots(t_knots, xy_knots)
     obstacles = list(obstacles)
     if not obstacles:
         return 0.0
     radii = np.broadcast_to(np.asarray(safe_distances, float), (len(obstacles),)).copy()
     axes = [_uncertain_axis(ob) for ob in obstacles]
-    grid = _fine_grid(t, xy, obstacles, axes, radii, refine)
-    agent = np.column_stack([np.interp(grid, t, xy[:, 0]), np.interp(grid, t, xy[:, 1])])
+    tracks = _Tracks.of(obstacles, axes, radii)
+    coarse = _coarse_grid(t, xy, obstacles, axes, radii)
+    owner, c0, c1 = _windows(coarse, np.interp(coarse, t, xy[:, 0]), np.interp(coarse, t, xy[:, 1]), tracks)
+    intervals: list[list[tuple[float, float]]] = [[] for _ in obstacles]
+    positive = coarse[c0] > 0.0
+    for i, a, b in zip(owner[~positive], c0[~positive], c1[~positive]):
+        # a stay may begin at t = 0, where its interval runs off to one side
+        grid = _fine_times(coarse, int(a), int(b), refine)
+        intervals[i] += _obstacle_intervals(grid, _agent_at(grid, t, xy), obstacles[i], axes[i][0], float(radii[i]))
+    if positive.any():
+        for i, interval in _batch_intervals(owner[positive], c0[positive], c1[positive], coarse, t, xy, tracks,
+                                            refine):
+            intervals[i].append(interval)
+    return _probability(intervals, np.array([s for _e, s in axes]))
+
+
+def _probability(intervals: list[list[tuple[float, float]]], sigmas: np.ndarray) -> float:
+    """1 - prod_i (1 - P_i), P_i the Gaussian mass of obstacle i's ``intervals``
+    (:func:`_merged_mass`; the obstacles with one interval at once)."""
+    mass = np.zeros(len(intervals))
+    single = np.array([len(found) == 1 and sigma > 0.0 for found, sigma in zip(intervals, sigmas)], bool)
+    if single.any():
+        ends = np.array([intervals[i][0] for i in np.flatnonzero(single)])
+        mass[single] = _phi(ends[:, 1] / sigmas[single]) - _phi(ends[:, 0] / sigmas[single])
+    for i in np.flatnonzero(~single):
+        mass[i] = _merged_mass(intervals[i], float(sigmas[i]))
     free = 1.0
-    for ob, (e, sigma), r in zip(obstacles, axes, radii):
-        free *= 1.0 - min(1.0, _merged_mass(_obstacle_intervals(grid, agent, ob, e, float(r)), sigma))
+    for m in mass:
+        free *= 1.0 - min(1.0, float(m))
     return float(1.0 - free)
+
+
+def _batch_intervals(owner_w: np.ndarray, c0: np.ndarray, c1: np.ndarray, coarse: np.ndarray, t: np.ndarray,
+                     xy: np.ndarray, tracks: _Tracks, refine: int) -> list[tuple[int, tuple[float, float]]]:
+    """The intervals of colliding deviations of every stay in the windows (obstacle ``owner_w``,
+    coarse times ``c0`` to ``c1``, all of them positive) of :func:`_windows`, as (obstacle,
+    interval): :func:`_obstacle_intervals` on each window, all windows at once."""
+    # the fine grid's indices c * refine + f of each window, end to end
+    sizes = (c1 - c0) * refine + 1
+    ends = np.cumsum(sizes)
+    first = ends - sizes
+    cidx, fidx = np.divmod(np.arange(int(ends[-1])) + np.repeat(c0 * refine - first, sizes), refine)
+    times = coarse[cidx] + np.append(np.diff(coarse), 0.0)[cidx] * (np.arange(refine) / refine)[fidx]
+    owner = np.repeat(owner_w, sizes)
+    d_perp, d_e = tracks.offsets(np.interp(times, t, xy[:, 0]), np.interp(times, t, xy[:, 1]), times, owner)
+    r = tracks.radii[owner]
+    inside = np.abs(d_perp) < r
+    is_first = np.zeros(times.size, bool)
+    is_first[first] = True
+    is_last = np.zeros(times.size, bool)
+    is_last[ends - 1] = True
+    starts = np.flatnonzero(inside & ~(np.concatenate(([False], inside[:-1])) & ~is_first))
+    stops = np.flatnonzero(inside & ~(np.concatenate((inside[1:], [False])) & ~is_last))
+    if not starts.size:
+        return []
+    # the extremes of (d_e -+ h) / t over each stay; the points between stays are outside
+    h = np.sqrt(np.maximum(r * r - d_perp * d_perp, 0.0))
+    lo = np.minimum.reduceat(np.where(inside, (d_e - h) / times, np.inf), starts)
+    hi = np.maximum.reduceat(np.where(inside, (d_e + h) / times, -np.inf), starts)
+    # the stays' ends, where |d_perp| = r exactly (h = 0), by linear interpolation on the grid
+    for a, b, valid in ((starts - 1, starts, ~is_first[starts]), (stops, stops + 1, ~is_last[stops])):
+        a, b = np.where(valid, a, starts), np.where(valid, b, starts)
+        ra = r[a]
+        fa, fb = np.abs(d_perp[a]) - ra, np.abs(d_perp[b]) - ra
+        valid &= fa != fb
+        w = np.where(valid, fa, 0.0) / np.where(valid, fa - fb, 1.0)
+        t_end = times[a] + w * (times[b] - times[a])
+        de_end = d_e[a] + w * (d_e[b] - d_e[a])
+        dp_end = np.copysign(ra, d_perp[a] + w * (d_perp[b] - d_perp[a]))
+        h_end = np.sqrt(np.maximum(ra * ra - dp_end * dp_end, 0.0))
+        lo = np.where(valid, np.minimum(lo, (de_end - h_end) / t_end), lo)
+        hi = np.where(valid, np.maximum(hi, (de_end + h_end) / t_end), hi)
+    keep = lo < hi
+    return [(int(i), (float(a), float(b))) for i, a, b in zip(owner[starts][keep], lo[keep], hi[keep])]
+
+
+def _agent_at(times: np.ndarray, t: np.ndarray, xy: np.ndarray) -> np.ndarray:
+    """The agent's positions at ``times`` on the piecewise-linear path (knots ``t``, ``xy``)."""
+    return np.column_stack([np.interp(times, t, xy[:, 0]), np.interp(times, t, xy[:, 1])])
 
 
 @dataclass(frozen=True)
