@@ -9,8 +9,9 @@ import numpy as np
 import pytest
 
 from rcs_planner.planning import limit as limit_module
+from rcs_planner.planning.crossings import crossing_corners, crossing_path
 from rcs_planner.planning.exact_risk import exact_collision_probability
-from rcs_planner.planning.limit import crossing_corners, crossing_path, risk_limit, risk_lower_bound
+from rcs_planner.planning.limit import risk_limit, risk_lower_bound
 from rcs_planner.planning.scene import Agent, Obstacle, Scene, load_scene, scenario_dir
 
 

@@ -74,6 +74,7 @@ PURE_CORE = [
     "rcs_planner.planning.obstacles",
     "rcs_planner.planning.exact_risk",
     "rcs_planner.planning.limit",
+    "rcs_planner.planning.crossings",
     "rcs_planner.planning.budget",
     "rcs_planner.planning.budget_chains",
     "rcs_planner.core.sqp",
