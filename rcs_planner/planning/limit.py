@@ -174,9 +174,18 @@ def risk_limit(scene: Scene, budget_s: float, offsets: int = 41, fractions: int 
         scale bisected on the polyline alone, the path built once)."""
         if not np.any(shape):
             return waypoint_path(fractions_w, shape)
+        # the polyline of corners() with the lateral offsets scale * shape, its along-the-axis
+        # part computed once
+        base = np.empty((fractions_w.size + 2, 2))
+        base[0], base[-1] = start, goal
+        base[1:-1] = start[None, :] + fractions_w[:, None] * axis[None, :]
+        offsets = np.zeros(fractions_w.size + 2)
 
         def fits(scale: float) -> bool:
-            return corners(fractions_w, scale * shape)[1]
+            offsets[1:-1] = scale * shape
+            pts = base + offsets[:, None] * normal
+            step = pts[1:] - pts[:-1]
+            return float(np.add.reduce(np.hypot(step[:, 0], step[:, 1]))) / speed <= budget_s * (1 + 1e-12)
 
         lo, hi = 0.0, 1.0
         while fits(hi) and hi < 1e6:
