@@ -190,6 +190,23 @@ def test_quick_run_writes_the_report(tmp_path, capsys):
     assert merged.count("## 1. Our planner") == 1
 
 
+def test_quick_risk_section_prices_a_budget_plan_between_the_nominal_and_the_limit(tmp_path):
+    """The risk section's row: the budget search kept to its bound on solves, its plan no riskier than
+    the nominal one, the limit (seeded with that plan) no riskier than the plan, and the share their
+    ratio of reductions."""
+    out = tmp_path / "docs"
+    assert bench_main(["--quick", "--only", "risk", "--out", str(out)]) == 0
+    text = (out / "BENCHMARKS.md").read_text()
+    header = "| N | exact P_c median | p95 | nominal P_c | budget runs | budget search median | solves |"
+    assert header in text
+    row = next(line for line in text.splitlines() if line.startswith("| 2 |"))
+    cells = [c.strip() for c in row.strip("|").split("|")]
+    p0, solves, p, p_limit = float(cells[3]), int(cells[6]), float(cells[7]), float(cells[9])
+    assert 0 < solves <= 30
+    assert p_limit <= p <= p0 and p0 > 0
+    assert abs(float(cells[10].rstrip("%")) / 100 - (p0 - p) / (p0 - p_limit)) < 0.02  # from 3-decimal P_c
+
+
 def test_stage_ordered_nlp_is_the_same_problem_for_fatrop():
     """The stage-ordered NLP of the Fatrop lever has the optimum of the planner's Ipopt NLP, and Fatrop's
     structure detection accepts it."""

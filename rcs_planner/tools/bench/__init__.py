@@ -22,7 +22,9 @@ Runs, in one process and after a warm-up, on the reference multi-obstacle scenes
 ``hostile``     a 5 000-point cloud converted and selected, and the node's largest
                 ``/diagnostics`` gap per hostile input;
 ``cli``         the ``rcs-plan`` command: process wall time and the planning time it reports;
-``profile``     cProfile of a cold plan and a warm re-solve, and the solvers' timing splits.
+``profile``     cProfile of a cold plan and a warm re-solve, and the solvers' timing splits;
+``risk``        the exact collision probability of a plan, the time-budget search and the risk
+                limit at +10% of the nominal travel time.
 
 Prints one summary table (progress goes to stderr) and writes ``BENCHMARKS.md`` to ``--out``
 (default ``docs``). A run of some sections (``--only``, ``--profile``) replaces those sections
@@ -37,7 +39,8 @@ One module per section (:mod:`~rcs_planner.tools.bench.ours`, :mod:`~rcs_planner
 :mod:`~rcs_planner.tools.bench.peer_comparison`, :mod:`~rcs_planner.tools.bench.scaling`,
 :mod:`~rcs_planner.tools.bench.montecarlo`, :mod:`~rcs_planner.tools.bench.node`,
 :mod:`~rcs_planner.tools.bench.hostile`, :mod:`~rcs_planner.tools.bench.command_line`,
-:mod:`~rcs_planner.tools.bench.profiling`), on the shared pieces: :mod:`~rcs_planner.tools.bench.config`
+:mod:`~rcs_planner.tools.bench.profiling`, :mod:`~rcs_planner.tools.bench.risk_searches`), on the shared
+pieces: :mod:`~rcs_planner.tools.bench.config`
 (sections, variants, targets, :class:`~rcs_planner.tools.bench.config.BenchConfig`),
 :mod:`~rcs_planner.tools.bench.scenes` (the reference scenes), :mod:`~rcs_planner.tools.bench.stats`
 (timings and text), :mod:`~rcs_planner.tools.bench.measure` (our planner measured once per scene and

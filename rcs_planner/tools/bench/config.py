@@ -8,7 +8,7 @@ from typing import Any
 from rcs_planner.planning.planner import PlannerSettings
 from rcs_planner.tools.bench.peers import PEERS
 
-SECTIONS = ("ours", "levers", "peers", "scaling", "montecarlo", "node", "hostile", "cli", "profile")
+SECTIONS = ("ours", "levers", "peers", "scaling", "montecarlo", "node", "hostile", "cli", "profile", "risk")
 TITLES = {
     "ours": "1. Our planner: build, cold multi-start plan, warm re-solve",
     "levers": "2. Levers: what was tried, kept and dropped",
@@ -19,6 +19,7 @@ TITLES = {
     "hostile": "7. Hostile input: the cloud pipeline and the node's responsiveness",
     "cli": "8. rcs-plan command line",
     "profile": "9. Where the time goes",
+    "risk": "10. Exact collision probability, time-budget search and risk limit",
 }
 #: ``sqp``: the condensed SQP solver with CasADi's virtual machine evaluating its functions;
 #: ``sqp_compiled``: the same with the functions compiled to C (what the node runs);
@@ -113,6 +114,12 @@ class BenchConfig:
     mc_samples: int = 1000
     mc_loop_samples: int = 200
     mc_repeats: int = 5
+    #: the risk section: its obstacle counts, runs of each budget search, the bound on their solves
+    #: (None: the search's default) and the limit search's polish trials (None: its default)
+    risk_obstacles: tuple[int, ...] = (2, 3, 5, 10)
+    risk_repeats: int = 1
+    risk_max_solves: int | None = None
+    risk_limit_trials: int | None = None
     #: warm re-solve: time between two plans and the velocity perturbation (std, m/s)
     dt: float = 0.1
     velocity_noise: float = 0.01
@@ -128,12 +135,13 @@ class BenchConfig:
                    churn_updates=20, hostile_repeats=3, hostile_flood_s=0.5, cli_obstacles=(2,), mc_obstacles=(2,),
                    profile_obstacles=2, min_repeats=2,
                    max_repeats=3, warm_steps=6, budget_s=3.0, peer_repeats=1, node_rounds=10, node_warmup=2,
-                   cli_repeats=1, mc_loop_samples=50, mc_repeats=2, quick=True)
+                   cli_repeats=1, mc_loop_samples=50, mc_repeats=2, risk_obstacles=(2,), risk_max_solves=30,
+                   risk_limit_trials=0, quick=True)
 
     def with_obstacles(self, ns: tuple[int, ...]) -> BenchConfig:
         """The configuration with every list of obstacle counts replaced by ``ns``."""
         return replace(self, obstacles=ns, peer_obstacles=ns, node_obstacles=ns, cli_obstacles=ns,
-                       mc_obstacles=ns, lever_obstacles=ns, scaling_obstacles=ns[len(ns) // 2],
+                       mc_obstacles=ns, risk_obstacles=ns, lever_obstacles=ns, scaling_obstacles=ns[len(ns) // 2],
                        profile_obstacles=max(ns), ipopt_obstacles=tuple(n for n in self.ipopt_obstacles if n in ns),
                        cycle_max=max(ns), parameter_obstacles=max(ns))
 

@@ -24,6 +24,7 @@ from rcs_planner.tools.bench.ours import section_ours
 from rcs_planner.tools.bench.peer_comparison import section_peers
 from rcs_planner.tools.bench.profiling import section_profile
 from rcs_planner.tools.bench.report import read_previous, render
+from rcs_planner.tools.bench.risk_searches import section_risk
 from rcs_planner.tools.bench.scaling import section_scaling
 from rcs_planner.tools.bench.stats import log
 
@@ -96,6 +97,7 @@ def main(argv: list[str] | None = None) -> int:
         "hostile": lambda: section_hostile(bench),
         "cli": lambda: section_cli(bench),
         "profile": lambda: section_profile(bench, echo=args.profile),
+        "risk": lambda: section_risk(bench),
     }
     clock = time.perf_counter()
     parts: dict[str, SectionOutput] = {}

@@ -1,0 +1,66 @@
+"""Section 10 (``risk``): the exact collision probability, the time-budget search and the risk limit."""
+
+from __future__ import annotations
+
+import time
+
+from rcs_planner.planning.budget import plan_within_budget
+from rcs_planner.planning.exact_risk import plan_collision_risk
+from rcs_planner.planning.limit import risk_limit
+from rcs_planner.tools.bench.config import SectionOutput
+from rcs_planner.tools.bench.measure import Bench
+from rcs_planner.tools.bench.scenes import multi_scene
+from rcs_planner.tools.bench.stats import Timing, log, ms, repeat, table, timed
+
+#: the time budget measured, times the nominal travel time
+BUDGET = 1.1
+
+
+def section_risk(bench: Bench) -> SectionOutput:
+    """Section 10: the exact P_c of a plan, and the time-budget search and the risk limit at +10%."""
+    cfg = bench.cfg
+    planner = bench.planner(cfg.base_intervals, bench.primary)
+    search = {"max_solves": cfg.risk_max_solves} if cfg.risk_max_solves else {}
+    limit_search = {"trials": cfg.risk_limit_trials} if cfg.risk_limit_trials is not None else {}
+    rows, summary = [], []
+    for n in cfg.risk_obstacles:
+        log(f"risk: N = {n}")
+        scene = multi_scene(n)
+        nominal = planner.plan(scene.with_risk(mode="none", weight=0.0))
+        exact = Timing(repeat(timed(plan_collision_risk, scene, nominal.t, nominal.positions),
+                              cfg.min_repeats, 10 * cfg.max_repeats, 0.1 * cfg.budget_s))
+        p0 = plan_collision_risk(scene, nominal.t, nominal.positions).value
+        walls, found = [], None
+        for _ in range(cfg.risk_repeats):
+            clock = time.perf_counter()
+            found = plan_within_budget(planner, scene, time_budget=BUDGET, **search)
+            walls.append(time.perf_counter() - clock)
+        p = plan_collision_risk(scene, found.plan.t, found.plan.positions).value
+        clock = time.perf_counter()
+        lim = risk_limit(scene, BUDGET * found.nominal_travel_time, seeds=[(found.plan.t, found.plan.positions)],
+                         **limit_search)
+        limit_s = time.perf_counter() - clock
+        share = (p0 - p) / (p0 - lim.collision_probability) if p0 > lim.collision_probability else float("nan")
+        budget_t = Timing(walls)
+        rows.append([n, ms(exact.median, 2), ms(exact.p95, 2), f"{p0:.3f}", budget_t.n, ms(budget_t.median, 0),
+                     found.solves, f"{p:.3f}", ms(limit_s, 0), f"{lim.collision_probability:.3f}", f"{share:.0%}"])
+        summary.append([f"exact P_c of the nominal plan, N = {n}", ms(exact.median, 2), ms(exact.p95, 2), "", "",
+                        "plan_collision_risk", "risk"])
+        summary.append([f"time-budget search at +10%, N = {n}", ms(budget_t.median, 0), ms(budget_t.p95, 0), "",
+                        "", f"plan_within_budget, {found.solves} solves", "risk"])
+        summary.append([f"risk limit at +10%, N = {n}", ms(limit_s, 0), ms(limit_s, 0), "", "",
+                        "risk_limit seeded with the budget plan, one run", "risk"])
+    bounded = f"; at most {cfg.risk_max_solves} solves" if cfg.risk_max_solves else ""
+    trials = f"; {cfg.risk_limit_trials} polish trials" if cfg.risk_limit_trials is not None else ""
+    lines = [
+        "On the reference scenes: the exact P_c of the nominal plan "
+        "(`rcs_planner.planning.exact_risk.plan_collision_risk`), the time-budget search within +10% of the "
+        f"nominal travel time (`plan_within_budget` with the {bench.primary} planner, the search "
+        f"`rcs-plan --time-budget 1.1` and the node's `risk.time_budget` run{bounded}) and the risk limit at "
+        f"that budget (`risk_limit`, seeded with the budget plan as the multi-obstacle study does{trials}). "
+        "The share is the budget plan's part of the limit's reduction of the nominal P_c. Times in ms.",
+        "",
+        *table(["N", "exact P_c median", "p95", "nominal P_c", "budget runs", "budget search median", "solves",
+                "budget plan P_c", "limit search", "limit P_c", "share"], rows),
+    ]
+    return SectionOutput(lines, summary)
