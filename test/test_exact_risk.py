@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -74,6 +75,11 @@ def weaving_case(rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray, list
 def test_the_windowed_evaluation_equals_the_whole_grid_bit_for_bit(seed: int):
     rng = np.random.default_rng(100 + seed)
     cases = [random_case(rng) for _ in range(5)] + [weaving_case(rng) for _ in range(3)]
+    # far from the origin, where the rounding of the positions is largest
+    t, xy, obstacles, radii = weaving_case(rng)
+    far = np.array([3.0e6, -2.0e6])
+    cases.append((t, xy + far, [dataclasses.replace(ob, position=tuple(np.asarray(ob.position) + far))
+                                for ob in obstacles], radii))
     for refine in (10, 50):
         for t, xy, obstacles, radii in cases:
             assert exact_collision_probability(t, xy, obstacles, radii, refine) == \

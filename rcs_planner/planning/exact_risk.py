@@ -130,14 +130,17 @@ def _windows(coarse: np.ndarray, ax: np.ndarray, ay: np.ndarray,
     grid's end): (obstacle, c0, c1), by obstacle and then in time.
 
     Between two coarse times d_perp is linear in t, so a step can hold a point of the strip only
-    when d_perp changes sign over it or an end is nearer than r (with a margin for rounding); each
-    run of such steps is widened by one step on each side, whose points are all outside, so every
-    stay lies in one window."""
+    when d_perp changes sign over it or an end is nearer than r, with a margin for the rounding of
+    the fine grid's values (a few ulps of the coordinates, the obstacle's offset and its motion);
+    each run of such steps is widened by one step on each side, whose points are all outside, so
+    every stay lies in one window."""
     rows = np.arange(tracks.k.size)
     if coarse.size == 1:
         return rows, np.zeros_like(rows), np.zeros_like(rows)
     d, _ = tracks.offsets(ax[None, :], ay[None, :], coarse[None, :], rows[:, None])
-    near = np.abs(d) < tracks.radii[:, None] * (1.0 + 1e-9) + 1e-9
+    size = float(np.max(np.abs(ax)) + np.max(np.abs(ay))) + np.abs(tracks.p_perp) + \
+        np.abs(tracks.v_perp) * float(np.max(np.abs(coarse)))
+    near = np.abs(d) < (tracks.radii * (1.0 + 1e-9) + 1e-9 + 1e-12 * size)[:, None]
     steps = np.zeros((rows.size, coarse.size + 1), np.int8)
     steps[:, 1:-1] = near[:, :-1] | near[:, 1:] | (np.sign(d[:, :-1]) != np.sign(d[:, 1:]))
     edges = np.diff(steps, axis=1)
