@@ -50,13 +50,14 @@ def whole_grid_probability(t, xy, obstacles, radii, refine: int = 50) -> float:
     """The exact P_c evaluated obstacle by obstacle on the whole fine grid (what
     exact_collision_probability does only where the agent can be in a strip, all obstacles at once)."""
     axes = [exact_risk._uncertain_axis(ob) for ob in obstacles]
-    coarse = exact_risk._coarse_grid(t, xy, obstacles, axes, np.asarray(radii, float))
-    grid = exact_risk._fine_times(coarse, 0, coarse.size - 1, refine)
-    agent = exact_risk._agent_at(grid, t, xy)
-    free = 1.0
-    for ob, (e, sigma), r in zip(obstacles, axes, radii):
-        free *= 1.0 - min(1.0, exact_risk._merged_mass(exact_risk._obstacle_intervals(grid, agent, ob, e, r), sigma))
-    return 1.0 - free
+    radii = np.asarray(radii, float)
+    tracks = exact_risk._Tracks.of(obstacles, axes, radii)
+    coarse = exact_risk._coarse_grid(t, xy, obstacles, axes, radii)
+    grid, _ = exact_risk._fine_times(coarse, np.array([0]), np.array([coarse.size - 1]), refine)
+    ax, ay = exact_risk._agent_at(grid, t, xy)
+    intervals = [exact_risk._obstacle_intervals(grid, *tracks.offsets(ax, ay, grid, i), float(r))
+                 for i, r in enumerate(radii)]
+    return exact_risk._probability(intervals, np.array([sigma for _e, sigma in axes]))
 
 
 def weaving_case(rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray, list[Obstacle], list[float]]:

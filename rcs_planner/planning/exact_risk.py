@@ -75,20 +75,15 @@ def _coarse_grid(t: np.ndarray, xy: np.ndarray, obstacles: Sequence[Obstacle],
     return _check_times(t, xy, np.array(v).reshape(-1, 2), radii, 1 << 40)
 
 
-def _fine_times(coarse: np.ndarray, c0: int, c1: int, refine: int) -> np.ndarray:
+def _fine_times(coarse: np.ndarray, c0: np.ndarray, c1: np.ndarray, refine: int) -> tuple[np.ndarray, np.ndarray]:
     """The times of the fine grid (every step of ``coarse`` split ``refine`` times) from coarse time
-    ``c0`` to coarse time ``c1``, both included."""
-    frac = np.arange(refine) / refine
-    steps = coarse[c0:c1, None] + np.diff(coarse[c0:c1 + 1])[:, None] * frac[None, :]
-    return np.append(steps.ravel(), coarse[c1])
-
-
-def _across(agent: np.ndarray, times: np.ndarray, ob: Obstacle, k: int) -> np.ndarray:
-    """The agent's offset from the nominal obstacle across its uncertain axis ``k`` (the
-    coordinate of e), perp = (-e_y, e_x)."""
-    p0, v0 = ob.position, ob.velocity
-    d_perp = agent[:, 1 - k] - (float(p0[1 - k]) + times * float(v0[1 - k]))
-    return -d_perp if k == 1 else d_perp
+    ``c0[w]`` to coarse time ``c1[w]``, both included, for each window w, end to end; and the index
+    where each window starts in them."""
+    sizes = (c1 - c0) * refine + 1
+    first = np.cumsum(sizes) - sizes
+    # the fine grid's indices c * refine + f of each window
+    cidx, fidx = np.divmod(np.arange(int(first[-1] + sizes[-1])) + np.repeat(c0 * refine - first, sizes), refine)
+    return coarse[cidx] + np.append(np.diff(coarse), 0.0)[cidx] * (np.arange(refine) / refine)[fidx], first
 
 
 @dataclass(frozen=True)
@@ -116,7 +111,7 @@ class _Tracks:
     def offsets(self, ax: np.ndarray, ay: np.ndarray, times: np.ndarray,
                 owner: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(d_perp, d_e) of the agent at (``ax``, ``ay``) from obstacle ``owner`` at ``times``
-        (broadcast together): the arithmetic of :func:`_across`."""
+        (broadcast together), with perp = (-e_y, e_x)."""
         along_x = self.k[owner] == 0
         d_perp = np.where(along_x, ay, ax) - (self.p_perp[owner] + times * self.v_perp[owner])
         d_e = np.where(along_x, ax, ay) - (self.p_e[owner] + times * self.v_e[owner])
@@ -167,20 +162,15 @@ def _stays(dperp: np.ndarray, grid: np.ndarray, r: float) -> list[tuple[int, int
     return list(zip(starts, ends))
 
 
-def _obstacle_intervals(grid: np.ndarray, agent: np.ndarray, ob: Obstacle, e: np.ndarray,
+def _obstacle_intervals(grid: np.ndarray, d_perp: np.ndarray, d_e: np.ndarray,
                         r: float) -> list[tuple[float, float]]:
-    """The intervals of colliding deviations u of one obstacle, whose uncertain direction is the
-    coordinate axis ``e`` (one interval per stay in its strip), on the times ``grid`` (agent
-    positions ``agent``): the whole grid, or a stretch of it with a point outside the strip at
-    either end."""
-    # d = a - p0 - v0 t along e and across it (perp = (-e_y, e_x)); e is a coordinate axis
-    k = 0 if e[0] else 1
-    p0, v0 = ob.position, ob.velocity
-    d_perp = _across(agent, grid, ob, k)
+    """The intervals of colliding deviations u of one obstacle (one interval per stay in its strip),
+    on the times ``grid``, where the agent is ``d_perp`` across the obstacle's uncertain axis and
+    ``d_e`` along it from the nominal obstacle (:meth:`_Tracks.offsets`): the whole grid, or a
+    stretch of it with a point outside the strip at either end."""
     stays = _stays(d_perp, grid, r)
     if not stays:
         return []
-    d_e = agent[:, k] - (float(p0[k]) + grid * float(v0[k]))
     out = []
     for i, j in stays:
         # the stay's ends, where |d_perp| = r exactly (h = 0), by linear interpolation on the grid
@@ -216,21 +206,15 @@ def _obstacle_intervals(grid: np.ndarray, agent: np.ndarray, ob: Obstacle, e: np
     return out
 
 
-def _merged_mass(intervals: list[tuple[float, float]], sigma: float) -> float:
-    """Gaussian N(0, sigma^2) mass of the union of ``intervals`` (sigma 0: whether 0 is inside)."""
-    if not intervals:
-        return 0.0
-    intervals = sorted(intervals)
-    merged = [list(intervals[0])]
-    for lo, hi in intervals[1:]:
-        if lo <= merged[-1][1]:
+def _merged(intervals: list[tuple[float, float]]) -> list[list[float]]:
+    """The union of ``intervals`` as disjoint intervals, in order."""
+    merged: list[list[float]] = []
+    for lo, hi in sorted(intervals):
+        if merged and lo <= merged[-1][1]:
             merged[-1][1] = max(merged[-1][1], hi)
         else:
             merged.append([lo, hi])
-    if sigma <= 0.0:
-        return float(any(lo < 0.0 < hi for lo, hi in merged))
-    arr = np.array(merged) / sigma
-    return float(np.sum(_phi(arr[:, 1]) - _phi(arr[:, 0])))
+    return merged
 
 
 def exact_collision_probability(t_knots, xy_knots, obstacles: Sequence[Obstacle], safe_distances,
@@ -250,13 +234,13 @@ def exact_collision_probability(t_knots, xy_knots, obstacles: Sequence[Obstacle]
     axes = [_uncertain_axis(ob) for ob in obstacles]
     tracks = _Tracks.of(obstacles, axes, radii)
     coarse = _coarse_grid(t, xy, obstacles, axes, radii)
-    owner, c0, c1 = _windows(coarse, np.interp(coarse, t, xy[:, 0]), np.interp(coarse, t, xy[:, 1]), tracks)
+    owner, c0, c1 = _windows(coarse, *_agent_at(coarse, t, xy), tracks)
     intervals: list[list[tuple[float, float]]] = [[] for _ in obstacles]
     positive = coarse[c0] > 0.0
     for i, a, b in zip(owner[~positive], c0[~positive], c1[~positive]):
         # a stay may begin at t = 0, where its interval runs off to one side
-        grid = _fine_times(coarse, int(a), int(b), refine)
-        intervals[i] += _obstacle_intervals(grid, _agent_at(grid, t, xy), obstacles[i], axes[i][0], float(radii[i]))
+        grid, _ = _fine_times(coarse, np.array([a]), np.array([b]), refine)
+        intervals[i] += _obstacle_intervals(grid, *tracks.offsets(*_agent_at(grid, t, xy), grid, i), float(radii[i]))
     if positive.any():
         for i, interval in _batch_intervals(owner[positive], c0[positive], c1[positive], coarse, t, xy, tracks,
                                             refine):
@@ -265,15 +249,18 @@ def exact_collision_probability(t_knots, xy_knots, obstacles: Sequence[Obstacle]
 
 
 def _probability(intervals: list[list[tuple[float, float]]], sigmas: np.ndarray) -> float:
-    """1 - prod_i (1 - P_i), P_i the Gaussian mass of obstacle i's ``intervals``
-    (:func:`_merged_mass`; the obstacles with one interval at once)."""
-    mass = np.zeros(len(intervals))
-    single = np.array([len(found) == 1 and sigma > 0.0 for found, sigma in zip(intervals, sigmas)], bool)
-    if single.any():
-        ends = np.array([intervals[i][0] for i in np.flatnonzero(single)])
-        mass[single] = _phi(ends[:, 1] / sigmas[single]) - _phi(ends[:, 0] / sigmas[single])
-    for i in np.flatnonzero(~single):
-        mass[i] = _merged_mass(intervals[i], float(sigmas[i]))
+    """1 - prod_i (1 - P_i), obstacles being independent; P_i is the Gaussian N(0, sigma_i^2) mass
+    of the union of obstacle i's ``intervals`` (sigma 0: whether 0 is inside it), the masses of all
+    obstacles taken at once."""
+    merged = [_merged(found) for found in intervals]
+    gaussian = [i for i, (m, sigma) in enumerate(zip(merged, sigmas)) if m and sigma > 0.0]
+    mass = np.array([float(any(lo < 0.0 < hi for lo, hi in m)) for m in merged])
+    if gaussian:
+        ends = np.concatenate([np.array(merged[i]) / sigmas[i] for i in gaussian])
+        parts = _phi(ends[:, 1]) - _phi(ends[:, 0])
+        first = np.cumsum([len(merged[i]) for i in gaussian])
+        for i, part in zip(gaussian, np.split(parts, first[:-1])):
+            mass[i] = float(np.sum(part))
     free = 1.0
     for m in mass:
         free *= 1.0 - min(1.0, float(m))
@@ -285,14 +272,10 @@ def _batch_intervals(owner_w: np.ndarray, c0: np.ndarray, c1: np.ndarray, coarse
     """The intervals of colliding deviations of every stay in the windows (obstacle ``owner_w``,
     coarse times ``c0`` to ``c1``, all of them positive) of :func:`_windows`, as (obstacle,
     interval): :func:`_obstacle_intervals` on each window, all windows at once."""
-    # the fine grid's indices c * refine + f of each window, end to end
-    sizes = (c1 - c0) * refine + 1
-    ends = np.cumsum(sizes)
-    first = ends - sizes
-    cidx, fidx = np.divmod(np.arange(int(ends[-1])) + np.repeat(c0 * refine - first, sizes), refine)
-    times = coarse[cidx] + np.append(np.diff(coarse), 0.0)[cidx] * (np.arange(refine) / refine)[fidx]
-    owner = np.repeat(owner_w, sizes)
-    d_perp, d_e = tracks.offsets(np.interp(times, t, xy[:, 0]), np.interp(times, t, xy[:, 1]), times, owner)
+    times, first = _fine_times(coarse, c0, c1, refine)
+    ends = np.append(first[1:], times.size)
+    owner = np.repeat(owner_w, ends - first)
+    d_perp, d_e = tracks.offsets(*_agent_at(times, t, xy), times, owner)
     r = tracks.radii[owner]
     inside = np.abs(d_perp) < r
     is_first = np.zeros(times.size, bool)
@@ -324,9 +307,9 @@ def _batch_intervals(owner_w: np.ndarray, c0: np.ndarray, c1: np.ndarray, coarse
     return [(int(i), (float(a), float(b))) for i, a, b in zip(owner[starts][keep], lo[keep], hi[keep])]
 
 
-def _agent_at(times: np.ndarray, t: np.ndarray, xy: np.ndarray) -> np.ndarray:
-    """The agent's positions at ``times`` on the piecewise-linear path (knots ``t``, ``xy``)."""
-    return np.column_stack([np.interp(times, t, xy[:, 0]), np.interp(times, t, xy[:, 1])])
+def _agent_at(times: np.ndarray, t: np.ndarray, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The agent's x and y at ``times`` on the piecewise-linear path (knots ``t``, ``xy``)."""
+    return np.interp(times, t, xy[:, 0]), np.interp(times, t, xy[:, 1])
 
 
 @dataclass(frozen=True)
