@@ -156,16 +156,22 @@ def risk_limit(scene: Scene, budget_s: float, offsets: int = 41, fractions: int 
     u = axis / length
     normal = np.array([-u[1], u[0]])
 
-    def corners(fractions_w: np.ndarray, offsets: np.ndarray) -> tuple[np.ndarray, bool]:
-        """The polyline through the waypoints, and whether it keeps the budget at full speed."""
-        pts = np.empty((fractions_w.size + 2, 2))
-        pts[0], pts[-1] = start, goal
-        pts[1:-1] = start[None, :] + fractions_w[:, None] * axis[None, :] + offsets[:, None] * normal
+    def on_axis(fractions_w: np.ndarray) -> np.ndarray:
+        """The polyline's corners before their lateral offsets: start, the waypoints on the axis, goal."""
+        base = np.empty((fractions_w.size + 2, 2))
+        base[0], base[-1] = start, goal
+        base[1:-1] = start[None, :] + fractions_w[:, None] * axis[None, :]
+        return base
+
+    def polyline(base: np.ndarray, lateral: np.ndarray) -> tuple[np.ndarray, bool]:
+        """The polyline through the corners ``base`` moved by ``lateral`` along the normal (0 at the
+        start and goal), and whether it keeps the budget at full speed."""
+        pts = base + lateral[:, None] * normal
         step = pts[1:] - pts[:-1]
-        return pts, float(np.sum(np.hypot(step[:, 0], step[:, 1]))) / speed <= budget_s * (1 + 1e-12)
+        return pts, float(np.add.reduce(np.hypot(step[:, 0], step[:, 1]))) / speed <= budget_s * (1 + 1e-12)
 
     def waypoint_path(fractions_w: np.ndarray, offsets: np.ndarray) -> tuple | None:
-        pts, keeps = corners(fractions_w, offsets)
+        pts, keeps = polyline(on_axis(fractions_w), np.concatenate(([0.0], offsets, [0.0])))
         # two knots a waypoint at least, so that the knots keep the corners of a fine profile
         return full_speed_path(pts, speed, max(121, 2 * fractions_w.size + 3)) if keeps else None
 
@@ -174,18 +180,12 @@ def risk_limit(scene: Scene, budget_s: float, offsets: int = 41, fractions: int 
         scale bisected on the polyline alone, the path built once)."""
         if not np.any(shape):
             return waypoint_path(fractions_w, shape)
-        # the polyline of corners() with the lateral offsets scale * shape, its along-the-axis
-        # part computed once
-        base = np.empty((fractions_w.size + 2, 2))
-        base[0], base[-1] = start, goal
-        base[1:-1] = start[None, :] + fractions_w[:, None] * axis[None, :]
-        offsets = np.zeros(fractions_w.size + 2)
+        base = on_axis(fractions_w)
+        offsets = np.zeros(base.shape[0])
 
         def fits(scale: float) -> bool:
             offsets[1:-1] = scale * shape
-            pts = base + offsets[:, None] * normal
-            step = pts[1:] - pts[:-1]
-            return float(np.add.reduce(np.hypot(step[:, 0], step[:, 1]))) / speed <= budget_s * (1 + 1e-12)
+            return polyline(base, offsets)[1]
 
         lo, hi = 0.0, 1.0
         while fits(hi) and hi < 1e6:
