@@ -135,19 +135,21 @@ def test_front_dominance_is_computed_from_the_points():
     assert common.front_dominates([], [], nominal_t, nominal_p)
 
 
-def test_the_study_layouts_have_one_uncertain_component_each_and_the_held_out_ones_are_new():
+def test_the_study_layouts_have_one_uncertain_component_each_and_the_later_sets_are_new():
     from rcs_planner.planning.exact_risk import exactly_computable
     from rcs_planner.planning.scene import validate_scene
 
     tuned, held_out = budget_study.tuning_layouts(), budget_study.held_out_layouts()
-    assert len(tuned) >= 4 and len(held_out) >= 4
-    names = [s.name for s in tuned + held_out]
+    unseen = budget_study.unseen_layouts()
+    assert len(tuned) >= 4 and len(held_out) >= 4 and len(unseen) >= 4
+    names = [s.name for s in tuned + held_out + unseen]
     assert len(set(names)) == len(names)
-    for scene in tuned + held_out:
+    for scene in tuned + held_out + unseen:
         validate_scene(scene)
         assert exactly_computable(scene.obstacles)
-    # no held-out layout repeats the obstacles of a tuned one
+    # no held-out or unseen layout repeats the obstacles of an earlier set
     assert not {s.obstacles for s in held_out} & {s.obstacles for s in tuned}
+    assert not {s.obstacles for s in unseen} & {s.obstacles for s in tuned + held_out}
 
 
 def test_each_set_of_layouts_gets_its_sentence_computed_from_its_rows():
@@ -189,7 +191,7 @@ def test_codegen_reaches_the_planners_and_results_md_says_how_it_ran(tmp_path):
 
 def test_the_budget_study_takes_one_progress_step_per_scene(tmp_path, monkeypatch):
     """Its steps, counted into the experiment's progress bar, are the steps it takes: one per scene of
-    the sigma = 0.1 reading and, outside a quick run, one per tuned-on and held-out layout."""
+    the sigma = 0.1 reading and, outside a quick run, one per tuned-on, held-out and unseen layout."""
     monkeypatch.setattr(budget_study, "scenario", lambda name: name)
     monkeypatch.setattr(budget_study, "budget_rows", lambda *args, **kwargs: [])
     monkeypatch.setattr(budget_study, "nominal_reference", lambda *args: (0.5, 30.0))
@@ -197,5 +199,6 @@ def test_the_budget_study_takes_one_progress_step_per_scene(tmp_path, monkeypatc
         ctx = common.Context(out=tmp_path, quick=quick)
         progress = common.Progress("study", 100, stream=io.StringIO())
         budget_study.sweep(ctx, None, [2, 3], [1.1], progress)
-        expected = 2 + (0 if quick else len(budget_study.tuning_layouts()) + len(budget_study.held_out_layouts()))
+        expected = 2 + (0 if quick else len(budget_study.tuning_layouts()) + len(budget_study.held_out_layouts())
+                        + len(budget_study.unseen_layouts()))
         assert progress.count == budget_study.steps(ctx, [2, 3]) == expected

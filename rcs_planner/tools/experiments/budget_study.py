@@ -1,7 +1,7 @@
 """The budget study of the multi-obstacle trade-off: time-budget plans against the risk limit on the
 sigma = 0.1 reading of the reference scenes, on the layouts the budget search was tuned on beyond the
-reference ones (:func:`tuning_layouts`), and on layouts held out from its design
-(:func:`held_out_layouts`)."""
+reference ones (:func:`tuning_layouts`), on layouts held out from its design
+(:func:`held_out_layouts`), and on layouts fixed after its last change (:func:`unseen_layouts`)."""
 
 from __future__ import annotations
 
@@ -115,10 +115,38 @@ def held_out_layouts() -> list[Scene]:
     ]
 
 
+def unseen_layouts() -> list[Scene]:
+    """Crossing layouts fixed after every setting of the budget search was chosen and after the
+    :func:`held_out_layouts` were spent (their results, ``crowd``'s below 90% among them, were known).
+    Only their nominal plans had been computed when they were fixed: each was to be kept if its
+    nominal plan's exact P_c lay between 0.1 and 0.9, and all four did. No setting of the search was
+    chosen with their results in view. Static obstacles among crossing ones; obstacles that come from
+    ahead across the axis, moving against the robot; five crossings, before and after the straight run
+    passes; obstacles moving along the axis, which the robot overtakes, between two crossing ones."""
+    oncoming = [Obstacle((1.4 * t, 0.25 * t * s), (-0.4, -0.25 * s), (0.0, 0.1), id=str(i))
+                for i, (t, s) in enumerate(((10.0, 1), (16.0, -1), (22.0, 1)))]
+    # (x, speed, how much later than the straight run it reaches the axis, s)
+    staggered = [(6.0, 0.3, 2.0), (11.0, 0.25, -2.0), (16.0, 0.35, 3.0), (21.0, 0.2, -1.0), (26.0, 0.3, 0.0)]
+    return [
+        _layout("mixed", [Obstacle((7.0, 2.0), (0.0, 0.0), (0.0, 0.1), id="s0"),
+                          Obstacle((15.0, -6.0), (0.0, 0.4), (0.0, 0.1), id="c0"),
+                          Obstacle((20.0, -2.0), (0.0, 0.0), (0.0, 0.1), id="s1"),
+                          Obstacle((25.0, 7.5), (0.0, -0.3), (0.0, 0.1), id="c1")]),
+        _layout("oncoming", oncoming),
+        _layout("staggered", [Obstacle((x, v * (x + d) * (-1) ** i), (0.0, -v * (-1) ** i), (0.0, 0.1), id=str(i))
+                              for i, (x, v, d) in enumerate(staggered)]),
+        _layout("overtake", [Obstacle((5.0, 1.5), (0.3, 0.0), (0.1, 0.0), id="o0"),
+                             Obstacle((10.0, -6.0), (0.0, 0.3), (0.0, 0.1), id="c0"),
+                             Obstacle((12.0, -1.5), (0.2, 0.0), (0.1, 0.0), id="o1"),
+                             Obstacle((22.0, 6.5), (0.0, -0.3), (0.0, 0.1), id="c1")]),
+    ]
+
+
 def _layout_sets(ctx: Context) -> list[tuple[str, str, list[Scene]]]:
     """(headline key, set name, layouts) of each set beyond the sigma = 0.1 reading; none in a quick run."""
     return [("tuned", "tuned on", [] if ctx.quick else tuning_layouts()),
-            ("held_out", "held out", [] if ctx.quick else held_out_layouts())]
+            ("held_out", "held out", [] if ctx.quick else held_out_layouts()),
+            ("unseen", "unseen", [] if ctx.quick else unseen_layouts())]
 
 
 def steps(ctx: Context, counts: Sequence[int]) -> int:
@@ -129,8 +157,8 @@ def steps(ctx: Context, counts: Sequence[int]) -> int:
 def sweep(ctx: Context, planner: ScenePlanner, counts: Sequence[int], factors: Sequence[float],
           progress: Progress) -> dict:
     """The budget rows of the sigma = 0.1 reading of each multi_n<N> scene and (not in a quick run) of
-    the :func:`tuning_layouts` and the :func:`held_out_layouts`, one list per scene, by set; each
-    scene's nominal plan, then each of its budgets, is a task of its own (:mod:`.tasks`)."""
+    the :func:`tuning_layouts`, the :func:`held_out_layouts` and the :func:`unseen_layouts`, one list per
+    scene, by set; each scene's nominal plan, then each of its budgets, is a task of its own (:mod:`.tasks`)."""
     scenes = [("sd01", scenario(f"multi_n{n}_sd01"), f"N = {n}, sigma = 0.1", "sigma = 0.1", f"sd01 N={n}")
               for n in counts]
     for key, group, layouts in _layout_sets(ctx):

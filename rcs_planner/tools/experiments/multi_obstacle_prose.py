@@ -86,6 +86,8 @@ LAYOUT_SETS = {
              "layouts, but the search's settings were since chosen with them in view)",
     "held_out": "layouts held out from the budget search's design ({names}: used to choose none of its "
                 "settings; `budget_study.held_out_layouts` says when each was fixed)",
+    "unseen": "layouts fixed after the budget search's last change ({names}: no search had run on them "
+              "before; `budget_study.unseen_layouts`)",
 }
 
 
@@ -121,8 +123,8 @@ def _layout_set(layouts: list[list[dict]], what: str) -> str:
 
 
 def prose_limits(h: dict) -> str:
-    """What the risk limit, the time-budget plans, the sigma = 0.1 reading and the other layouts (tuned on
-    and held out) show."""
+    """What the risk limit, the time-budget plans, the sigma = 0.1 reading and the other layouts (tuned on,
+    held out and unseen) show."""
     head = h["headline"]
     if not all("limit" in v for v in head.values()):
         return ""
