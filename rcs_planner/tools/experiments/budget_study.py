@@ -61,7 +61,7 @@ def tuning_layouts() -> list[Scene]:
     times, static obstacles, another heading of the robot (one uncertain velocity component each, so
     the exact P_c applies). They were made as layouts the planner had never seen, but the budget
     search's constants (its track widths, its bound on solves) were since chosen with them in view:
-    :func:`held_out_layouts` are the layouts it has not seen."""
+    the :func:`held_out_layouts` and the :func:`unseen_layouts` are layouts it was not tuned on."""
     return [
         _layout("diagonal", [Obstacle((8.0 + 7.0 * i, 6.0 * (-1) ** i), (0.15 * (-1) ** i, -0.25 * (-1) ** i),
                                       (0.0, 0.1), id=str(i)) for i in range(3)]),
