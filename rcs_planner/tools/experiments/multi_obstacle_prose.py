@@ -82,8 +82,8 @@ def prose(h: dict) -> str:
 
 #: the sets of layouts of the budget study beyond the reference scenes, by their key in the headline
 LAYOUT_SETS = {
-    "tuned": "layouts the budget search was tuned on beyond the reference ones ({names}; made as unseen "
-             "layouts, but the search's settings were since chosen with them in view)",
+    "tuned": "layouts the budget search was tuned on beyond the reference ones ({names}; made as layouts it had "
+             "never seen, but the search's settings were since chosen with them in view)",
     "held_out": "layouts held out from the budget search's design ({names}: used to choose none of its "
                 "settings; `budget_study.held_out_layouts` says when each was fixed)",
     "unseen": "layouts fixed after the budget search's last change ({names}: no search had run on them "
