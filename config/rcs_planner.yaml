@@ -30,7 +30,7 @@
       time_budget: 0.0  # [0, 100]: 0: plan with risk.weight; a factor F >= 1: the lowest-risk plan with t_f <= F x the nominal travel time (a cold plan searches the weight and a factor per obstacle, warm re-solves keep them and the arrival time; a new goal or budget stops a running search)
       max_collision_probability: 0.0  # [0, 1]: 0: plan with risk.weight; P in (0, 1): the fastest plan with P_c <= P, or status risk_unattainable with the safest plan found
       max_solves: 450  # [2, 100000]: bound on a budget search's solves (reported as budget_solves); fewer are faster and may find a riskier or slower plan
-      max_search_time_s: 10.0  # [0, 3600]: bound on a budget search's wall time, s (checked before each solve; 0: none): the best plan found by then is published, with budget_time_limited true (a plan published long after its start is stale for a moving robot)
+      max_search_time_s: 10.0  # [0, 3600]: bound on a budget search's wall time, s (checked before each solve and each path priced; 0: none): the best plan found by then is published, with budget_time_limited true (a plan published long after its start is stale for a moving robot)
       publish_progress: true  # publish each better plan a budget search finds while it runs (each meets the budget; the nominal plan first under a time budget), so that a new goal has a plan at once; false: only the search's chosen plan
     intervals: 40  # (ro) [2, 400]: control intervals of the transcription
     substeps: 4  # (ro) [1, 20]: RK4 sub-steps per interval; the collision constraints hold at each

@@ -193,7 +193,7 @@ def test_quick_run_writes_the_report(tmp_path, capsys):
 def test_quick_risk_section_prices_a_budget_plan_between_the_nominal_and_the_limit(tmp_path):
     """The risk section's row: the budget search kept to its bound on solves, its plan no riskier than
     the nominal one, the limit (seeded with that plan) no riskier than the plan, and the share their
-    ratio of reductions."""
+    ratio of reductions; the same for the run bounded in wall time."""
     out = tmp_path / "docs"
     assert bench_main(["--quick", "--only", "risk", "--out", str(out)]) == 0
     text = (out / "BENCHMARKS.md").read_text()
@@ -205,6 +205,10 @@ def test_quick_risk_section_prices_a_budget_plan_between_the_nominal_and_the_lim
     assert 0 < solves <= 30
     assert p_limit <= p <= p0 and p0 > 0
     assert abs(float(cells[10].rstrip("%")) / 100 - (p0 - p) / (p0 - p_limit)) < 0.02  # from 3-decimal P_c
+    # the run bounded in wall time: within the bound on solves, no riskier than the nominal plan
+    bounded_solves, p_bounded = int(cells[12].split()[0]), float(cells[13])
+    assert 0 < bounded_solves <= 30 and p_bounded <= p0
+    assert abs(float(cells[14].rstrip("%")) / 100 - (p0 - p_bounded) / (p0 - p_limit)) < 0.02
 
 
 def test_stage_ordered_nlp_is_the_same_problem_for_fatrop():

@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from rcs_planner.planning import budget, budget_chains, budget_variants
+from rcs_planner.planning import limit as limit_module
 from rcs_planner.planning.budget import BudgetResult, plan_within_budget
 from rcs_planner.planning.exact_risk import exact_collision_probability
 from rcs_planner.planning.guesses import path_guess
@@ -441,17 +442,27 @@ def test_the_worker_reuses_a_budget_search_for_its_own_budget_only(planner, scen
         assert worker.stop()
 
 
-def test_an_interrupted_search_returns_its_best_plan_so_far(planner, scene):
+def _counting_solves(monkeypatch, planner: ScenePlanner) -> list[int]:
+    """The planner's solves from now on, one entry each (the budget search solves with ``planner.plan``)."""
+    solves: list[int] = []
+    plan = planner.plan
+    monkeypatch.setattr(planner, "plan", lambda *a, **k: solves.append(1) or plan(*a, **k))
+    return solves
+
+
+def test_an_interrupted_search_returns_its_best_plan_so_far(planner, scene, monkeypatch):
     """``interrupt`` ends a search before a solve (never before the nominal one): the result is the
     lowest-risk plan within the budget among the solves made, with the status ``interrupted``."""
-    asked: list[int] = []
+    solves = _counting_solves(monkeypatch, planner)
+    asked: list[bool] = []
 
     def interrupt() -> bool:
-        asked.append(1)
-        return len(asked) >= 5
+        asked.append(len(solves) >= 5)
+        return asked[-1]
 
     found = plan_within_budget(planner, scene, time_budget=1.1, interrupt=interrupt)
-    assert found.status == budget.INTERRUPTED and found.solves == 5 and len(found.tried) <= 5
+    assert found.status == budget.INTERRUPTED and found.solves == 5 == len(solves) and len(found.tried) <= 5
+    assert asked.count(True) == 1 and asked[-1]  # the first True ends it
     within = [p for _w, t, p in found.tried if t <= 1.1 * found.nominal_travel_time]
     assert found.plan.collision_probability == min(within)
     assert found.plan.travel_time <= 1.1 * found.nominal_travel_time
@@ -460,22 +471,44 @@ def test_an_interrupted_search_returns_its_best_plan_so_far(planner, scene):
     assert found.status == budget.INTERRUPTED and found.solves == 1 and found.weight_used == 0.0
 
 
-def test_the_worker_stops_a_superseded_budget_search(planner, scene):
+def test_an_interrupt_ends_the_limit_searches_of_a_search_too(planner, scene, monkeypatch):
+    """``interrupt`` is also asked before each path the search's limit searches price and before each
+    fit of time weights: one that turns true while the guide is being searched ends the search
+    before the next pricing, with the nominal plan as its best."""
+    priced: list[int] = []
+    price = limit_module.exact_collision_probability
+    monkeypatch.setattr(limit_module, "exact_collision_probability", lambda *a, **k: priced.append(1) or price(*a, **k))
+    found = plan_within_budget(planner, scene, time_budget=1.1, interrupt=lambda: len(priced) >= 7)
+    assert found.status == budget.INTERRUPTED and found.solves == 1 and len(priced) == 7
+    assert found.weight_used == 0.0
+    # the fits: a search whose interrupt is already true fits nothing
+    fits: list[int] = []
+    fit = budget.fit_time_weights
+    monkeypatch.setattr(budget, "fit_time_weights", lambda *a, **k: fits.append(1) or fit(*a, **k))
+    search = budget._Search(planner, scene, max_solves=10, interrupt=lambda: True)
+    guess = path_guess(scene, planner.settings.intervals, np.array([scene.agent.start, scene.agent.goal], float))
+    with pytest.raises(budget._Interrupted):
+        search.fitted(guess, scene.with_risk(travel_time_bound=1.1 * float(guess.T)))
+    assert fits == [] and search.solves == 0
+
+
+def test_the_worker_stops_a_superseded_budget_search(planner, scene, monkeypatch):
     """A job whose ``superseded`` turns true ends its budget search before the next solve, with an
     ``interrupted`` event and no stored search; stopping the worker ends a search the same way."""
     worker, events, finished = _recording_worker(planner)
-    asked: list[int] = []
+    solves = _counting_solves(monkeypatch, planner)
+    asked: list[bool] = []
 
     def superseded() -> bool:
-        asked.append(1)
-        return len(asked) > 3
+        asked.append(len(solves) > 3)
+        return asked[-1]
 
     try:
         worker.submit(PlanJob(ticket=Ticket("cold", "test", 0, 0.0), scene=scene, time_budget=1.1,
                               superseded=superseded))
         assert finished.wait(300.0), "the worker did not finish the job"
         assert [e.kind for e in events] == ["interrupted"] and worker.budget_search is None
-        assert "after 4 solves" in events[0].message and len(asked) == 4
+        assert "after 4 solves" in events[0].message and asked.count(True) == 1 and asked[-1]
         # stop() during a search: it ends before its next solve, and the thread with it
         finished.clear()
         started = threading.Event()
@@ -530,18 +563,34 @@ def test_the_worker_publishes_a_budget_searchs_better_plans_while_it_runs(planne
 
 def test_the_wall_time_bound_ends_a_search_with_its_best_plan(planner, scene, monkeypatch):
     """``max_time_s``: the deadline is checked before each solve after the nominal one (on a clock
-    that here advances 1 s per reading); past it, the best plan so far is the result, time-limited
+    that here advances 1 s per solve); past it, the best plan so far is the result, time-limited
     and solved. A bad bound names the argument."""
-    ticks = iter(range(10**6))
-    monkeypatch.setattr(budget, "_clock", lambda: float(next(ticks)))
+    solves = _counting_solves(monkeypatch, planner)
+    monkeypatch.setattr(budget, "_clock", lambda: float(len(solves)))
     found = plan_within_budget(planner, scene, time_budget=1.1, max_time_s=5.5)
-    # read at the start (0), then before solves 2, 3, ... (1, 2, ...): 6 >= 5.5 stops solve 7
-    assert found.time_limited and found.status == "solved" and found.solves == 6
+    # the deadline is 5.5 after the start (0); before solve k the clock reads k - 1: 6 >= 5.5 stops solve 7
+    assert found.time_limited and found.status == "solved" and found.solves == 6 == len(solves)
     within = [p for _w, t, p in found.tried if t <= 1.1 * found.nominal_travel_time]
     assert found.plan.collision_probability == min(within) and found.report()["time_limited"] is True
     for bad in (0.0, -1.0, float("nan"), float("inf"), "soon"):
         with pytest.raises(ValueError, match="max_time_s"):
             plan_within_budget(planner, scene, time_budget=1.1, max_time_s=bad)
+
+
+def test_the_wall_time_bound_ends_a_limit_search_within_one_pricing(planner, scene, monkeypatch):
+    """The deadline is checked before each path a limit search prices too (here on a clock that
+    advances 1 s per path priced): a quick limit search that would price hundreds of paths ends after
+    the one priced past the deadline, and the search with it."""
+    priced: list[int] = []
+    price = limit_module.exact_collision_probability
+    monkeypatch.setattr(limit_module, "exact_collision_probability", lambda *a, **k: priced.append(1) or price(*a, **k))
+    monkeypatch.setattr(budget, "_clock", lambda: float(len(priced)))
+    found = plan_within_budget(planner, scene, time_budget=1.1, max_time_s=5.5)
+    # checks before pricings 1 to 6 read 0 to 5; the one before pricing 7 reads 6 >= 5.5
+    assert found.time_limited and found.status == "solved" and len(priced) == 6 and found.solves == 1
+    assert found.weight_used == 0.0
+    guide = risk_limit(scene, 1.1 * found.nominal_travel_time, **budget.GUIDE_SEARCH)
+    assert len(priced) > 100 and guide.collision_probability < found.plan.collision_probability
 
 
 def test_the_variants_are_each_weighting_with_each_relevance_the_scenes_own_first(scene):

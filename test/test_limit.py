@@ -99,6 +99,36 @@ def test_a_memo_prices_each_path_once_and_changes_nothing(monkeypatch):
         np.testing.assert_array_equal(found.xy, expected.xy)
 
 
+def test_a_check_is_called_before_each_pricing_and_can_end_the_search(monkeypatch):
+    """``check`` is called once before each path the search prices (not for a price the memo has);
+    one that returns changes nothing, and an exception it raises ends the search."""
+    scene = load_scene(scenario_dir() / "multi_n3.yaml")
+    quick = {"offsets": 5, "fractions": 3, "waypoints": (5,), "refine": 3, "trials": 200}
+    plain = risk_limit(scene, 33.0, **quick)
+    calls, checks = [], []
+    price = limit_module.exact_collision_probability
+    monkeypatch.setattr(limit_module, "exact_collision_probability", lambda *a, **k: calls.append(1) or price(*a, **k))
+    memo: dict = {}
+    checked = risk_limit(scene, 33.0, memo=memo, check=lambda: checks.append(1), **quick)
+    assert len(checks) == len(calls) == len(memo) > 0
+    assert checked.collision_probability == plain.collision_probability
+    np.testing.assert_array_equal(checked.xy, plain.xy)
+    risk_limit(scene, 33.0, memo=memo, check=lambda: checks.append(1), **quick)
+    assert len(checks) == len(calls)  # all from the memo: nothing priced, nothing checked
+
+    class Late(Exception):
+        pass
+
+    def deadline() -> None:
+        if len(calls) >= 3:
+            raise Late
+
+    calls.clear()
+    with pytest.raises(Late):
+        risk_limit(scene, 33.0, check=deadline, **quick)
+    assert len(calls) == 3
+
+
 def crossing_scene() -> Scene:
     """Obstacles crossing the axis from (0, 0) to (20, 0) on tracks across it, as in the reference
     layouts: the strip-crossing search applies."""

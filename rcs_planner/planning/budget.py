@@ -57,10 +57,13 @@ and is better than every one before it (a time budget: lower P_c, the nominal pl
 budget: faster): a caller can use a plan before the search ends. Its last plan is the result of a
 search that meets its budget.
 
-An ``interrupt`` callable, asked before every solve after the nominal plan, ends a search early
-(a planner node's goal changed, or it shuts down): the result is then the best plan found so far,
-with the status ``interrupted``. A bound on the search's wall time (``max_time_s``, checked at the
-same points) ends it the same way, but its best plan so far is the result, ``time_limited``.
+An ``interrupt`` callable, asked before every solve after the nominal plan, before each path its
+limit searches price and before each fit of time weights, ends a search early (a planner node's goal
+changed, or it shuts down): the result is then the best plan found so far, with the status
+``interrupted``. A bound on the search's wall time (``max_time_s``, checked at the same points) ends
+it the same way, but its best plan so far is the result, ``time_limited``. Between two checks there
+is at most one solve, one path's pricing or one fit, so a search overruns its bound by at most about
+one of them.
 """
 
 from __future__ import annotations
@@ -400,7 +403,8 @@ class _Search:
         obstacles = self.scene.obstacles
         if not obstacles or not exactly_computable(obstacles) or self.scene.agent.model == "line":
             return None  # a line agent cannot leave its line
-        return risk_limit(self.scene, budget_s, seeds=seeds, memo=self._priced, **(search or GUIDE_SEARCH))
+        return risk_limit(self.scene, budget_s, seeds=seeds, memo=self._priced, check=self.check,
+                          **(search or GUIDE_SEARCH))
 
     def guide(self, budget_s: float) -> object:
         """The guess along :meth:`safest_path` within ``budget_s``, or None where it has none."""
@@ -488,6 +492,7 @@ class _Search:
                 return
             uniform = variant("uniform", track, spread, width)
             scene = bounded.with_risk(weight=1.0, **uniform)
+            self.check()  # a fit takes seconds on N = 10
             fit = fit_time_weights(scene, t, np.asarray(guide.x)[:, :2])
             if fit is not None:
                 self.solve(scene.with_risk(**fit.settings()), uniform, guess=guide)

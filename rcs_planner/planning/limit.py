@@ -10,7 +10,7 @@ stochastic polish, see its docstring.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -73,7 +73,8 @@ def _swing_path(start: np.ndarray, goal: np.ndarray, speed: float, offset: float
 def risk_limit(scene: Scene, budget_s: float, offsets: int = 41, fractions: int = 9,
                seeds: Sequence[tuple[np.ndarray, np.ndarray]] = (), waypoints: Sequence[int] = _WAYPOINTS,
                refine: int = _REFINE, memo: dict | None = None,
-               crossings: float | None = _CROSSING_STEP, trials: int = POLISH_TRIALS) -> RiskLimit:
+               crossings: float | None = _CROSSING_STEP, trials: int = POLISH_TRIALS,
+               check: Callable[[], None] | None = None) -> RiskLimit:
     """The lowest exact P_c of full-speed paths from start to goal within ``budget_s`` seconds.
 
     The search follows what the best paths do on crossing-obstacle layouts (waiting never helps:
@@ -99,6 +100,8 @@ def risk_limit(scene: Scene, budget_s: float, offsets: int = 41, fractions: int 
     waypoints each in all (seeded, so the search is deterministic), priced on a coarser grid and the
     result again on ``refine``'s: it leaves the local optima of the coordinate searches, and its
     fine stage finds the paths that cross each strip level and move sideways between the strips.
+    ``check``, when given, is called before each path is priced (not when ``memo`` has its price):
+    an exception it raises ends the search (a caller's deadline or interruption).
     """
     if not waypoints or any(int(w) < 1 for w in waypoints):
         raise ValueError(f"waypoints: expected numbers >= 1 of free waypoints, got {waypoints!r}")
@@ -114,6 +117,8 @@ def risk_limit(scene: Scene, budget_s: float, offsets: int = 41, fractions: int 
         """The exact P_c of one path on the time grid ``grid`` (from ``memo`` when priced before)."""
         key = (grid, t.tobytes(), xy.tobytes())
         if key not in memo:
+            if check is not None:
+                check()
             memo[key] = exact_collision_probability(t, xy, obstacles, radii, grid)
         return memo[key]
 

@@ -144,9 +144,9 @@ PLANNER_PARAMETERS: tuple[ParameterSpec, ...] = (
        "P_c <= P, or status risk_unattainable with the safest plan found", floats=(0.0, 1.0), on_change="replan"),
     _P("risk.max_solves", MAX_SOLVES, "bound on a budget search's solves (reported as budget_solves); fewer are "
        "faster and may find a riskier or slower plan", ints=(2, 100_000), on_change="replan"),
-    _P("risk.max_search_time_s", 10.0, "bound on a budget search's wall time, s (checked before each solve; 0: "
-       "none): the best plan found by then is published, with budget_time_limited true (a plan published long "
-       "after its start is stale for a moving robot)", floats=(0.0, 3600.0), on_change="replan"),
+    _P("risk.max_search_time_s", 10.0, "bound on a budget search's wall time, s (checked before each solve and "
+       "each path priced; 0: none): the best plan found by then is published, with budget_time_limited true (a "
+       "plan published long after its start is stale for a moving robot)", floats=(0.0, 3600.0), on_change="replan"),
     _P("risk.publish_progress", True, "publish each better plan a budget search finds while it runs (each meets "
        "the budget; the nominal plan first under a time budget), so that a new goal has a plan at once; false: "
        "only the search's chosen plan"),

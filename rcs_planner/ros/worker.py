@@ -76,8 +76,9 @@ class PlanJob:
     #: the bounds on a budget search's solves and wall time (s; None: none)
     max_solves: int = MAX_SOLVES
     max_search_time: float | None = None
-    #: asked, from the worker thread, before each solve of a budget search: True ends the search (an
-    #: ``interrupted`` event), when what it plans for is gone (a newer goal or budget); None: never
+    #: asked, from the worker thread, before each solve of a budget search and each path it prices: True
+    #: ends the search (an ``interrupted`` event), when what it plans for is gone (a newer goal or
+    #: budget); None: never
     superseded: Callable[[], bool] | None = None
     #: publish each better plan of a budget search while it runs (``path`` events before the last one)
     progress: bool = False

@@ -120,8 +120,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help=f"bound on a budget search's solves (default {MAX_SOLVES}); fewer are faster and may find "
                         "a riskier or slower plan")
     p.add_argument("--max-search-time", type=_positive_float, metavar="S",
-                   help="bound on a budget search's wall time, s (checked before each solve): the best plan "
-                        "found by then is the result, reported as time-limited (default: none)")
+                   help="bound on a budget search's wall time, s (checked before each solve and each path "
+                        "priced): the best plan found by then is the result, reported as time-limited "
+                        "(default: none)")
     p.add_argument("--json", type=Path, metavar="OUT", help="write the plan as JSON")
     p.add_argument("--plot", type=Path, metavar="OUT.png", help="draw the plan and the obstacles' spread")
     return p

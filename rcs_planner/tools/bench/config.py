@@ -120,6 +120,9 @@ class BenchConfig:
     risk_repeats: int = 1
     risk_max_solves: int | None = None
     risk_limit_trials: int | None = None
+    #: the bound on the wall time of one more run of each budget search, s (None: the node's default
+    #: ``risk.max_search_time_s``)
+    risk_search_time_s: float | None = None
     #: warm re-solve: time between two plans and the velocity perturbation (std, m/s)
     dt: float = 0.1
     velocity_noise: float = 0.01
@@ -136,7 +139,7 @@ class BenchConfig:
                    profile_obstacles=2, min_repeats=2,
                    max_repeats=3, warm_steps=6, budget_s=3.0, peer_repeats=1, node_rounds=10, node_warmup=2,
                    cli_repeats=1, mc_loop_samples=50, mc_repeats=2, risk_obstacles=(2,), risk_max_solves=30,
-                   risk_limit_trials=0, quick=True)
+                   risk_limit_trials=0, risk_search_time_s=2.0, quick=True)
 
     def with_obstacles(self, ns: tuple[int, ...]) -> BenchConfig:
         """The configuration with every list of obstacle counts replaced by ``ns``."""

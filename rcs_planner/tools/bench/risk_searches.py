@@ -7,6 +7,7 @@ import time
 from rcs_planner.planning.budget import plan_within_budget
 from rcs_planner.planning.exact_risk import plan_collision_risk
 from rcs_planner.planning.limit import risk_limit
+from rcs_planner.ros.parameters import PLANNER_PARAMETERS
 from rcs_planner.tools.bench.config import SectionOutput
 from rcs_planner.tools.bench.measure import Bench
 from rcs_planner.tools.bench.scenes import multi_scene
@@ -14,6 +15,13 @@ from rcs_planner.tools.bench.stats import Timing, log, ms, repeat, table, timed
 
 #: the time budget measured, times the nominal travel time
 BUDGET = 1.1
+#: the node's default bound on a budget search's wall time, s
+NODE_SEARCH_TIME_S = next(float(p.default) for p in PLANNER_PARAMETERS if p.name == "risk.max_search_time_s")
+
+
+def _share(p0: float, p: float, p_limit: float) -> float:
+    """The part of the limit's reduction of the nominal P_c ``p0`` that a plan of P_c ``p`` reaches."""
+    return (p0 - p) / (p0 - p_limit) if p0 > p_limit else float("nan")
 
 
 def section_risk(bench: Bench) -> SectionOutput:
@@ -22,6 +30,7 @@ def section_risk(bench: Bench) -> SectionOutput:
     planner = bench.planner(cfg.base_intervals, bench.primary)
     search = {"max_solves": cfg.risk_max_solves} if cfg.risk_max_solves else {}
     limit_search = {"trials": cfg.risk_limit_trials} if cfg.risk_limit_trials is not None else {}
+    bound_s = NODE_SEARCH_TIME_S if cfg.risk_search_time_s is None else cfg.risk_search_time_s
     rows, summary = [], []
     for n in cfg.risk_obstacles:
         log(f"risk: N = {n}")
@@ -37,19 +46,27 @@ def section_risk(bench: Bench) -> SectionOutput:
             walls.append(time.perf_counter() - clock)
         p = plan_collision_risk(scene, found.plan.t, found.plan.positions).value
         clock = time.perf_counter()
+        bounded = plan_within_budget(planner, scene, time_budget=BUDGET, max_time_s=bound_s, **search)
+        bounded_s = time.perf_counter() - clock
+        p_bounded = plan_collision_risk(scene, bounded.plan.t, bounded.plan.positions).value
+        clock = time.perf_counter()
         lim = risk_limit(scene, BUDGET * found.nominal_travel_time, seeds=[(found.plan.t, found.plan.positions)],
                          **limit_search)
         limit_s = time.perf_counter() - clock
-        share = (p0 - p) / (p0 - lim.collision_probability) if p0 > lim.collision_probability else float("nan")
+        p_limit = lim.collision_probability
         budget_t = Timing(walls)
         rows.append([n, ms(exact.median, 2), ms(exact.p95, 2), f"{p0:.3f}", budget_t.n, ms(budget_t.median, 0),
-                     found.solves, f"{p:.3f}", ms(limit_s, 0), f"{lim.collision_probability:.3f}", f"{share:.0%}"])
+                     found.solves, f"{p:.3f}", ms(limit_s, 0), f"{p_limit:.3f}", f"{_share(p0, p, p_limit):.0%}",
+                     ms(bounded_s, 0), f"{bounded.solves}{'' if bounded.time_limited else ' (finished)'}",
+                     f"{p_bounded:.3f}", f"{_share(p0, p_bounded, p_limit):.0%}"])
         summary.append([f"exact P_c of the nominal plan, N = {n}", ms(exact.median, 2), ms(exact.p95, 2), "", "",
                         "plan_collision_risk", "risk"])
         summary.append([f"time-budget search at +10%, N = {n}", ms(budget_t.median, 0), ms(budget_t.p95, 0), "",
                         "", f"plan_within_budget, {found.solves} solves", "risk"])
         summary.append([f"risk limit at +10%, N = {n}", ms(limit_s, 0), ms(limit_s, 0), "", "",
                         "risk_limit seeded with the budget plan, one run", "risk"])
+        summary.append([f"time-budget search at +10% bounded to {bound_s:g} s, N = {n}", ms(bounded_s, 0),
+                        ms(bounded_s, 0), "", "", f"max_time_s {bound_s:g}, {bounded.solves} solves, one run", "risk"])
     bounded = f"; at most {cfg.risk_max_solves} solves" if cfg.risk_max_solves else ""
     trials = f"; {cfg.risk_limit_trials} polish trials" if cfg.risk_limit_trials is not None else ""
     lines = [
@@ -58,9 +75,13 @@ def section_risk(bench: Bench) -> SectionOutput:
         f"nominal travel time (`plan_within_budget` with the {bench.primary} planner, the search "
         f"`rcs-plan --time-budget 1.1` and the node's `risk.time_budget` run{bounded}) and the risk limit at "
         f"that budget (`risk_limit`, seeded with the budget plan as the multi-obstacle study does{trials}). "
-        "The share is the budget plan's part of the limit's reduction of the nominal P_c. Times in ms.",
+        "The share is the budget plan's part of the limit's reduction of the nominal P_c. *Bounded*: one more "
+        f"run of the search with its wall time bounded to {bound_s:g} s (`max_time_s`; the node's default "
+        f"`risk.max_search_time_s` is {NODE_SEARCH_TIME_S:g} s), checked before each solve and each path priced: "
+        "its wall time, its solves ('finished': it ended before the bound) and its plan. Times in ms.",
         "",
         *table(["N", "exact P_c median", "p95", "nominal P_c", "budget runs", "budget search median", "solves",
-                "budget plan P_c", "limit search", "limit P_c", "share"], rows),
+                "budget plan P_c", "limit search", "limit P_c", "share", "bounded search", "bounded solves",
+                "bounded plan P_c", "bounded share"], rows),
     ]
     return SectionOutput(lines, summary)
