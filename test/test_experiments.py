@@ -171,6 +171,15 @@ def test_each_set_of_layouts_gets_its_sentence_computed_from_its_rows():
     assert "reach 89.97-93% of the limit's reduction" in near and "below it: c at +10%: 89.97%;" in near
 
 
+def test_every_set_of_layouts_the_study_runs_has_its_sentence(tmp_path):
+    """The sets of layouts the budget study runs (their keys in the results) are the sets the prose
+    has a sentence for, in the same order: a new set needs both, and a missing one would drop silently."""
+    from rcs_planner.tools.experiments import multi_obstacle_prose as prose
+
+    keys = [key for key, _group, _layouts in budget_study._layout_sets(common.Context(out=tmp_path, quick=True))]
+    assert keys == list(prose.LAYOUT_SETS)
+
+
 def test_codegen_reaches_the_planners_and_results_md_says_how_it_ran(tmp_path):
     """``--codegen`` gives every planner of the run compiled functions; RESULTS.md names the command
     and, per experiment, the functions and the machine's cores, as recorded by the run."""
