@@ -65,3 +65,15 @@ def ros_env(tmp_path: Path) -> dict[str, str]:
     env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     env["PYTHONUNBUFFERED"] = "1"
     return env
+
+
+@pytest.fixture
+def limit_prices(monkeypatch) -> list[int]:
+    """The paths the risk limit searches price from now on, one entry each: a counting wrapper of
+    ``rcs_planner.planning.limit``'s ``exact_collision_probability``."""
+    from rcs_planner.planning import limit
+
+    priced: list[int] = []
+    price = limit.exact_collision_probability
+    monkeypatch.setattr(limit, "exact_collision_probability", lambda *a, **k: priced.append(1) or price(*a, **k))
+    return priced

@@ -10,7 +10,6 @@ import numpy as np
 import pytest
 
 from rcs_planner.planning import budget, budget_chains, budget_variants
-from rcs_planner.planning import limit as limit_module
 from rcs_planner.planning.budget import BudgetResult, plan_within_budget
 from rcs_planner.planning.exact_risk import exact_collision_probability
 from rcs_planner.planning.guesses import path_guess
@@ -471,15 +470,12 @@ def test_an_interrupted_search_returns_its_best_plan_so_far(planner, scene, monk
     assert found.status == budget.INTERRUPTED and found.solves == 1 and found.weight_used == 0.0
 
 
-def test_an_interrupt_ends_the_limit_searches_of_a_search_too(planner, scene, monkeypatch):
+def test_an_interrupt_ends_the_limit_searches_of_a_search_too(planner, scene, monkeypatch, limit_prices):
     """``interrupt`` is also asked before each path the search's limit searches price and before each
     fit of time weights: one that turns true while the guide is being searched ends the search
     before the next pricing, with the nominal plan as its best."""
-    priced: list[int] = []
-    price = limit_module.exact_collision_probability
-    monkeypatch.setattr(limit_module, "exact_collision_probability", lambda *a, **k: priced.append(1) or price(*a, **k))
-    found = plan_within_budget(planner, scene, time_budget=1.1, interrupt=lambda: len(priced) >= 7)
-    assert found.status == budget.INTERRUPTED and found.solves == 1 and len(priced) == 7
+    found = plan_within_budget(planner, scene, time_budget=1.1, interrupt=lambda: len(limit_prices) >= 7)
+    assert found.status == budget.INTERRUPTED and found.solves == 1 and len(limit_prices) == 7
     assert found.weight_used == 0.0
     # the fits: a search whose interrupt is already true fits nothing
     fits: list[int] = []
@@ -577,20 +573,17 @@ def test_the_wall_time_bound_ends_a_search_with_its_best_plan(planner, scene, mo
             plan_within_budget(planner, scene, time_budget=1.1, max_time_s=bad)
 
 
-def test_the_wall_time_bound_ends_a_limit_search_within_one_pricing(planner, scene, monkeypatch):
+def test_the_wall_time_bound_ends_a_limit_search_within_one_pricing(planner, scene, monkeypatch, limit_prices):
     """The deadline is checked before each path a limit search prices too (here on a clock that
-    advances 1 s per path priced): a quick limit search that would price hundreds of paths ends after
-    the one priced past the deadline, and the search with it."""
-    priced: list[int] = []
-    price = limit_module.exact_collision_probability
-    monkeypatch.setattr(limit_module, "exact_collision_probability", lambda *a, **k: priced.append(1) or price(*a, **k))
-    monkeypatch.setattr(budget, "_clock", lambda: float(len(priced)))
+    advances 1 s per path limit_prices): a quick limit search that would price hundreds of paths ends after
+    the one limit_prices past the deadline, and the search with it."""
+    monkeypatch.setattr(budget, "_clock", lambda: float(len(limit_prices)))
     found = plan_within_budget(planner, scene, time_budget=1.1, max_time_s=5.5)
     # checks before pricings 1 to 6 read 0 to 5; the one before pricing 7 reads 6 >= 5.5
-    assert found.time_limited and found.status == "solved" and len(priced) == 6 and found.solves == 1
+    assert found.time_limited and found.status == "solved" and len(limit_prices) == 6 and found.solves == 1
     assert found.weight_used == 0.0
     guide = risk_limit(scene, 1.1 * found.nominal_travel_time, **budget.GUIDE_SEARCH)
-    assert len(priced) > 100 and guide.collision_probability < found.plan.collision_probability
+    assert len(limit_prices) > 100 and guide.collision_probability < found.plan.collision_probability
 
 
 def test_the_variants_are_each_weighting_with_each_relevance_the_scenes_own_first(scene):

@@ -76,15 +76,14 @@ def test_a_quick_limit_is_priced_on_the_default_grid():
         risk_limit(scene, budget, waypoints=())
 
 
-def test_a_memo_prices_each_path_once_and_changes_nothing(monkeypatch):
+def test_a_memo_prices_each_path_once_and_changes_nothing(limit_prices):
     """With a memo shared by two searches of one scene, the second prices only paths the first did not
     (none when it repeats it), and both answers are the ones without a memo."""
     scene = load_scene(scenario_dir() / "multi_n3.yaml")
     quick = {"offsets": 5, "fractions": 3, "waypoints": (5,), "refine": 3, "trials": 200}
     plain = risk_limit(scene, 33.0, **quick)
-    calls = []
-    price = limit_module.exact_collision_probability
-    monkeypatch.setattr(limit_module, "exact_collision_probability", lambda *a, **k: calls.append(1) or price(*a, **k))
+    calls = limit_prices
+    calls.clear()  # count from here
     memo: dict = {}
     first = risk_limit(scene, 33.0, memo=memo, **quick)
     priced = len(calls)
@@ -99,15 +98,14 @@ def test_a_memo_prices_each_path_once_and_changes_nothing(monkeypatch):
         np.testing.assert_array_equal(found.xy, expected.xy)
 
 
-def test_a_check_is_called_before_each_pricing_and_can_end_the_search(monkeypatch):
+def test_a_check_is_called_before_each_pricing_and_can_end_the_search(limit_prices):
     """``check`` is called once before each path the search prices (not for a price the memo has);
     one that returns changes nothing, and an exception it raises ends the search."""
     scene = load_scene(scenario_dir() / "multi_n3.yaml")
     quick = {"offsets": 5, "fractions": 3, "waypoints": (5,), "refine": 3, "trials": 200}
     plain = risk_limit(scene, 33.0, **quick)
-    calls, checks = [], []
-    price = limit_module.exact_collision_probability
-    monkeypatch.setattr(limit_module, "exact_collision_probability", lambda *a, **k: calls.append(1) or price(*a, **k))
+    calls, checks = limit_prices, []
+    calls.clear()  # count from here
     memo: dict = {}
     checked = risk_limit(scene, 33.0, memo=memo, check=lambda: checks.append(1), **quick)
     assert len(checks) == len(calls) == len(memo) > 0

@@ -463,7 +463,6 @@ class _Search:
             self.ascend(again, bounded, meets, bound)
             chains += again
             found = best(self.candidates)
-        self.check()  # before the longer limit search
         fit_guide = None if self.spent else self.safest_path(bound, seeds=[(found.t, found.positions)], **FIT_SEARCH)
         if fit_guide is not None:
             self.fitted(path_guess(self.scene, self.planner.settings.intervals, fit_guide.xy), bounded)

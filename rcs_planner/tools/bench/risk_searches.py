@@ -67,13 +67,13 @@ def section_risk(bench: Bench) -> SectionOutput:
                         "risk_limit seeded with the budget plan, one run", "risk"])
         summary.append([f"time-budget search at +10% bounded to {bound_s:g} s, N = {n}", ms(bounded_s, 0),
                         ms(bounded_s, 0), "", "", f"max_time_s {bound_s:g}, {bounded.solves} solves, one run", "risk"])
-    bounded = f"; at most {cfg.risk_max_solves} solves" if cfg.risk_max_solves else ""
+    solve_bound = f"; at most {cfg.risk_max_solves} solves" if cfg.risk_max_solves else ""
     trials = f"; {cfg.risk_limit_trials} polish trials" if cfg.risk_limit_trials is not None else ""
     lines = [
         "On the reference scenes: the exact P_c of the nominal plan "
         "(`rcs_planner.planning.exact_risk.plan_collision_risk`), the time-budget search within +10% of the "
         f"nominal travel time (`plan_within_budget` with the {bench.primary} planner, the search "
-        f"`rcs-plan --time-budget 1.1` and the node's `risk.time_budget` run{bounded}) and the risk limit at "
+        f"`rcs-plan --time-budget 1.1` and the node's `risk.time_budget` run{solve_bound}) and the risk limit at "
         f"that budget (`risk_limit`, seeded with the budget plan as the multi-obstacle study does{trials}). "
         "The share is the budget plan's part of the limit's reduction of the nominal P_c. *Bounded*: one more "
         f"run of the search with its wall time bounded to {bound_s:g} s (`max_time_s`; the node's default "
