@@ -4,7 +4,8 @@
 P_c (:func:`rcs_planner.planning.exact_risk.exact_collision_probability`): one lateral swing at full
 speed, the strip crossings of :func:`rcs_planner.planning.crossings.crossing_corners` and a
 stochastic polish, see its docstring.
-:func:`risk_lower_bound` bounds from below what any path can reach. Pure numpy.
+:func:`risk_lower_bound` bounds from below what any path can reach, and :func:`reduction_share` is
+the share of the limit's reduction of the nominal P_c that a plan reaches. Pure numpy.
 """
 
 from __future__ import annotations
@@ -19,7 +20,8 @@ from rcs_planner.planning.crossings import crossing_corners, full_speed_path
 from rcs_planner.planning.exact_risk import _REFINE, _phi, _uncertain_axis, exact_collision_probability
 from rcs_planner.planning.scene import Scene
 
-__all__ = ["POLISH_STAGES", "POLISH_TRIALS", "RiskLimit", "polish_stages", "risk_limit", "risk_lower_bound"]
+__all__ = ["POLISH_STAGES", "POLISH_TRIALS", "RiskLimit", "polish_stages", "reduction_share", "risk_limit",
+           "risk_lower_bound"]
 
 #: free waypoints of the limit search's polish: first coarse, then fine
 _WAYPOINTS = (9, 17)
@@ -284,6 +286,12 @@ def risk_limit(scene: Scene, budget_s: float, offsets: int = 41, fractions: int 
         priced_paths += [(exact(c[0], c[1], _REFINE), c) for c in in_budget]
         p, path = min(priced_paths, key=lambda priced_path: priced_path[0])
     return RiskLimit(budget_s, float(p), path[0], path[1], risk_lower_bound(scene, budget_s), float(straight_p))
+
+
+def reduction_share(p_nominal: float, p: float, p_limit: float) -> float:
+    """The share (p_nominal - p) / (p_nominal - p_limit) of the limit's reduction of the nominal P_c
+    that a P_c ``p`` reaches: 1 at the limit, 0 at the nominal; NaN when the limit reduces nothing."""
+    return (p_nominal - p) / (p_nominal - p_limit) if p_nominal > p_limit else math.nan
 
 
 def risk_lower_bound(scene: Scene, budget_s: float, grid: int = 400) -> float:

@@ -17,10 +17,10 @@ path (positions p_k, segments of unit directions u_k), the KKT conditions of the
 with G_ijk the gradient in p_k of the integral of obstacle i's penalty times the hat function of
 time knot j (the points of the two segments at the knot move with it by the hat weights of their
 way), W_ij >= 0 the penalty weights at the time knots and mu >= 0 the multipliers of the speed
-bound. The fit is the least-squares solution of these equations (a QP, qrqp) with the multipliers'
-sum fixed and each of them bounded below (:data:`TENSION`), and the time weights are
-m_ij = sqrt(W_ij). Between the time knots the problem's weight m_i(t)^2 is the square of a linear
-function, where the fit takes a linear W: the two agree at the knots. The solve that follows, from
+bound. The fit is the least-squares solution of these equations (a dense QP: daqp, or qrqp if daqp
+fails) with the multipliers' sum fixed and each of them bounded below (:data:`TENSION`), and the
+time weights are m_ij = sqrt(W_ij). Between the time knots the problem's weight m_i(t)^2 is the
+square of a linear function, where the fit takes a linear W: the two agree at the knots. The solve that follows, from
 the path, finds the RCS optimum of these weights near it: the fit gives the penalty the shape the
 path needs, and the solver keeps the RCS problem's own optimality
 (:mod:`rcs_planner.planning.budget` prices what it finds, as every plan).
@@ -200,14 +200,30 @@ def fit_time_weights(scene: Scene, t: np.ndarray, xy: np.ndarray) -> TimeWeights
     sum_mu = np.zeros((1, m))
     sum_mu[0, free:] = 1.0 / norms[n * knots:]
     H = ca.DM(scaled.T @ scaled + _RIDGE * np.eye(m))
-    qp = ca.conic("time_weights", "qrqp", {"h": H.sparsity(), "a": ca.DM(sum_mu).sparsity()},
-                  {"print_iter": False, "print_header": False, "print_info": False, "error_on_fail": False})
-    sol = qp(h=H, g=np.zeros(m), a=sum_mu, lba=total, uba=total, lbx=lower, ubx=np.inf)
-    if not qp.stats().get("success", False):
+    sol = _least_squares_qp(H, sum_mu, total, lower)
+    if sol is None:
         return None
     x = np.zeros(A.shape[1])
-    x[keep] = np.asarray(sol["x"]).ravel() / norms[keep]
+    x[keep] = sol / norms[keep]
     size = float(np.linalg.norm(np.abs(A) @ np.abs(x)))
     W = np.maximum(x[: n * knots], 0.0).reshape(n, knots)
     values = tuple(tuple(float(v) for v in row) for row in np.sqrt(W))
     return TimeWeights(values, 0.0, step, float(np.linalg.norm(A @ x)) / size if size > 0 else 0.0)
+
+
+#: the QP solvers of the fit, in the order tried, with their options: daqp (dense active set) solves the
+#: fit's QP of a few hundred variables in tens of ms where qrqp took seconds; qrqp is the fallback
+_FIT_QPS = (("daqp", {}), ("qrqp", {"print_iter": False, "print_header": False, "print_info": False}))
+
+
+def _least_squares_qp(H: ca.DM, sum_mu: np.ndarray, total: float, lower: np.ndarray) -> np.ndarray | None:
+    """min x'Hx/2 subject to sum_mu x = total and x >= lower with the first of :data:`_FIT_QPS` that
+    succeeds; None when none does."""
+    for plugin, opts in _FIT_QPS:
+        qp = ca.conic(f"time_weights_{plugin}", plugin, {"h": H.sparsity(), "a": ca.DM(sum_mu).sparsity()},
+                      {**opts, "error_on_fail": False})
+        sol = qp(h=H, g=np.zeros(H.size1()), a=sum_mu, lba=total, uba=total, lbx=lower, ubx=np.inf)
+        if qp.stats().get("success", False):
+            return np.asarray(sol["x"]).ravel()
+    return None
+

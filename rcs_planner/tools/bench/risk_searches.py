@@ -6,7 +6,7 @@ import time
 
 from rcs_planner.planning.budget import plan_within_budget
 from rcs_planner.planning.exact_risk import plan_collision_risk
-from rcs_planner.planning.limit import risk_limit
+from rcs_planner.planning.limit import reduction_share, risk_limit
 from rcs_planner.ros.parameters import PLANNER_PARAMETERS
 from rcs_planner.tools.bench.config import SectionOutput
 from rcs_planner.tools.bench.measure import Bench
@@ -17,11 +17,6 @@ from rcs_planner.tools.bench.stats import Timing, log, ms, repeat, table, timed
 BUDGET = 1.1
 #: the node's default bound on a budget search's wall time, s
 NODE_SEARCH_TIME_S = next(float(p.default) for p in PLANNER_PARAMETERS if p.name == "risk.max_search_time_s")
-
-
-def _share(p0: float, p: float, p_limit: float) -> float:
-    """The part of the limit's reduction of the nominal P_c ``p0`` that a plan of P_c ``p`` reaches."""
-    return (p0 - p) / (p0 - p_limit) if p0 > p_limit else float("nan")
 
 
 def section_risk(bench: Bench) -> SectionOutput:
@@ -56,9 +51,10 @@ def section_risk(bench: Bench) -> SectionOutput:
         p_limit = lim.collision_probability
         budget_t = Timing(walls)
         rows.append([n, ms(exact.median, 2), ms(exact.p95, 2), f"{p0:.3f}", budget_t.n, ms(budget_t.median, 0),
-                     found.solves, f"{p:.3f}", ms(limit_s, 0), f"{p_limit:.3f}", f"{_share(p0, p, p_limit):.0%}",
+                     found.solves, f"{p:.3f}", ms(limit_s, 0), f"{p_limit:.3f}",
+                     f"{reduction_share(p0, p, p_limit):.0%}",
                      ms(bounded_s, 0), f"{bounded.solves}{'' if bounded.time_limited else ' (finished)'}",
-                     f"{p_bounded:.3f}", f"{_share(p0, p_bounded, p_limit):.0%}"])
+                     f"{p_bounded:.3f}", f"{reduction_share(p0, p_bounded, p_limit):.0%}"])
         summary.append([f"exact P_c of the nominal plan, N = {n}", ms(exact.median, 2), ms(exact.p95, 2), "", "",
                         "plan_collision_risk", "risk"])
         summary.append([f"time-budget search at +10%, N = {n}", ms(budget_t.median, 0), ms(budget_t.p95, 0), "",

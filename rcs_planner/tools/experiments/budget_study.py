@@ -9,7 +9,7 @@ import math
 from typing import Sequence
 
 from rcs_planner.planning.budget import plan_within_budget
-from rcs_planner.planning.limit import risk_limit
+from rcs_planner.planning.limit import reduction_share, risk_limit
 from rcs_planner.planning.planner import ScenePlanner, plan_risk
 from rcs_planner.planning.scene import Agent, MonteCarloConfig, Obstacle, RiskConfig, Scene
 from rcs_planner.tools.experiments.common import Context, Progress, scenario, write_table
@@ -40,7 +40,7 @@ def budget_rows(planner: ScenePlanner, scene: Scene, factors: Sequence[float], l
         out.append({"label": label, "group": group, "budget": factor, "nominal_P_c": p0, "rcs_P_c": p,
                     "rcs_reduction": red,
                     "limit_P_c": lim.collision_probability, "limit_reduction": lim_red,
-                    "share": red / lim_red if lim_red and lim_red > 0 else math.nan,
+                    "share": reduction_share(p0, p, lim.collision_probability),
                     "lower_bound": lim.lower_bound, "alpha": found.weight_used,
                     "weights": found.obstacle_weights, "track": found.track_relevance,
                     "spread": found.relevance_spread, "width": found.track_width,

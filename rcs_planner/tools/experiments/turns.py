@@ -30,7 +30,7 @@ import numpy as np
 
 from rcs_planner.planning.budget import plan_within_budget
 from rcs_planner.planning.budget_variants import RELEVANCES
-from rcs_planner.planning.limit import risk_limit
+from rcs_planner.planning.limit import reduction_share, risk_limit
 from rcs_planner.planning.penalty import knot_gradients, obstacle_weights, penalty_terms
 from rcs_planner.planning.planner import PlannerSettings, ScenePlanner, plan_risk
 from rcs_planner.planning.risk import segment_clearances
@@ -156,7 +156,9 @@ def turn_case(planner: ScenePlanner, n: int, factor: float, quick: bool) -> tupl
     lim = risk_limit(base, budget_s, seeds=seeds, **search)
     unpolished = risk_limit(base, budget_s, seeds=seeds, **{**search, "trials": 0})
 
-    share = _share_of(p0, lim.collision_probability)
+    def share(p: float) -> float:
+        return reduction_share(p0, p, lim.collision_probability)
+
     common = {"N": n, "budget": factor}
     test = turn_test(own, plan.t, plan.positions, weights, q_scaling)
     p_plan = plan_risk(base, plan)
@@ -174,13 +176,6 @@ def turn_case(planner: ScenePlanner, n: int, factor: float, quick: bool) -> tupl
     message = (f"N={n} budget {factor:g}: plan {pct(share(p_plan))} of the limit's reduction, "
                f"unpolished limit {pct(share(unpolished.collision_probability))}")
     return rows, paths, message
-
-
-def _share_of(p0: float, p_limit: float):
-    """The share of the limit's reduction of the nominal P_c ``p0`` that a P_c reaches, as a function."""
-    def share(p: float) -> float:
-        return (1.0 - p / p0) / (1.0 - p_limit / p0) if p0 > p_limit else math.nan
-    return share
 
 
 def _row(test: TurnTest) -> dict:
