@@ -11,7 +11,7 @@ import pytest
 from rcs_planner.planning import limit as limit_module
 from rcs_planner.planning.crossings import crossing_corners, crossing_path
 from rcs_planner.planning.exact_risk import exact_collision_probability
-from rcs_planner.planning.limit import risk_limit, risk_lower_bound
+from rcs_planner.planning.limit import reduction_share, risk_limit, risk_lower_bound
 from rcs_planner.planning.scene import Agent, Obstacle, Scene, load_scene, scenario_dir
 
 
@@ -208,3 +208,15 @@ def test_the_fine_polish_stage_finds_safer_paths_than_the_coarse_one_alone(monke
     assert staged.collision_probability == pytest.approx(
         exact_collision_probability(staged.t, staged.xy, five.obstacles, [1.0] * len(five.obstacles)), rel=1e-12)
     _assert_keeps_budget_at_full_speed(staged, 36.0, five)
+
+
+def test_the_share_of_the_limits_reduction():
+    """1 at the limit, 0 at the nominal P_c, linear between, beyond 1 past the limit; NaN when the limit
+    reduces nothing."""
+    assert reduction_share(0.4, 0.1, 0.1) == pytest.approx(1.0)
+    assert reduction_share(0.4, 0.4, 0.1) == 0.0
+    assert reduction_share(0.4, 0.25, 0.1) == pytest.approx(0.5)
+    assert reduction_share(0.4, 0.05, 0.1) > 1.0
+    assert math.isnan(reduction_share(0.2, 0.1, 0.2))
+    assert math.isnan(reduction_share(0.2, 0.1, 0.3))
+

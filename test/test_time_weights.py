@@ -9,7 +9,7 @@ import pytest
 
 from rcs_planner.planning.budget import BudgetResult
 from rcs_planner.planning.guesses import path_guess
-from rcs_planner.planning.penalty import fit_time_weights, time_weight
+from rcs_planner.planning.penalty import _FIT_QPS, _least_squares_qp, fit_time_weights, time_weight
 from rcs_planner.planning.planner import PlannerSettings, ScenePlanner, plan_risk
 from rcs_planner.planning.scene import SceneError, validate_scene
 from rcs_planner.ros.worker import budget_risk
@@ -83,6 +83,48 @@ def test_the_fit_to_a_solved_plan_makes_it_again(planner, bounded, variant):
     assert np.max(np.abs(again.positions[:, :2] - plan.positions[:, :2])) < 0.05
     base = scenario("multi_n3")
     assert plan_risk(base, again) == pytest.approx(plan_risk(base, plan), rel=0.01)
+
+
+def _fit_qp(seed: int = 0, m: int = 40, tensions: int = 12):
+    """A QP of the fit's form: a least-squares Hessian of rank below its size, one equality on the
+    multipliers' weighted sum and lower bounds, 0 on the weights and positive on the multipliers."""
+    rng = np.random.default_rng(seed)
+    M = rng.normal(size=(m // 2, m))
+    H = ca.DM(M.T @ M + 1e-6 * np.eye(m))
+    sum_mu = np.zeros((1, m))
+    sum_mu[0, m - tensions:] = rng.uniform(0.5, 2.0, tensions)
+    lower = np.zeros(m)
+    lower[m - tensions:] = 0.05
+    return H, sum_mu, 5.0, lower
+
+
+@pytest.mark.parametrize("solver", _FIT_QPS, ids=[name for name, _ in _FIT_QPS])
+def test_each_qp_solver_of_the_fit_meets_the_qps_kkt_conditions(solver):
+    """Checked independently of the solver: feasibility, and a multiplier of the equality that makes
+    the gradient Hx vanish on the free variables and point into the bounds on the active ones."""
+    H, sum_mu, total, lower = _fit_qp()
+    x = _least_squares_qp(H, sum_mu, total, lower, solvers=(solver,))
+    assert x is not None
+    a = sum_mu[0]
+    assert a @ x == pytest.approx(total, rel=1e-9)
+    assert np.all(x >= lower - 1e-9)
+    grad = np.asarray(H).dot(x)
+    active = x <= lower + 1e-7
+    assert 0 < active.sum() < x.size
+    lam = float(np.linalg.lstsq(a[~active, None], grad[~active], rcond=None)[0][0])
+    scale = np.max(np.abs(grad))
+    np.testing.assert_allclose(grad[~active], lam * a[~active], atol=1e-6 * scale)
+    assert np.all(grad[active] - lam * a[active] >= -1e-6 * scale)
+
+
+def test_the_fit_falls_back_to_the_next_qp_solver_and_gives_none_when_all_fail():
+    H, sum_mu, total, lower = _fit_qp(1)
+    failing = ("daqp", {"daqp": {"iter_limit": 1}})
+    assert _least_squares_qp(H, sum_mu, total, lower, solvers=(failing,)) is None
+    fallback = _least_squares_qp(H, sum_mu, total, lower, solvers=(failing, _FIT_QPS[-1]))
+    alone = _least_squares_qp(H, sum_mu, total, lower, solvers=(_FIT_QPS[-1],))
+    assert fallback is not None
+    np.testing.assert_array_equal(fallback, alone)
 
 
 def test_a_path_too_short_or_without_obstacles_has_no_fit(bounded):

@@ -216,10 +216,11 @@ def fit_time_weights(scene: Scene, t: np.ndarray, xy: np.ndarray) -> TimeWeights
 _FIT_QPS = (("daqp", {}), ("qrqp", {"print_iter": False, "print_header": False, "print_info": False}))
 
 
-def _least_squares_qp(H: ca.DM, sum_mu: np.ndarray, total: float, lower: np.ndarray) -> np.ndarray | None:
-    """min x'Hx/2 subject to sum_mu x = total and x >= lower with the first of :data:`_FIT_QPS` that
-    succeeds; None when none does."""
-    for plugin, opts in _FIT_QPS:
+def _least_squares_qp(H: ca.DM, sum_mu: np.ndarray, total: float, lower: np.ndarray,
+                      solvers: tuple[tuple[str, dict], ...] = _FIT_QPS) -> np.ndarray | None:
+    """min x'Hx/2 subject to sum_mu x = total and x >= lower with the first of ``solvers`` (CasADi conic
+    plugins and their options) that succeeds; None when none does."""
+    for plugin, opts in solvers:
         qp = ca.conic(f"time_weights_{plugin}", plugin, {"h": H.sparsity(), "a": ca.DM(sum_mu).sparsity()},
                       {**opts, "error_on_fail": False})
         sol = qp(h=H, g=np.zeros(H.size1()), a=sum_mu, lba=total, uba=total, lbx=lower, ubx=np.inf)
