@@ -193,7 +193,7 @@ def test_quick_run_writes_the_report(tmp_path, capsys):
 def test_quick_risk_section_prices_a_budget_plan_between_the_nominal_and_the_limit(tmp_path):
     """The risk section's row: the budget search kept to its bound on solves, its plan no riskier than
     the nominal one, the limit (seeded with that plan) no riskier than the plan, and the share their
-    ratio of reductions; the same for the run bounded in wall time."""
+    ratio of reductions; the same for the run bounded in wall time and for the node's search over DDS."""
     out = tmp_path / "docs"
     assert bench_main(["--quick", "--only", "risk", "--out", str(out)]) == 0
     text = (out / "BENCHMARKS.md").read_text()
@@ -209,6 +209,16 @@ def test_quick_risk_section_prices_a_budget_plan_between_the_nominal_and_the_lim
     bounded_solves, p_bounded = int(cells[12].split()[0]), float(cells[13])
     assert 0 < bounded_solves <= 30 and p_bounded <= p0
     assert abs(float(cells[14].rstrip("%")) / 100 - (p0 - p_bounded) / (p0 - p_limit)) < 0.02
+    # the node's search over DDS: a real node process, its chosen plan after its first (nominal) one,
+    # within the bound on solves, priced exactly and no riskier than the nominal plan
+    node_part = text[text.index("### The node's search over DDS"):]
+    row = next(line for line in node_part.splitlines() if line.startswith("| 2 |"))
+    cells = [c.strip() for c in row.strip("|").split("|")]
+    first, chosen = float(cells[1].replace(",", "")), float(cells[2].replace(",", ""))
+    assert 0 < first <= chosen and int(cells[3]) >= 1
+    node_solves, p_node = int(cells[4].split()[0]), float(cells[5])
+    assert 0 < node_solves <= 30 and p_node <= p0 + 1e-3 and cells[6] == "exact"
+    assert abs(float(cells[7].rstrip("%")) / 100 - (p0 - p_node) / (p0 - p_limit)) < 0.02
 
 
 def test_stage_ordered_nlp_is_the_same_problem_for_fatrop():

@@ -10,6 +10,7 @@ from rcs_planner.planning.limit import reduction_share, risk_limit
 from rcs_planner.ros.parameters import PLANNER_PARAMETERS
 from rcs_planner.tools.bench.config import SectionOutput
 from rcs_planner.tools.bench.measure import Bench
+from rcs_planner.tools.bench.node_budget import node_budget_runs
 from rcs_planner.tools.bench.scenes import multi_scene
 from rcs_planner.tools.bench.stats import Timing, log, ms, repeat, table, timed
 
@@ -26,7 +27,7 @@ def section_risk(bench: Bench) -> SectionOutput:
     search = {"max_solves": cfg.risk_max_solves} if cfg.risk_max_solves else {}
     limit_search = {"trials": cfg.risk_limit_trials} if cfg.risk_limit_trials is not None else {}
     bound_s = NODE_SEARCH_TIME_S if cfg.risk_search_time_s is None else cfg.risk_search_time_s
-    rows, summary = [], []
+    rows, summary, references = [], [], {}
     for n in cfg.risk_obstacles:
         log(f"risk: N = {n}")
         scene = multi_scene(n)
@@ -49,6 +50,7 @@ def section_risk(bench: Bench) -> SectionOutput:
                          **limit_search)
         limit_s = time.perf_counter() - clock
         p_limit = lim.collision_probability
+        references[n] = (p0, p_limit)
         budget_t = Timing(walls)
         rows.append([n, ms(exact.median, 2), ms(exact.p95, 2), f"{p0:.3f}", budget_t.n, ms(budget_t.median, 0),
                      found.solves, f"{p:.3f}", ms(limit_s, 0), f"{p_limit:.3f}",
@@ -79,5 +81,36 @@ def section_risk(bench: Bench) -> SectionOutput:
         *table(["N", "exact P_c median", "p95", "nominal P_c", "budget runs", "budget search median", "solves",
                 "budget plan P_c", "limit search", "limit P_c", "share", "bounded search", "bounded solves",
                 "bounded plan P_c", "bounded share"], rows),
+        "", "### The node's search over DDS", "",
+    ]
+    runs = node_budget_runs(cfg, cfg.risk_obstacles, BUDGET, bound_s, cfg.risk_max_solves)
+    node_rows = []
+    for n, run in runs.items():
+        if run.error:
+            node_rows.append([n, f"not measured: {run.error[:100]}"] + [""] * 6)
+            continue
+        p0, p_limit = references[n]
+        node_rows.append([n, ms(run.first_plan_s, 0), ms(run.chosen_s, 0), run.plans,
+                          f"{run.solves}{' (finished)' if run.time_limited == 'false' else ''}",
+                          f"{run.collision_probability:.3f}", run.method,
+                          f"{reduction_share(p0, run.collision_probability, p_limit):.0%}"])
+        summary.append([f"the node's budget search at +10% over DDS, bounded to {bound_s:g} s, N = {n}",
+                        ms(run.chosen_s, 0), ms(run.chosen_s, 0), "", "",
+                        f"obstacles published to the chosen plan's diagnostics, {run.solves} solves, one run", "risk"])
+    lines += [
+        "`python -m rcs_planner.ros.node` in a subprocess per N, on a private ROS domain limited to localhost, "
+        f"with `risk.time_budget:={BUDGET:g}` and `risk.max_search_time_s:={bound_s:g}`"
+        f"{f' and `risk.max_solves:={cfg.risk_max_solves}`' if cfg.risk_max_solves else ''}, the `start` "
+        f"parameter and otherwise its defaults{' (but interpreted functions)' if cfg.quick else ''}. The "
+        "benchmark process publishes the reference scene's obstacles as one `obstacles_cloud` PointCloud2 and "
+        "then the goal. *First plan*: publishing the obstacles to receiving the first plan (the search "
+        "publishes the nominal plan at once); *chosen plan*: to the `/diagnostics` status that reports the "
+        "plan the search chose (its `budget_status` no longer `searching`), with the plans received by then, "
+        "the solves and P_c that status reports (and whether the search 'finished' before its bound), and "
+        "that P_c's share of the limit's reduction above (the node plans the same scene, stamped when it "
+        "starts). Times in ms.",
+        "",
+        *table(["N", "first plan", "chosen plan", "plans received", "solves", "P_c", "P_c method", "share"],
+               node_rows),
     ]
     return SectionOutput(lines, summary)
