@@ -20,9 +20,9 @@ way), W_ij >= 0 the penalty weights at the time knots and mu >= 0 the multiplier
 bound. The fit is the least-squares solution of these equations (a dense QP: daqp, or qrqp if daqp
 fails) with the multipliers' sum fixed and each of them bounded below (:data:`TENSION`), and the
 time weights are m_ij = sqrt(W_ij). Between the time knots the problem's weight m_i(t)^2 is the
-square of a linear function, where the fit takes a linear W: the two agree at the knots. The solve that follows, from
-the path, finds the RCS optimum of these weights near it: the fit gives the penalty the shape the
-path needs, and the solver keeps the RCS problem's own optimality
+square of a linear function, where the fit takes a linear W: the two agree at the knots. The solve
+that follows, from the path, finds the RCS optimum of these weights near it: the fit gives the
+penalty the shape the path needs, and the solver keeps the RCS problem's own optimality
 (:mod:`rcs_planner.planning.budget` prices what it finds, as every plan).
 """
 
