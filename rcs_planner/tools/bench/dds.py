@@ -46,6 +46,13 @@ def node_parameters() -> dict[str, tuple[Any, float | None]]:
     return out
 
 
+def node_rate(cfg: BenchConfig, params: dict[str, tuple[Any, float | None]] | None = None) -> float:
+    """The ``replan_rate_hz`` the benchmark gives a node: ``cfg.node_rate_hz``, capped at the upper end of
+    the parameter's range (from ``params``, else :func:`node_parameters`)."""
+    upper = (node_parameters() if params is None else params).get("replan_rate_hz", (None, None))[1]
+    return min(cfg.node_rate_hz, upper) if upper else cfg.node_rate_hz
+
+
 @contextlib.contextmanager
 def private_domain(folder: Path, step: int) -> Iterator[tuple[dict[str, str], Any]]:
     """A ROS domain of this run's own, limited to this machine: (the environment of node processes on it, this

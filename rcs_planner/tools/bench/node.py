@@ -15,7 +15,14 @@ import numpy as np
 
 from rcs_planner.planning.scene import Obstacle
 from rcs_planner.tools.bench.config import LIMITS, BenchConfig, SectionOutput
-from rcs_planner.tools.bench.dds import NodeProcess, node_parameters, node_unavailable, private_domain, proc_status
+from rcs_planner.tools.bench.dds import (
+    NodeProcess,
+    node_parameters,
+    node_rate,
+    node_unavailable,
+    private_domain,
+    proc_status,
+)
 from rcs_planner.tools.bench.measure import Bench
 from rcs_planner.tools.bench.scenes import multi_scene
 from rcs_planner.tools.bench.stats import Timing, log, ms, table, target_row
@@ -106,8 +113,7 @@ def measure_node(cfg: BenchConfig, folder: Path) -> NodeResults:
     """Latency rounds against one node process per obstacle count and input, then the cycling, parameter
     and memory runs (see section 6)."""
     params = node_parameters()
-    upper = params.get("replan_rate_hz", (None, None))[1]
-    rate = min(cfg.node_rate_hz, upper) if upper else cfg.node_rate_hz
+    rate = node_rate(cfg, params)
     out = NodeResults(info={"rate_hz": rate, "parameters": params})
     with private_domain(folder, 17) as (env, context):
         out.info["domain_id"] = int(env["ROS_DOMAIN_ID"])

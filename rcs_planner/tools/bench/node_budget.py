@@ -12,7 +12,7 @@ from pathlib import Path
 from typing import Any
 
 from rcs_planner.tools.bench.config import BenchConfig
-from rcs_planner.tools.bench.dds import NodeProcess, node_parameters, node_unavailable, private_domain
+from rcs_planner.tools.bench.dds import NodeProcess, node_rate, node_unavailable, private_domain
 from rcs_planner.tools.bench.scenes import multi_scene
 from rcs_planner.tools.bench.stats import log
 
@@ -46,8 +46,7 @@ def node_budget_runs(cfg: BenchConfig, ns: tuple[int, ...], budget: float, max_s
     reason = node_unavailable()
     if reason is not None:
         return {n: NodeBudgetRun(n, error=reason) for n in ns}
-    upper = node_parameters().get("replan_rate_hz", (None, None))[1]
-    rate = min(cfg.node_rate_hz, upper) if upper else cfg.node_rate_hz
+    rate = node_rate(cfg)
     extra = ("-p", f"risk.time_budget:={budget}", "-p", f"risk.max_search_time_s:={max_search_time_s}",
              *(("-p", f"risk.max_solves:={max_solves}") if max_solves else ()),
              *(("-p", "solver.codegen:=false") if cfg.quick else ()))
