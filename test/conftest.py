@@ -70,10 +70,10 @@ def ros_env(tmp_path: Path) -> dict[str, str]:
 @pytest.fixture
 def limit_prices(monkeypatch) -> list[int]:
     """The paths the risk limit searches price from now on, one entry each: a counting wrapper of
-    ``rcs_planner.planning.limit``'s ``exact_collision_probability``."""
-    from rcs_planner.planning import limit
+    :meth:`rcs_planner.planning.exact_risk.PathPricer.exact`, which prices their paths."""
+    from rcs_planner.planning.exact_risk import PathPricer
 
     priced: list[int] = []
-    price = limit.exact_collision_probability
-    monkeypatch.setattr(limit, "exact_collision_probability", lambda *a, **k: priced.append(1) or price(*a, **k))
+    price = PathPricer.exact
+    monkeypatch.setattr(PathPricer, "exact", lambda *a, **k: priced.append(1) or price(*a, **k))
     return priced

@@ -52,7 +52,7 @@ def whole_grid_probability(t, xy, obstacles, radii, refine: int = 50) -> float:
     axes = [exact_risk._uncertain_axis(ob) for ob in obstacles]
     radii = np.asarray(radii, float)
     tracks = exact_risk._Tracks.of(obstacles, axes, radii)
-    coarse = exact_risk._coarse_grid(t, xy, obstacles, axes, radii)
+    coarse = exact_risk.PathPricer(obstacles, radii)._coarse(t, xy)
     grid, _ = exact_risk._fine_times(coarse, np.array([0]), np.array([coarse.size - 1]), refine)
     ax, ay = exact_risk._agent_at(grid, t, xy)
     intervals = [exact_risk._obstacle_intervals(grid, *tracks.offsets(ax, ay, grid, i), float(r))
@@ -88,6 +88,39 @@ def test_the_windowed_evaluation_equals_the_whole_grid_bit_for_bit(seed: int):
     t, xy, obstacles, radii = cases[-1]
     one = exact_collision_probability(t[:1], xy[:1], obstacles, radii)  # a plan of one knot
     assert one == whole_grid_probability(t[:1], xy[:1], obstacles, radii)
+
+
+@pytest.mark.parametrize("seed", range(8))
+def test_the_floor_is_below_the_exact_probability_on_every_grid(seed: int):
+    """PathPricer.floor, from the knots alone, never exceeds the exact P_c on any time grid, and the
+    pricer's exact P_c is exact_collision_probability's."""
+    rng = np.random.default_rng(300 + seed)
+    for t, xy, obstacles, radii in [random_case(rng) for _ in range(4)] + [weaving_case(rng)]:
+        pricer = exact_risk.PathPricer(obstacles, radii)
+        floor = pricer.floor(t, xy)
+        assert 0.0 <= floor
+        for refine in (1, 5, 50):
+            assert floor <= pricer.exact(t, xy, refine) + 1e-12
+        assert pricer.exact(t, xy) == exact_collision_probability(t, xy, obstacles, radii)
+
+
+def test_the_floor_of_one_crossing_closes_on_the_closed_form_as_the_knots_get_dense():
+    """The agent runs along y = 0 at 1 m/s across the track x = 10 of an obstacle that starts at
+    (10, -5) with speed 0.5 + u along y, u ~ N(0, 0.2^2), safe distance 1: it is in the strip for
+    9 < t < 11, where the colliding u are (5 - 0.5 t -+ h(t)) / t, h = sqrt(1 - (t - 10)^2). The
+    union over the stay (a dense scan of it) gives P_c; the floor of a plan with knots every
+    0.01 s is within 1e-3 below it, and a plan whose only knots are its ends has the floor 0."""
+    obstacles, radii = [Obstacle((10.0, -5.0), (0.0, 0.5), (0.0, 0.04), id="o")], [1.0]
+    stay = np.linspace(9.0, 11.0, 200_001)
+    h = np.sqrt(np.maximum(1.0 - (stay - 10.0) ** 2, 0.0))
+    lo, hi = float(np.min((5.0 - 0.5 * stay - h) / stay)), float(np.max((5.0 - 0.5 * stay + h) / stay))
+    closed = 0.5 * (math.erf(hi / 0.2 / math.sqrt(2.0)) - math.erf(lo / 0.2 / math.sqrt(2.0)))
+    pricer = exact_risk.PathPricer(obstacles, radii)
+    t = np.linspace(0.0, 20.0, 2001)
+    xy = np.column_stack([t, np.zeros_like(t)])
+    assert pricer.exact(t, xy) == pytest.approx(closed, abs=1e-6)
+    assert closed - 1e-3 <= pricer.floor(t, xy) <= pricer.exact(t, xy)
+    assert pricer.floor(t[[0, -1]], xy[[0, -1]]) == 0.0 < pricer.exact(t[[0, -1]], xy[[0, -1]])
 
 
 def test_exact_probability_of_the_reference_scenes_matches_the_evaluators_figures():

@@ -10,7 +10,7 @@ import pytest
 
 from rcs_planner.planning import limit as limit_module
 from rcs_planner.planning.crossings import crossing_corners, crossing_path
-from rcs_planner.planning.exact_risk import exact_collision_probability
+from rcs_planner.planning.exact_risk import PathPricer, exact_collision_probability
 from rcs_planner.planning.limit import reduction_share, risk_limit, risk_lower_bound
 from rcs_planner.planning.scene import Agent, Obstacle, Scene, load_scene, scenario_dir
 
@@ -125,6 +125,22 @@ def test_a_check_is_called_before_each_pricing_and_can_end_the_search(limit_pric
     with pytest.raises(Late):
         risk_limit(scene, 33.0, check=deadline, **quick)
     assert len(calls) == 3
+
+
+def test_the_floor_skips_pricings_but_not_a_step_of_the_search(monkeypatch, limit_prices):
+    """A path whose floor is above the P_c it must beat is not priced: the search then prices fewer
+    paths than with a floor that skips none, and takes the same steps to the same answer."""
+    scene = load_scene(scenario_dir() / "multi_n3.yaml")
+    quick = {"offsets": 9, "fractions": 3, "waypoints": (5,), "refine": 5, "trials": 200}
+    found = risk_limit(scene, 33.0, **quick)
+    priced = len(limit_prices)
+    monkeypatch.setattr(PathPricer, "floor", lambda self, t, xy: 0.0)
+    limit_prices.clear()
+    every = risk_limit(scene, 33.0, **quick)
+    assert 0 < priced < len(limit_prices)
+    assert found.collision_probability == every.collision_probability
+    np.testing.assert_array_equal(found.xy, every.xy)
+    np.testing.assert_array_equal(found.t, every.t)
 
 
 def crossing_scene() -> Scene:

@@ -14,7 +14,8 @@ Carlo check grid (:func:`rcs_planner.planning.risk.check_times`), with the stays
 the piecewise-linear path, so the result converges to the probability of the continuous
 plan; it follows the plan over [0, T] as the Monte Carlo check does. An obstacle with two
 uncertain components has no such closed form: :func:`plan_collision_risk` then uses the Monte
-Carlo estimate and its standard error.
+Carlo estimate and its standard error. :class:`PathPricer` prices many paths among the same
+obstacles, and bounds a path's P_c from below at a small part of a pricing's cost.
 
 The best P_c any path reaches within a time budget is searched in
 :mod:`rcs_planner.planning.limit`. Pure numpy.
@@ -32,6 +33,7 @@ from rcs_planner.planning.risk import _check_times, _knots, collision_probabilit
 from rcs_planner.planning.scene import Obstacle, Scene
 
 __all__ = [
+    "PathPricer",
     "RiskEstimate",
     "exact_collision_probability",
     "exactly_computable",
@@ -64,15 +66,6 @@ def _uncertain_axis(ob: Obstacle) -> tuple[np.ndarray, float]:
     if vx > 0.0:
         return np.array([1.0, 0.0]), math.sqrt(vx)
     return np.array([0.0, 1.0]), math.sqrt(vy)
-
-
-def _coarse_grid(t: np.ndarray, xy: np.ndarray, obstacles: Sequence[Obstacle],
-                 axes: Sequence[tuple[np.ndarray, float]], radii: np.ndarray) -> np.ndarray:
-    """The Monte Carlo check grid, with 6-sigma speeds bounding the obstacles' motion; ``axes`` are
-    the obstacles' :func:`_uncertain_axis`. It holds every knot, so the path is linear between two
-    of its times."""
-    v = [np.asarray(ob.velocity, float) + 6.0 * s * e for ob, (e, s) in zip(obstacles, axes)]
-    return _check_times(t, xy, np.array(v).reshape(-1, 2), radii, 1 << 40)
 
 
 def _fine_times(coarse: np.ndarray, c0: np.ndarray, c1: np.ndarray, refine: int) -> tuple[np.ndarray, np.ndarray]:
@@ -222,30 +215,88 @@ def exact_collision_probability(t_knots, xy_knots, obstacles: Sequence[Obstacle]
     """Exact P_c of the plan (knots ``t_knots``, ``xy_knots``), see the module docstring; obstacles
     may have at most one uncertain velocity component each (ValueError otherwise). ``refine`` is the
     time grid's refinement of the Monte Carlo check grid: a coarser one is cheaper and less precise.
+    :class:`PathPricer` prices many paths among the same obstacles."""
+    return PathPricer(obstacles, safe_distances).exact(t_knots, xy_knots, refine)
 
-    The fine grid is built only where the agent can be in an obstacle's strip (:func:`_windows`),
-    and the stays of all obstacles are evaluated together (:func:`_batch_intervals`), with the
-    arithmetic of :func:`_obstacle_intervals` on the whole grid."""
-    t, xy = _knots(t_knots, xy_knots)
-    obstacles = list(obstacles)
-    if not obstacles:
-        return 0.0
-    radii = np.broadcast_to(np.asarray(safe_distances, float), (len(obstacles),)).copy()
-    axes = [_uncertain_axis(ob) for ob in obstacles]
-    tracks = _Tracks.of(obstacles, axes, radii)
-    coarse = _coarse_grid(t, xy, obstacles, axes, radii)
-    owner, c0, c1 = _windows(coarse, *_agent_at(coarse, t, xy), tracks)
-    intervals: list[list[tuple[float, float]]] = [[] for _ in obstacles]
-    positive = coarse[c0] > 0.0
-    for i, a, b in zip(owner[~positive], c0[~positive], c1[~positive]):
-        # a stay may begin at t = 0, where its interval runs off to one side
-        grid, _ = _fine_times(coarse, np.array([a]), np.array([b]), refine)
-        intervals[i] += _obstacle_intervals(grid, *tracks.offsets(*_agent_at(grid, t, xy), grid, i), float(radii[i]))
-    if positive.any():
-        for i, interval in _batch_intervals(owner[positive], c0[positive], c1[positive], coarse, t, xy, tracks,
-                                            refine):
-            intervals[i].append(interval)
-    return _probability(intervals, np.array([s for _e, s in axes]))
+
+class PathPricer:
+    """The exact P_c of paths among one set of obstacles (:func:`exact_collision_probability`), and a
+    cheap lower bound of it (:meth:`floor`); the obstacles' arrays are built once, for a search
+    that prices thousands of paths. Obstacles may have at most one uncertain velocity component
+    each (ValueError otherwise)."""
+
+    def __init__(self, obstacles: Sequence[Obstacle], safe_distances) -> None:
+        obstacles = list(obstacles)
+        self.size = len(obstacles)
+        radii = np.broadcast_to(np.asarray(safe_distances, float), (self.size,)).copy()
+        axes = [_uncertain_axis(ob) for ob in obstacles]
+        self._radii, self._sigmas = radii, np.array([s for _e, s in axes])
+        if obstacles:
+            self._tracks = _Tracks.of(obstacles, axes, radii)
+            # 6-sigma speeds bound the obstacles' motion on the Monte Carlo check grid
+            bounds = [np.asarray(ob.velocity, float) + 6.0 * s * e for ob, (e, s) in zip(obstacles, axes)]
+            self._bounds = np.array(bounds).reshape(-1, 2)
+
+    def exact(self, t_knots, xy_knots, refine: int = _REFINE) -> float:
+        """Exact P_c of the plan (knots ``t_knots``, ``xy_knots``) on the time grid ``refine``.
+
+        The fine grid is built only where the agent can be in an obstacle's strip (:func:`_windows`),
+        and the stays of all obstacles are evaluated together (:func:`_batch_intervals`), with the
+        arithmetic of :func:`_obstacle_intervals` on the whole grid."""
+        t, xy = _knots(t_knots, xy_knots)
+        if not self.size:
+            return 0.0
+        radii, tracks = self._radii, self._tracks
+        coarse = self._coarse(t, xy)
+        owner, c0, c1 = _windows(coarse, *_agent_at(coarse, t, xy), tracks)
+        intervals: list[list[tuple[float, float]]] = [[] for _ in range(self.size)]
+        positive = coarse[c0] > 0.0
+        for i, a, b in zip(owner[~positive], c0[~positive], c1[~positive]):
+            # a stay may begin at t = 0, where its interval runs off to one side
+            grid, _ = _fine_times(coarse, np.array([a]), np.array([b]), refine)
+            intervals[i] += _obstacle_intervals(grid, *tracks.offsets(*_agent_at(grid, t, xy), grid, i),
+                                                float(radii[i]))
+        if positive.any():
+            for i, interval in _batch_intervals(owner[positive], c0[positive], c1[positive], coarse, t, xy, tracks,
+                                                refine):
+                intervals[i].append(interval)
+        return _probability(intervals, self._sigmas)
+
+    def _coarse(self, t: np.ndarray, xy: np.ndarray) -> np.ndarray:
+        """The Monte Carlo check grid, with 6-sigma speeds bounding the obstacles' motion. It holds
+        every knot, so the path is linear between two of its times."""
+        return _check_times(t, xy, self._bounds, self._radii, 1 << 40)
+
+    def floor(self, t_knots, xy_knots) -> float:
+        """A lower bound of :meth:`exact` on every time grid, from the knots alone, at a small part
+        of its cost: a search that only needs to know whether a path is safer than another can skip
+        the pricing of one whose floor is already above.
+
+        The knots are points of every time grid of the exact P_c, and the path and the obstacles
+        move linearly between two knots, so knots in a row inside a strip (at t > 0) lie in one
+        stay, and the extremes of (d_e -+ h) / t over the row lie inside the stay's interval. The
+        largest Gaussian mass of one row's interval is at most the obstacle's P_i."""
+        t, xy = _knots(t_knots, xy_knots)
+        if not self.size:
+            return 0.0
+        rows = np.arange(self.size)
+        d_perp, d_e = self._tracks.offsets(xy[None, :, 0], xy[None, :, 1], t[None, :], rows[:, None])
+        inside = (np.abs(d_perp) < self._radii[:, None]) & (t > 0.0)[None, :]
+        owner, knot = np.nonzero(inside)  # by obstacle, then in time
+        if not owner.size:
+            return 0.0
+        r, dp, tk = self._radii[owner], d_perp[owner, knot], t[knot]
+        h = np.sqrt(np.maximum(r * r - dp * dp, 0.0))
+        first = np.flatnonzero(np.concatenate(([True], (owner[1:] != owner[:-1]) | (knot[1:] != knot[:-1] + 1))))
+        lo = np.minimum.reduceat((d_e[owner, knot] - h) / tk, first)
+        hi = np.maximum.reduceat((d_e[owner, knot] + h) / tk, first)
+        sigma = self._sigmas[owner[first]]
+        certain = sigma <= 0.0
+        scale = np.where(certain, 1.0, sigma)
+        mass = np.where(certain, (lo < 0.0) & (0.0 < hi), _phi(hi / scale) - _phi(lo / scale))
+        largest = np.zeros(self.size)
+        np.maximum.at(largest, owner[first], mass)
+        return float(1.0 - np.prod(1.0 - np.minimum(largest, 1.0)))
 
 
 def _probability(intervals: list[list[tuple[float, float]]], sigmas: np.ndarray) -> float:

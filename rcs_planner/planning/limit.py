@@ -17,7 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from rcs_planner.planning.crossings import crossing_corners, full_speed_path
-from rcs_planner.planning.exact_risk import _REFINE, _phi, _uncertain_axis, exact_collision_probability
+from rcs_planner.planning.exact_risk import _REFINE, PathPricer, _phi, _uncertain_axis
 from rcs_planner.planning.scene import Scene
 
 __all__ = ["POLISH_STAGES", "POLISH_TRIALS", "RiskLimit", "polish_stages", "reduction_share", "risk_limit",
@@ -35,6 +35,10 @@ POLISH_TRIALS, _TRIAL_STEP, _TRIAL_REFINE = 4500, 0.1, 10
 #: each strip level and move sideways between the strips, which a coarse profile cannot: the limit
 #: of multi_n10 at +20% is 0.460 after 1500 trials on 29 waypoints alone, 0.445 after both stages
 POLISH_STAGES = ((29, 0.3, 1), (119, 0.075, 2))
+#: a path whose floor (:meth:`rcs_planner.planning.exact_risk.PathPricer.floor`) is above the P_c to
+#: beat by more than this is not priced: far above the rounding of the two, so the search takes
+#: the same steps as when it prices every path
+_FLOOR_MARGIN = 1e-9
 
 
 def polish_stages(trials: int = POLISH_TRIALS) -> list[tuple[int, float, int]]:
@@ -103,7 +107,10 @@ def risk_limit(scene: Scene, budget_s: float, offsets: int = 41, fractions: int 
     result again on ``refine``'s: it leaves the local optima of the coordinate searches, and its
     fine stage finds the paths that cross each strip level and move sideways between the strips.
     ``check``, when given, is called before each path is priced (not when ``memo`` has its price):
-    an exception it raises ends the search (a caller's deadline or interruption).
+    an exception it raises ends the search (a caller's deadline or interruption). A path that
+    only matters if it is safer than another is not priced when its floor
+    (:meth:`rcs_planner.planning.exact_risk.PathPricer.floor`) shows it is not: the search takes
+    the same steps, at a fraction of the pricings.
     """
     if not waypoints or any(int(w) < 1 for w in waypoints):
         raise ValueError(f"waypoints: expected numbers >= 1 of free waypoints, got {waypoints!r}")
@@ -114,21 +121,25 @@ def risk_limit(scene: Scene, budget_s: float, offsets: int = 41, fractions: int 
     length = float(np.hypot(*(goal - start)))
     speed = float(ag.max_speed)
     memo = {} if memo is None else memo
+    pricer = PathPricer(obstacles, radii)
 
-    def exact(t: np.ndarray, xy: np.ndarray, grid: int = refine) -> float:
-        """The exact P_c of one path on the time grid ``grid`` (from ``memo`` when priced before)."""
+    def exact(t: np.ndarray, xy: np.ndarray, grid: int = refine, above: float = math.inf) -> float:
+        """The exact P_c of one path on the time grid ``grid`` (from ``memo`` when priced before);
+        inf, unpriced, when its floor shows that it is not below ``above``."""
         key = (grid, t.tobytes(), xy.tobytes())
         if key not in memo:
+            if above < math.inf and pricer.floor(t, xy) > above + _FLOOR_MARGIN:
+                return math.inf
             if check is not None:
                 check()
-            memo[key] = exact_collision_probability(t, xy, obstacles, radii, grid)
+            memo[key] = pricer.exact(t, xy, grid)
         return memo[key]
 
-    def price(offset: float, a: float, b: float) -> tuple[float, tuple | None]:
+    def price(offset: float, a: float, b: float, above: float = math.inf) -> tuple[float, tuple | None]:
         path = _swing_path(start, goal, speed, offset, a, b, budget_s)
         if path is None:
             return math.inf, None
-        return exact(path[0], path[1]), path
+        return exact(path[0], path[1], above=above), path
 
     # the largest offset the budget allows with the shortest swing (a = b = 0.5)
     reach = 0.5 * math.sqrt(max((speed * budget_s) ** 2 - length**2, 0.0))
@@ -137,7 +148,7 @@ def risk_limit(scene: Scene, budget_s: float, offsets: int = 41, fractions: int 
     for offset in np.linspace(-reach, reach, offsets):
         for a in np.linspace(0.02, 0.5, fractions):
             for b in np.linspace(0.5, 0.98, fractions):
-                p, path = price(float(offset), float(a), float(b))
+                p, path = price(float(offset), float(a), float(b), best[0])
                 if p < best[0]:
                     best = (p, (float(offset), float(a), float(b)), path)
     step = np.array([reach / (offsets - 1) if reach > 0 else 0.0, 0.48 / (fractions - 1), 0.48 / (fractions - 1)])
@@ -150,7 +161,7 @@ def risk_limit(scene: Scene, budget_s: float, offsets: int = 41, fractions: int 
                 y[k] += sign * step[k]
                 if not (0.0 <= y[1] <= y[2] <= 1.0):
                     continue
-                p, path = price(*y)
+                p, path = price(*y, above=best[0])
                 if p < best[0]:
                     best, x, improved = (p, tuple(y), path), y, True
         if not improved:
@@ -207,11 +218,12 @@ def risk_limit(scene: Scene, budget_s: float, offsets: int = 41, fractions: int 
         along = xy - start
         return np.interp(fractions_w * length, along @ u, along @ normal)
 
-    def priced(fractions_w: np.ndarray, shape: np.ndarray, grid: int = refine) -> tuple[float, tuple | None]:
+    def priced(fractions_w: np.ndarray, shape: np.ndarray, grid: int = refine,
+               above: float = math.inf) -> tuple[float, tuple | None]:
         path = fitted(fractions_w, shape)
         if path is None:
             return math.inf, None
-        return exact(path[0], path[1], grid), path
+        return exact(path[0], path[1], grid, above), path
 
     def polished(y: np.ndarray, fractions_w: np.ndarray) -> tuple[float, tuple | None]:
         """The free path from lateral offsets ``y``, improved one waypoint at a time."""
@@ -224,7 +236,7 @@ def risk_limit(scene: Scene, budget_s: float, offsets: int = 41, fractions: int 
                 for sign in (1.0, -1.0):
                     trial = shape.copy()
                     trial[k] += sign * step_y
-                    p, trial_path = priced(fractions_w, trial)
+                    p, trial_path = priced(fractions_w, trial, above=p_cur)
                     if p < p_cur:
                         p_cur, path, shape, improved = p, trial_path, trial, True
             if not improved:
@@ -240,7 +252,7 @@ def risk_limit(scene: Scene, budget_s: float, offsets: int = 41, fractions: int 
         starts = [best[2][1]]
         if k == len(stages) - 1:
             for seed in in_budget:
-                p = exact(seed[0], seed[1])
+                p = exact(seed[0], seed[1], above=best[0])
                 if p < best[0]:
                     best = (p, best[1], seed)
             starts += [xy_seed for _t, xy_seed in seeds]
@@ -268,7 +280,7 @@ def risk_limit(scene: Scene, budget_s: float, offsets: int = 41, fractions: int 
         sigma = _TRIAL_STEP
         for _ in range(stage_trials):
             trial = shape + sigma * rng.standard_normal(shape.size) * (rng.random(shape.size) < share)
-            p, trial_path = priced(fractions_w, trial, grid)
+            p, trial_path = priced(fractions_w, trial, grid, p_cur)
             if p < p_cur:
                 p_cur, path, shape, sigma = p, trial_path, trial, sigma * 1.5
             else:
@@ -276,7 +288,7 @@ def risk_limit(scene: Scene, budget_s: float, offsets: int = 41, fractions: int 
                 if sigma < _TRIAL_STEP / 20.0:
                     sigma = _TRIAL_STEP  # restart the step: the search has converged locally
         if path is not None:
-            p = exact(path[0], path[1])
+            p = exact(path[0], path[1], above=best[0])
             if p < best[0]:
                 best = (p, best[1], path)
     p, _params, path = best
