@@ -153,8 +153,11 @@ def turn_case(planner: ScenePlanner, n: int, factor: float, quick: bool) -> tupl
     weights = found.weight_used * (np.ones(len(base.obstacles)) if weights is None else weights)
     budget_s = factor * found.nominal_travel_time
     seeds = [(plan.t, plan.positions)]
-    lim = risk_limit(base, budget_s, seeds=seeds, **search)
-    unpolished = risk_limit(base, budget_s, seeds=seeds, **{**search, "trials": 0})
+    # the search before its stochastic polish repeats the steps of the whole one: from its memo, it
+    # prices nothing again
+    memo: dict = {}
+    lim = risk_limit(base, budget_s, seeds=seeds, memo=memo, **search)
+    unpolished = risk_limit(base, budget_s, seeds=seeds, memo=memo, **{**search, "trials": 0})
 
     def share(p: float) -> float:
         return reduction_share(p0, p, lim.collision_probability)
