@@ -38,7 +38,9 @@ Every solved plan is priced by its exact collision probability
   scale sets one weight factor per obstacle (``risk.obstacle_weight_factors``): each factor in turn
   is multiplied and divided by a step (first :data:`FACTOR_STEP`), a change is kept when the exact
   P_c falls, and the step shrinks to its square root after a pass that kept nothing. It runs from
-  the best plan, and also from the guided chains' best when that is another path; then, with the
+  the best plan, and also from the guided chains' best when that is another path (a trial already
+  solved from the same plan is not solved again: the pass after a kept change would repeat the
+  trials that followed it); then, with the
   solves those leave, from the best plan of each other relevance (the factors reshape the
   penalties differently, and the better start before the search need not be the better one after
   it). Which obstacle deserves how much of the penalty depends on when and how near the
@@ -520,6 +522,9 @@ class _Search:
         factors = np.ones(len(self.scene.obstacles))
         order = obstacles_by_risk(self.scene, found)
         step = FACTOR_STEP
+        # the factors solved from ``found`` so far: the pass after a kept change would solve again the
+        # trials that followed it, from the same plan to the same plan, which was not kept
+        tried: set[tuple[float, ...]] = set()
         while step >= FACTOR_STEP_MIN and self.solves < cap and found.collision_probability > 0.0:
             kept = False
             for i in order:
@@ -528,11 +533,14 @@ class _Search:
                         break
                     trial = factors.copy()
                     trial[i] *= change
-                    plan = self.solve(scene.with_risk(obstacle_weight_factors=tuple(float(f) for f in trial)),
-                                      variant_of(found), start=found)
+                    key = tuple(float(f) for f in trial)
+                    if key in tried:
+                        continue
+                    tried.add(key)
+                    plan = self.solve(scene.with_risk(obstacle_weight_factors=key), variant_of(found), start=found)
                     if plan.solved and meets(plan) \
                             and plan.collision_probability < found.collision_probability * (1.0 - 1e-6):
-                        found, factors, kept = plan, trial, True
+                        found, factors, kept, tried = plan, trial, True, set()
                         break
             if not kept:
                 step = math.sqrt(step)
