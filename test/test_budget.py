@@ -4,6 +4,7 @@ how a warm re-solve of the node keeps them."""
 from __future__ import annotations
 
 import dataclasses
+import math
 import threading
 
 import numpy as np
@@ -334,6 +335,48 @@ def test_the_factor_search_visits_obstacles_by_their_own_risk_highest_first():
     first_pass = [int(np.flatnonzero(np.asarray(f) != 1.0)[0]) for f in tried[:10]]
     assert first_pass == [2, 2, 4, 4, 0, 0, 1, 1, 3, 3]
     assert [tried[k][first_pass[k]] for k in range(2)] == pytest.approx([step, 1.0 / step])
+
+
+def test_the_factor_search_solves_no_trial_twice_from_the_same_plan():
+    """After a kept change the next pass starts over, but the trials that followed the change in the
+    last pass were solved from the same plan already: they are not solved again. Two obstacles of
+    five, visited 2, 4, 0, 1, 3: the first pass keeps obstacle 0's factor times the step, so the
+    trials of obstacles 1 and 3 that follow it are from the plan kept, and the second pass (which
+    keeps nothing) solves only those of 2, 4 and 0 again; the passes at the smaller steps solve
+    all ten."""
+    obstacles = (Obstacle((10.0, 8.0), (0.0, -1.0), (0.0, 0.04), id="far"),
+                 Obstacle((50.0, 6.0), (0.0, -0.5), (0.0, 0.01), id="never"),
+                 Obstacle((20.0, 10.0), (0.0, -0.5), (0.0, 0.01), id="on_time"),
+                 Obstacle((60.0, 6.0), (0.0, -0.5), (0.0, 0.01), id="nor_this"),
+                 Obstacle((15.0, 8.0), (0.0, -0.5), (0.0, 0.02), id="near"))
+    scene = Scene(agent=Agent(start=(0.0, 0.0), goal=(30.0, 0.0)), obstacles=obstacles)
+    risk = {f.name: getattr(scene.risk, f.name) for f in dataclasses.fields(scene.risk)}
+    start = PathPlan(0.5, {"risk": dict(risk, weight=1.0)})
+    step = budget.FACTOR_STEP
+    better = PathPlan(0.4, {"risk": dict(risk, weight=1.0)})
+    solved = []
+
+    class Search(budget._Search):
+        def solve(self, scene, variant, start=None, guess=None):
+            """Only obstacle 0's factor times the first step, from the start plan, pays."""
+            self.solves += 1
+            factors = scene.risk.obstacle_weight_factors
+            solved.append((id(start), factors))
+            if start is not better and factors == (step, 1.0, 1.0, 1.0, 1.0):
+                return better
+            return PathPlan(0.9, {"risk": dict(risk, weight=1.0)})
+
+    search = Search(None, scene, max_solves=1000)
+    assert budget_chains.obstacles_by_risk(scene, start) == [2, 4, 0, 1, 3]
+    assert search.factor_search(start, scene, lambda plan: True, 1000) is better
+    assert len(set(solved)) == len(solved)  # no trial twice from one plan
+    steps = [step]
+    while math.sqrt(steps[-1]) >= budget.FACTOR_STEP_MIN:
+        steps.append(math.sqrt(steps[-1]))
+    # pass 1: 2, 2, 4, 4, 0 (kept), 1, 1, 3, 3; pass 2: 2, 2, 4, 4, 0, 0; then 10 a pass
+    assert search.solves == len(solved) == 9 + 6 + 10 * (len(steps) - 1)
+    second = [factors for _start, factors in solved[9:15]]
+    assert [int(np.flatnonzero(np.asarray(f) != np.array([step, 1, 1, 1, 1]))[0]) for f in second] == [2, 2, 4, 4, 0, 0]
 
 
 def test_the_factor_search_also_runs_from_each_other_relevance_with_the_solves_left(planner, monkeypatch):
