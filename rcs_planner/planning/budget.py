@@ -37,14 +37,14 @@ Every solved plan is priced by its exact collision probability
   budgets tried; from alpha = 100 on, in none.) From the best plan, a coordinate search on a log
   scale sets one weight factor per obstacle (``risk.obstacle_weight_factors``): each factor in turn
   is multiplied and divided by a step (first :data:`FACTOR_STEP`), a change is kept when the exact
-  P_c falls, and the step shrinks to its square root after a pass that kept nothing. It runs from
-  the best plan, and also from the guided chains' best when that is another path (a trial already
-  solved from the same plan is not solved again: the pass after a kept change would repeat the
-  trials that followed it); then, with the
-  solves those leave, from the best plan of each other relevance (the factors reshape the
-  penalties differently, and the better start before the search need not be the better one after
-  it). Which obstacle deserves how much of the penalty depends on when and how near the
-  path passes it, which no fixed weighting captures on every layout.
+  P_c falls, and the step shrinks to its square root after a pass that kept nothing (a trial
+  already solved from the same plan is not solved again: the pass after a kept change would repeat
+  those that followed it). It runs from the best plan, and also from the guided chains' best when
+  that is another path; then, with the solves those leave, from the best plan of each other
+  relevance (the factors reshape the penalties differently, and the better start before the
+  search need not be the better one after it). Which obstacle deserves how much of the penalty
+  depends on when and how near the path passes it, which no fixed weighting captures on every
+  layout.
   The factors are visited by each obstacle's own P_c along the start plan, highest first, so that a
   search the bound on solves cuts short has tried the obstacles that carry the risk. (In the
   scene's order, the reference and tuned-on layouts at +10% and +20% lost 0.39 points of the
@@ -516,7 +516,8 @@ class _Search:
     def factor_search(self, found: Plan, bounded: Scene, meets: Callable[[Plan], bool], cap: int) -> Plan:
         """The per-obstacle factors' coordinate search from ``found`` (a solve of ``bounded``), within
         ``cap`` solves in all; the best plan it reaches. Each pass visits the obstacles by their own
-        P_c along ``found``, highest first (:func:`rcs_planner.planning.budget_chains.obstacles_by_risk`)."""
+        P_c along ``found``, highest first (:func:`rcs_planner.planning.budget_chains.obstacles_by_risk`),
+        and skips the trials already solved from the plan it now starts from."""
         r = found.settings["risk"]
         scene = bounded.with_risk(weight=r["weight"], **{k: r[k] for k in TIME_WEIGHT_KEYS})
         factors = np.ones(len(self.scene.obstacles))
