@@ -339,8 +339,8 @@ def test_the_factor_search_visits_obstacles_by_their_own_risk_highest_first():
 
 def test_the_factor_search_solves_no_trial_twice_from_the_same_plan():
     """After a kept change the next pass starts over, but the trials that followed the change in the
-    last pass were solved from the same plan already: they are not solved again. Two obstacles of
-    five, visited 2, 4, 0, 1, 3: the first pass keeps obstacle 0's factor times the step, so the
+    last pass were solved from the same plan already: they are not solved again. Five obstacles,
+    visited 2, 4, 0, 1, 3: the first pass keeps obstacle 0's factor times the step, so the
     trials of obstacles 1 and 3 that follow it are from the plan kept, and the second pass (which
     keeps nothing) solves only those of 2, 4 and 0 again; the passes at the smaller steps solve
     all ten."""
