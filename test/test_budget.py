@@ -380,9 +380,9 @@ def test_the_factor_search_solves_no_trial_twice_from_the_same_plan():
 
 
 def test_the_factor_search_also_runs_from_each_other_relevance_with_the_solves_left(planner, monkeypatch):
-    """After the factor searches from the best plan (and the guided chains' best), one runs from the
-    best plan of each other relevance (track and spread relevance), within the solves left; the best
-    plan of all wins."""
+    """After the factor searches from the best plan (and the guided chains' best), each run until its
+    step is spent, one runs from the best plan of each other relevance (track and spread relevance),
+    within its share of the solves left; the best plan of all wins."""
     scene = {layout.name: layout for layout in tuning_layouts()}["fast"]
     calls = []
     factor_search = budget._Search.factor_search
@@ -406,8 +406,11 @@ def test_the_factor_search_also_runs_from_each_other_relevance_with_the_solves_l
     same = [p for p in first["candidates"]
             if budget_variants.relevance_of(p) == budget_variants.relevance_of(last["start"])]
     assert last["start"] is min(same, key=lambda p: (p.collision_probability, p.travel_time))
-    # each search keeps to its share of the bound, and the last one takes what the others left
+    # the search from the best plan may spend every solve left (it runs until its step is spent), each
+    # later one keeps to its share of the bound, and the last one takes what the others left
+    assert first["cap"] == budget.MAX_SOLVES
     assert all(c["after"] <= c["cap"] <= budget.MAX_SOLVES for c in calls)
+    assert all(c["before"] == previous["after"] for previous, c in zip(calls, calls[1:]))
     assert last["cap"] == budget.MAX_SOLVES and last["before"] == calls[-2]["after"]
     assert found.solves <= budget.MAX_SOLVES
     assert found.plan.collision_probability == min(c["got"].collision_probability for c in calls)

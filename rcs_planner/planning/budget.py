@@ -39,12 +39,15 @@ Every solved plan is priced by its exact collision probability
   is multiplied and divided by a step (first :data:`FACTOR_STEP`), a change is kept when the exact
   P_c falls, and the step shrinks to its square root after a pass that kept nothing (a trial
   already solved from the same plan is not solved again: the pass after a kept change would repeat
-  those that followed it). It runs from the best plan, and also from the guided chains' best when
-  that is another path; then, with the solves those leave, from the best plan of each other
-  relevance (the factors reshape the penalties differently, and the better start before the
-  search need not be the better one after it). Which obstacle deserves how much of the penalty
-  depends on when and how near the path passes it, which no fixed weighting captures on every
-  layout.
+  those that followed it). It runs from the best plan until its step is spent (or the bound on
+  solves), then in the same way from the guided chains' best when that is another path; then, with
+  the solves those leave, shared, from the best plan of each other relevance (the factors reshape
+  the penalties differently, and the better start before the search need not be the better one
+  after it). (Halving the solves left between the first two starts cut the search from the best
+  plan short on N = 10: finishing it first gave a safer plan in 6 of the 12 reference and tuned-on
+  searches tried that reach the bound, at +5% to +30%, and a riskier one in none.) Which obstacle
+  deserves how much of the penalty depends on when and how near the path passes it, which no fixed
+  weighting captures on every layout.
   The factors are visited by each obstacle's own P_c along the start plan, highest first, so that a
   search the bound on solves cuts short has tried the obstacles that carry the risk. (In the
   scene's order, the reference and tuned-on layouts at +10% and +20% lost 0.39 points of the
@@ -442,9 +445,9 @@ class _Search:
     def lowest_risk(self, nominal: Plan, bound: float, meets: Callable[[Plan], bool]) -> Plan | None:
         """The time budget: chains with the travel time bounded by ``bound`` (halved from rung
         :data:`HALVE_FROM`), then a second guide, then the per-obstacle factors' coordinate search
-        from the best plan, and from the guided chains' best when that is another path (the solves
-        left are shared between the two), then from the best plan of each relevance
-        (:data:`budget_variants.RELEVANCES`) that is another path still, with the solves those leave. The second
+        from the best plan, and then from the guided chains' best when that is another path (each until
+        its step is spent, or the bound), then from the best plan of each relevance
+        (:data:`budget_variants.RELEVANCES`) that is another path still, sharing the solves those leave. The second
         guide is the quick limit search again, seeded with the best plan: when it finds a safer
         path, one more guided chain per variant climbs from that path."""
         def best(plans: list[Plan]) -> Plan | None:
@@ -476,10 +479,12 @@ class _Search:
         penalized = [plan for plan in self.candidates if plan.settings["risk"]["weight"] > 0.0]
         more = [best([plan for plan in penalized if relevance_of(plan) == relevance])
                 for relevance in budget_variants.RELEVANCES]
-        for group in (starts, other_paths(more, starts)):
-            for k, start in enumerate(group):
-                share = (self.max_solves - self.solves) // (len(group) - k)
-                self.factor_search(start, bounded, meets, self.solves + share)
+        for start in starts:  # each until its step is spent, or the bound
+            self.factor_search(start, bounded, meets, self.max_solves)
+        others = other_paths(more, starts)
+        for k, start in enumerate(others):  # the solves left, shared
+            share = (self.max_solves - self.solves) // (len(others) - k)
+            self.factor_search(start, bounded, meets, self.solves + share)
         return best(self.candidates)
 
     def fitted(self, guide: Guess, bounded: Scene) -> None:

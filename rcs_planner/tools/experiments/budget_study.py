@@ -120,7 +120,10 @@ def unseen_layouts() -> list[Scene]:
     :func:`held_out_layouts` were spent (their results, ``crowd``'s below 90% among them, were known).
     Only their nominal plans had been computed when they were fixed: each was to be kept if its
     nominal plan's exact P_c lay between 0.1 and 0.9, and all four did. No setting of the search was
-    chosen with their results in view. Static obstacles among crossing ones; obstacles that come from
+    chosen with their results in view. The search changed twice since, in how its factor searches spend
+    their solves (no trial solved twice from the same plan; the search from the best plan runs until
+    its step is spent before the others share the solves left), both chosen on the reference and
+    tuned-on layouts. Static obstacles among crossing ones; obstacles that come from
     ahead across the axis, moving against the robot; five crossings, before and after the straight run
     passes; obstacles moving along the axis, which the robot overtakes, between two crossing ones."""
     oncoming = [Obstacle((1.4 * t, 0.25 * t * s), (-0.4, -0.25 * s), (0.0, 0.1), id=str(i))

@@ -86,8 +86,9 @@ LAYOUT_SETS = {
              "never seen, but the search's settings were since chosen with them in view)",
     "held_out": "layouts held out from the budget search's design ({names}: used to choose none of its "
                 "settings; `budget_study.held_out_layouts` says when each was fixed)",
-    "unseen": "layouts fixed after the budget search's last change ({names}: no search had run on them "
-              "before; `budget_study.unseen_layouts`)",
+    "unseen": "layouts fixed after every setting of the budget search was chosen ({names}: no search had run on "
+              "them before; `budget_study.unseen_layouts` names the two changes since, chosen on the reference and "
+              "tuned-on layouts)",
 }
 
 
@@ -172,10 +173,11 @@ def prose_limits(h: dict) -> str:
         "RCS optimum of those weights near it (section 7 tests which paths such weights can make). From the "
         "best plan, and "
         "from the best plan of the guided chains when that is another "
-        "path (the two share the solves left), a coordinate search then sets a weight factor per obstacle (the variant "
+        "path, a coordinate search then sets a weight factor per obstacle (the variant "
         "`risk.obstacle_weight_factors`, Q = alpha diag(w_i f_i)), visiting the obstacles by their own exact P_c "
-        "along its start plan, highest first, and keeping a change when the exact P_c falls; "
-        "with the solves those searches leave, the same search runs from the best plan of each other relevance "
+        "along its start plan, highest first, keeping a change when the exact P_c falls, and running until its "
+        "step is spent or the bound on solves is reached; with the solves those two searches leave, shared, the same "
+        "search runs from the best plan of each other relevance "
         "(below), since the better start before the search is not always the better one after it. Each "
         "weighting is searched with three relevances. The paper's; the track relevance (the variant "
         "`risk.track_relevance`), "
