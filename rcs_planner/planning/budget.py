@@ -45,7 +45,8 @@ Every solved plan is priced by its exact collision probability
   the penalties differently, and the better start before the search need not be the better one
   after it). (Halving the solves left between the first two starts cut the search from the best
   plan short on N = 10: finishing it first gave a safer plan in 6 of the 12 reference and tuned-on
-  searches tried that reach the bound, at +5% to +30%, and a riskier one in none.) Which obstacle
+  searches tried that reach the bound, at +5% to +30%, and a riskier one in none; over the study's
+  148 budget rows, 16 safer and one riskier, N = 10 at sigma = 0.1 and +5%.) Which obstacle
   deserves how much of the penalty depends on when and how near the path passes it, which no fixed
   weighting captures on every layout.
   The factors are visited by each obstacle's own P_c along the start plan, highest first, so that a
