@@ -127,8 +127,13 @@ BOUNDED_LADDER = (1.0, 10.0, 100.0, 1000.0)
 #: the largest weight a time budget's chain climbs to, by factors of 10 after the ladder, while it
 #: leaves more than the share UNSPENT of the budget unspent
 MAX_WEIGHT, UNSPENT = 1e6, 1e-3
-#: the first step of the per-obstacle factors' coordinate search, and the step at which it stops
-FACTOR_STEP, FACTOR_STEP_MIN = 3.0, 1.2
+#: the first step of the per-obstacle factors' coordinate search, and the step below which it stops
+#: (steps 3, 1.73, 1.32 and 1.15. Stopping below 1.2, before the last of them, was riskier in 10 of
+#: the 15 reference and tuned-on searches that reach the bound on solves at +5% to +30%, by up to
+#: 7e-4 in P_c (N = 10 at sigma = 0.1 and +10%), the same in 3, and safer in 2: ``late`` at +5%, by
+#: 3e-4, where the guided start, which the finer step leaves fewer solves, found the better plan, and
+#: N = 5 at sigma = 0.1 and +30%, by 7e-7)
+FACTOR_STEP, FACTOR_STEP_MIN = 3.0, 1.1
 #: how far under the budget the travel time is bounded, so that the solver's tolerance keeps it
 BOUND_MARGIN = 1e-6
 #: lateral offsets of the swing guesses, in safe distances
