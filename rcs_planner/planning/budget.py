@@ -132,7 +132,8 @@ MAX_WEIGHT, UNSPENT = 1e6, 1e-3
 #: the 15 reference and tuned-on searches that reach the bound on solves at +5% to +30%, by up to
 #: 7e-4 in P_c (N = 10 at sigma = 0.1 and +10%), the same in 3, and safer in 2: ``late`` at +5%, by
 #: 3e-4, where the guided start, which the finer step leaves fewer solves, found the better plan, and
-#: N = 5 at sigma = 0.1 and +30%, by 7e-7)
+#: N = 5 at sigma = 0.1 and +30%, by 7e-7. Over the study's 148 budget rows, the finer step gave 100
+#: safer plans and 8 riskier ones, the most N = 5 at +26%, by 1.3e-3.)
 FACTOR_STEP, FACTOR_STEP_MIN = 3.0, 1.1
 #: how far under the budget the travel time is bounded, so that the solver's tolerance keeps it
 BOUND_MARGIN = 1e-6
