@@ -253,10 +253,20 @@ def test_a_second_guide_is_seeded_with_the_best_plan_of_the_ladder(planner, scen
 
 def test_time_weights_are_fitted_to_the_limit_path_from_the_best_plan(planner, scene, monkeypatch):
     """After the chains, the limit search without its polish runs from the best plan; time weights fitted
-    to its path give one solve per relevance from it, and a factor search from such a plan keeps its
-    time weights."""
-    fits, searches = [], []
+    to its path give up to FIT_PASSES solves per relevance from it, the first fitted to the path and
+    each next one to the target moved by the last plan's miss; a factor search from such a plan keeps
+    its time weights."""
+    fits, searches, targets, moves = [], [], [], []
     fitted, factor_search = budget._Search.fitted, budget._Search.factor_search
+    fit, precompensated = budget.fit_time_weights, budget.precompensated
+
+    def spy_fit(fit_scene, t, xy):
+        targets.append(np.array(xy, float))
+        return fit(fit_scene, t, xy)
+
+    def spy_move(target, aim, reached):
+        moves.append((np.array(target), np.array(aim), np.array(reached)))
+        return precompensated(target, aim, reached)
 
     def spy_fitted(self, guide, bounded):
         before = len(self.candidates)
@@ -271,10 +281,32 @@ def test_time_weights_are_fitted_to_the_limit_path_from_the_best_plan(planner, s
 
     monkeypatch.setattr(budget._Search, "fitted", spy_fitted)
     monkeypatch.setattr(budget._Search, "factor_search", spy_factors)
+    monkeypatch.setattr(budget, "fit_time_weights", spy_fit)
+    monkeypatch.setattr(budget, "precompensated", spy_move)
     found = plan_within_budget(planner, scene, time_budget=1.1)
     assert found.status == "solved" and len(fits) == 1
     guide, plans = fits[0]
-    assert 1 <= len(plans) <= len(budget_variants.RELEVANCES)
+    assert 1 <= len(plans) <= budget.FIT_PASSES * len(budget_variants.RELEVANCES)
+    # each solved plan moves its relevance's target by its miss, and the next fit is to the moved target
+    aim = np.asarray(guide.x)[:, :2]
+    t = np.linspace(0.0, float(guide.T), planner.settings.intervals + 1)
+    assert len(moves) == len(plans)
+    passes: dict = {}
+    for plan, (target, to, reached) in zip(plans, moves):
+        np.testing.assert_array_equal(to, aim)
+        np.testing.assert_allclose(reached, plan.position_at(t * plan.travel_time / t[-1]))
+        assert any(np.array_equal(target, fitted_to) for fitted_to in targets)
+        done = passes.setdefault(budget_variants.relevance_of(plan), [])
+        if not done:  # the first pass of a relevance: the path itself
+            np.testing.assert_array_equal(target, aim)
+        else:
+            expected = done[-1][0] + aim - done[-1][1]
+            expected[[0, -1]] = aim[[0, -1]]
+            np.testing.assert_allclose(target, expected)
+        done.append((target, reached))
+    assert set(passes) <= set(budget_variants.RELEVANCES)
+    assert max(len(done) for done in passes.values()) > 1
+    assert all(len(done) <= budget.FIT_PASSES for done in passes.values())
     for plan in plans:
         r = plan.settings["risk"]
         assert r["weight"] == 1.0 and r["obstacle_weights"] == "uniform" and r["obstacle_weight_factors"] is None

@@ -9,7 +9,13 @@ import pytest
 
 from rcs_planner.planning.budget import BudgetResult
 from rcs_planner.planning.guesses import path_guess
-from rcs_planner.planning.penalty import _FIT_QPS, _least_squares_qp, fit_time_weights, time_weight
+from rcs_planner.planning.penalty import (
+    _FIT_QPS,
+    _least_squares_qp,
+    fit_time_weights,
+    precompensated,
+    time_weight,
+)
 from rcs_planner.planning.planner import PlannerSettings, ScenePlanner, plan_risk
 from rcs_planner.planning.scene import SceneError, validate_scene
 from rcs_planner.ros.worker import budget_risk
@@ -83,6 +89,22 @@ def test_the_fit_to_a_solved_plan_makes_it_again(planner, bounded, variant):
     assert np.max(np.abs(again.positions[:, :2] - plan.positions[:, :2])) < 0.05
     base = scenario("multi_n3")
     assert plan_risk(base, again) == pytest.approx(plan_risk(base, plan), rel=0.01)
+
+
+def test_precompensation_moves_the_target_by_the_miss_and_keeps_the_ends():
+    """A solve that lands c off the inner knots of whatever path it is fitted to is undone in one
+    step: the next target, plus c, is the aim; a solve that lands on the aim leaves the target as it is."""
+    rng = np.random.default_rng(3)
+    aim = np.cumsum(rng.uniform(0.0, 1.0, (41, 2)), axis=0)
+    c = np.array([0.3, -0.2])
+    target = aim + rng.normal(0.0, 0.1, aim.shape)
+    reached = target + c
+    reached[[0, -1]] = aim[[0, -1]]
+    moved = precompensated(target, aim, reached)
+    np.testing.assert_allclose(moved[1:-1] + c, aim[1:-1])
+    np.testing.assert_array_equal(moved[[0, -1]], aim[[0, -1]])
+    np.testing.assert_allclose(precompensated(moved, aim, aim), np.vstack([aim[:1], moved[1:-1], aim[-1:]]))
+    assert not np.shares_memory(moved, target)
 
 
 def _fit_qp(seed: int = 0, m: int = 40, tensions: int = 12):

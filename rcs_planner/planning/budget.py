@@ -13,8 +13,9 @@ the ladder a second guide: the same search seeded with the best plan so far. The
 without its stochastic polish (:data:`FIT_SEARCH`) runs from the best plan, and for each relevance
 one solve starts from its path with time-varying obstacle weights fitted to it
 (``risk.time_weights``, :func:`rcs_planner.planning.penalty.fit_time_weights`: the weights that make
-that path as near an RCS optimum as they can; :meth:`_Search.fitted`); a factor search from such a
-plan keeps its time weights. There is one set of
+that path as near an RCS optimum as they can; :meth:`_Search.fitted`), and three times more with
+weights fitted to that path moved against where the last solve landed; a factor search from such a plan
+keeps its time weights. There is one set of
 chains for each variant of the penalty (:func:`variants`: the scene's own first), and a chain that
 reaches the path of another of its set is dropped. The variants are each
 per-obstacle weighting (``risk.obstacle_weights``) with each of three relevances
@@ -106,7 +107,7 @@ from rcs_planner.planning.budget_variants import (
 from rcs_planner.planning.exact_risk import exactly_computable
 from rcs_planner.planning.guesses import path_guess, swing_guesses
 from rcs_planner.planning.limit import RiskLimit, risk_limit
-from rcs_planner.planning.penalty import fit_time_weights
+from rcs_planner.planning.penalty import fit_time_weights, precompensated
 from rcs_planner.planning.plan import Plan
 from rcs_planner.planning.planner import ScenePlanner, attach_risk
 from rcs_planner.planning.scene import TRACK_WIDTH, Scene
@@ -149,6 +150,14 @@ GUIDE_SEARCH = {"offsets": 21, "fractions": 5, "waypoints": (9, 17), "refine": 5
 #: the limit search whose path the time weights are fitted to (:meth:`_Search.fitted`), seeded with the
 #: best plan: the limit search without its stochastic polish
 FIT_SEARCH = {"trials": 0}
+#: the fits of time weights to that path per relevance, each with one solve (:meth:`_Search.fitted`):
+#: after the first, the fit's target is moved by the last solve's miss. (On the 15 reference and
+#: tuned-on searches that reach the bound on solves at +5% to +30%, 4 passes instead of 1 gave a safer
+#: plan in 10, by up to 0.093 in P_c (N = 10 at sigma = 0.1 and +5%), 4.1e-3 (N = 10 at +20%) and
+#: 1.2e-3 (N = 10 at +30%), the same in 1 and a riskier one in 4, by up to 1.0e-3 (N = 10 at
+#: sigma = 0.1 and +10%); 3 passes: 8 safer, 3 riskier; 2 passes: 6 safer, 5 riskier. On 4 of them,
+#: the last pass's miss was below the first's for 9 of the 11 relevances fitted.)
+FIT_PASSES = 4
 #: from this rung of :data:`BOUNDED_LADDER` on (alpha = 100), only the better half of a time budget's
 #: unguided chains still climbing, by exact P_c within the budget, climbs each rung (successive
 #: halving): the solves saved go to the second guide and the factor searches
@@ -495,20 +504,26 @@ class _Search:
         return best(self.candidates)
 
     def fitted(self, guide: Guess, bounded: Scene) -> None:
-        """For each relevance (:data:`budget_variants.RELEVANCES`): time weights fitted to the ``guide`` path
-        (:func:`rcs_planner.planning.penalty.fit_time_weights`, which makes it as near an RCS optimum
-        as they can), and one solve of ``bounded`` with them from the guide (uniform obstacle
-        weighting, alpha 1: the weights hold the penalty's whole weight)."""
+        """For each relevance (:data:`budget_variants.RELEVANCES`), :data:`FIT_PASSES` times: time
+        weights fitted to a target path (:func:`rcs_planner.planning.penalty.fit_time_weights`, which
+        makes it as near an RCS optimum as they can), and one solve of ``bounded`` with them from the
+        guide (uniform obstacle weighting, alpha 1: the weights hold the penalty's whole weight). The
+        first target is the ``guide`` path, each next one that target pre-compensated by how far the
+        solve's plan landed from the guide (:func:`rcs_planner.planning.penalty.precompensated`)."""
         t = np.linspace(0.0, float(guide.T), self.planner.settings.intervals + 1)
+        aim = np.asarray(guide.x)[:, :2]
         for track, spread, width in budget_variants.RELEVANCES:
-            if self.spent:
-                return
             uniform = variant("uniform", track, spread, width)
-            scene = bounded.with_risk(weight=1.0, **uniform)
-            self.check()  # a fit takes seconds on N = 10
-            fit = fit_time_weights(scene, t, np.asarray(guide.x)[:, :2])
-            if fit is not None:
-                self.solve(scene.with_risk(**fit.settings()), uniform, guess=guide)
+            scene, target = bounded.with_risk(weight=1.0, **uniform), aim
+            for _ in range(FIT_PASSES):
+                if self.spent:
+                    return
+                self.check()  # a fit takes seconds on N = 10
+                fit = fit_time_weights(scene, t, target)
+                plan = None if fit is None else self.solve(scene.with_risk(**fit.settings()), uniform, guess=guide)
+                if plan is None or not plan.solved:
+                    break
+                target = precompensated(target, aim, plan.position_at(t * (plan.travel_time / t[-1])))
 
     def ascend(self, chains: list["Chain"], bounded: Scene, meets: Callable[[Plan], bool], bound: float) -> None:
         """A time budget's ``chains`` up :data:`BOUNDED_LADDER` (halved from rung :data:`HALVE_FROM`),

@@ -38,7 +38,7 @@ from rcs_planner.planning.obstacles import crossing_weights, spread_rates, track
 from rcs_planner.planning.scene import Scene
 
 __all__ = ["POINTS", "TENSION", "TimeWeights", "distance_terms", "fit_time_weights", "knot_gradients",
-           "obstacle_weights", "penalty_terms", "time_weight"]
+           "obstacle_weights", "penalty_terms", "precompensated", "time_weight"]
 
 #: the multipliers of the speed bound in a fit: TENSION[0] N / v_max in all over the N segments, so
 #: that the bound on the travel time binds, and at least TENSION[1] of their mean on each segment
@@ -209,6 +209,19 @@ def fit_time_weights(scene: Scene, t: np.ndarray, xy: np.ndarray) -> TimeWeights
     W = np.maximum(x[: n * knots], 0.0).reshape(n, knots)
     values = tuple(tuple(float(v) for v in row) for row in np.sqrt(W))
     return TimeWeights(values, 0.0, step, float(np.linalg.norm(A @ x)) / size if size > 0 else 0.0)
+
+
+def precompensated(target: np.ndarray, aim: np.ndarray, reached: np.ndarray) -> np.ndarray:
+    """The next path to fit time weights to, when the RCS optimum of the weights fitted to ``target``
+    lies at ``reached`` instead of at the ``aim`` path (positions at the same knots, (K, 2)):
+    ``target`` moved by the miss, ``aim - reached``, with the ends kept where ``aim`` has them. The
+    fit is inexact, so a solve from the path drifts; where the drift is the same for a nearby target,
+    the optimum of the weights fitted to the moved one is the aim (a step of iterative learning
+    control). Where it is not (the solve finds another local optimum), the moved target still gives
+    weights of the path's shape that differ from the first."""
+    out = np.asarray(target, float) + (np.asarray(aim, float) - np.asarray(reached, float))
+    out[[0, -1]] = np.asarray(aim, float)[[0, -1]]
+    return out
 
 
 #: the QP solvers of the fit, in the order tried, with their options: daqp (dense active set) solves the

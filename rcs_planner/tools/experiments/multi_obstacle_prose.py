@@ -88,7 +88,7 @@ LAYOUT_SETS = {
                 "settings; `budget_study.held_out_layouts` says when each was fixed, and what was seen of them "
                 "before a change)",
     "unseen": "layouts fixed after every setting of the budget search was chosen ({names}: no search had run on "
-              "them before; `budget_study.unseen_layouts` names the three changes since, chosen on the reference and "
+              "them before; `budget_study.unseen_layouts` names the four changes since, chosen on the reference and "
               "tuned-on layouts)",
 }
 
@@ -171,8 +171,10 @@ def prose_limits(h: dict) -> str:
         "the plan's knot times; `rcs_planner.planning.penalty.fit_time_weights`). The fit is inverse optimal "
         "control: the least-squares solution of the KKT equations of the problem at that path, in nonnegative "
         "weights and in multipliers of the speed bound bounded below; one solve from the path then finds the "
-        "RCS optimum of those weights near it (section 7 tests which paths such weights can make). From the "
-        "best plan, and "
+        "RCS optimum of those weights near it (section 7 tests which paths such weights can make). The fit is "
+        "inexact, so that optimum misses the path; the search fits and solves three times more, each time to "
+        "the last target moved by the last miss (`FIT_PASSES`, a step of iterative learning control: were "
+        "the miss the same for the moved target, its optimum would be the path). From the best plan, and "
         "from the best plan of the guided chains when that is another "
         "path, a coordinate search then sets a weight factor per obstacle (the variant "
         "`risk.obstacle_weight_factors`, Q = alpha diag(w_i f_i)), visiting the obstacles by their own exact P_c "
