@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import math
 
+from rcs_planner.planning.budget import FIT_PASSES
 from rcs_planner.planning.budget_variants import SEARCH_SPREAD, SEARCH_TRACK_WIDTH
 from rcs_planner.planning.limit import polish_stages
 from rcs_planner.planning.scene import TRACK_WIDTH
@@ -172,8 +173,8 @@ def prose_limits(h: dict) -> str:
         "control: the least-squares solution of the KKT equations of the problem at that path, in nonnegative "
         "weights and in multipliers of the speed bound bounded below; one solve from the path then finds the "
         "RCS optimum of those weights near it (section 7 tests which paths such weights can make). The fit is "
-        "inexact, so that optimum misses the path; the search fits and solves three times more, each time to "
-        "the last target moved by the last miss (`FIT_PASSES`, a step of iterative learning control: were "
+        f"inexact, so that optimum misses the path; the search fits and solves {FIT_PASSES - 1} times more, "
+        "each time to the last target moved by the last miss (`FIT_PASSES`, a step of iterative learning control: were "
         "the miss the same for the moved target, its optimum would be the path). From the best plan, and "
         "from the best plan of the guided chains when that is another "
         "path, a coordinate search then sets a weight factor per obstacle (the variant "
