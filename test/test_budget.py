@@ -16,7 +16,7 @@ from rcs_planner.planning.exact_risk import exact_collision_probability
 from rcs_planner.planning.guesses import path_guess
 from rcs_planner.planning.limit import risk_limit, risk_lower_bound
 from rcs_planner.planning.planner import PlannerSettings, ScenePlanner, time_bounds
-from rcs_planner.planning.scene import Agent, Obstacle, Scene, SceneError, load_scene, scenario_dir
+from rcs_planner.planning.scene import TRACK_WIDTH, Agent, Obstacle, Scene, SceneError, load_scene, scenario_dir
 from rcs_planner.ros.scheduler import Ticket
 from rcs_planner.ros.worker import PlanJob, PlanningWorker, budget_risk
 from rcs_planner.tools.experiments.budget_study import tuning_layouts
@@ -135,8 +135,8 @@ def test_a_chain_with_time_unspent_at_the_top_rung_climbs_on(planner, monkeypatc
     of one obstacle: the chains climb on by factors of 10, the chosen plan spends the budget (or has
     reached the largest weight) and is safer than every plan of the ladder. (The solves with time
     weights fitted to a path, which give the chosen plan here, are left out: this is the ladder's test.)"""
-    monkeypatch.setattr(budget_variants, "RELEVANCES", ((True, 0.0, budget.TRACK_WIDTH),))
-    monkeypatch.setattr(budget._Search, "fitted", lambda self, guide, bounded: None)
+    monkeypatch.setattr(budget_variants, "RELEVANCES", ((True, 0.0, TRACK_WIDTH),))
+    monkeypatch.setattr(budget._Search, "fitted", lambda self, guide, bounded: [])
     obstacle = Obstacle((8.0, 13.0), (0.25, 0.0), (0.1, 0.0), id="a")  # a horizontal track, y = 13
     scene = Scene(agent=Agent(start=(0.0, 0.0), goal=(21.0, 21.0)), obstacles=(obstacle,)).with_risk(
         track_relevance=True)
@@ -237,9 +237,9 @@ def test_a_second_guide_is_seeded_with_the_best_plan_of_the_ladder(planner, scen
     monkeypatch.setattr(budget._Search, "safest_path", spy_safest)
     monkeypatch.setattr(budget._Search, "guided", spy_guided)
     found = plan_within_budget(planner, scene, time_budget=1.1)
-    # the first guide, the second one, and the path the time weights are fitted to (its own search)
-    assert found.status == "solved" and len(calls) == 3 and calls[0][0] == []
-    assert calls[0][3] == calls[1][3] == {} and calls[2][3] == budget.FIT_SEARCH
+    # the first guide, the second one, and the paths the time weights are fitted to (their own search)
+    assert found.status == "solved" and len(calls) >= 3 and calls[0][0] == []
+    assert calls[0][3] == calls[1][3] == {} and all(call[3] == budget.FIT_SEARCH for call in calls[2:])
     (seed_t, seed_xy), = calls[1][0]
     best, second = calls[1][1], calls[1][2]
     np.testing.assert_array_equal(seed_t, best.t)
@@ -255,7 +255,7 @@ def test_time_weights_are_fitted_to_the_limit_path_from_the_best_plan(planner, s
     """After the chains, the limit search without its polish runs from the best plan; time weights fitted
     to its path give up to FIT_PASSES solves per relevance from it, the first fitted to the path and
     each next one to the target moved by the last plan's miss; a factor search from such a plan keeps
-    its time weights."""
+    its time weights. So in every round of fits."""
     fits, searches, targets, moves = [], [], [], []
     fitted, factor_search = budget._Search.fitted, budget._Search.factor_search
     fit, precompensated = budget.fit_time_weights, budget.precompensated
@@ -269,9 +269,13 @@ def test_time_weights_are_fitted_to_the_limit_path_from_the_best_plan(planner, s
         return precompensated(target, aim, reached)
 
     def spy_fitted(self, guide, bounded):
-        before = len(self.candidates)
-        fitted(self, guide, bounded)
-        fits.append((guide, self.candidates[before:]))
+        before, moved = len(self.candidates), len(moves)
+        plans = fitted(self, guide, bounded)
+        # what it returns is what it solved
+        assert len(plans) == len(self.candidates) - before
+        assert all(a is b for a, b in zip(plans, self.candidates[before:]))
+        fits.append((guide, plans, moves[moved:]))
+        return plans
 
     def spy_factors(self, found, bounded, meets, cap):
         before = len(self.candidates)
@@ -284,41 +288,100 @@ def test_time_weights_are_fitted_to_the_limit_path_from_the_best_plan(planner, s
     monkeypatch.setattr(budget, "fit_time_weights", spy_fit)
     monkeypatch.setattr(budget, "precompensated", spy_move)
     found = plan_within_budget(planner, scene, time_budget=1.1)
-    assert found.status == "solved" and len(fits) == 1
-    guide, plans = fits[0]
-    assert 1 <= len(plans) <= budget.FIT_PASSES * len(budget_variants.RELEVANCES)
-    # each solved plan moves its relevance's target by its miss, and the next fit is to the moved target
-    aim = np.asarray(guide.x)[:, :2]
-    t = np.linspace(0.0, float(guide.T), planner.settings.intervals + 1)
-    assert len(moves) == len(plans)
-    passes: dict = {}
-    for plan, (target, to, reached) in zip(plans, moves):
-        np.testing.assert_array_equal(to, aim)
-        np.testing.assert_allclose(reached, plan.position_at(t * plan.travel_time / t[-1]))
-        assert any(np.array_equal(target, fitted_to) for fitted_to in targets)
-        done = passes.setdefault(budget_variants.relevance_of(plan), [])
-        if not done:  # the first pass of a relevance: the path itself
-            np.testing.assert_array_equal(target, aim)
-        else:
-            expected = done[-1][0] + aim - done[-1][1]
-            expected[[0, -1]] = aim[[0, -1]]
-            np.testing.assert_allclose(target, expected)
-        done.append((target, reached))
-    assert set(passes) <= set(budget_variants.RELEVANCES)
-    assert max(len(done) for done in passes.values()) > 1
-    assert all(len(done) <= budget.FIT_PASSES for done in passes.values())
-    for plan in plans:
-        r = plan.settings["risk"]
-        assert r["weight"] == 1.0 and r["obstacle_weights"] == "uniform" and r["obstacle_weight_factors"] is None
-        assert len(r["time_weights"]) == len(scene.obstacles)
-        assert r["time_weight_step"] == pytest.approx(float(guide.T) / planner.settings.intervals)
-        assert plan.travel_time <= 1.1 * found.nominal_travel_time
+    assert found.status == "solved" and fits
+    most = 0
+    for guide, plans, moved in fits:
+        assert 1 <= len(plans) <= budget.FIT_PASSES * len(budget_variants.RELEVANCES)
+        # each solved plan moves its relevance's target by its miss, and the next fit is to the moved target
+        aim = np.asarray(guide.x)[:, :2]
+        t = np.linspace(0.0, float(guide.T), planner.settings.intervals + 1)
+        assert len(moved) == len(plans)
+        passes: dict = {}
+        for plan, (target, to, reached) in zip(plans, moved):
+            np.testing.assert_array_equal(to, aim)
+            np.testing.assert_allclose(reached, plan.position_at(t * plan.travel_time / t[-1]))
+            assert any(np.array_equal(target, fitted_to) for fitted_to in targets)
+            done = passes.setdefault(budget_variants.relevance_of(plan), [])
+            if not done:  # the first pass of a relevance: the path itself
+                np.testing.assert_array_equal(target, aim)
+            else:
+                expected = done[-1][0] + aim - done[-1][1]
+                expected[[0, -1]] = aim[[0, -1]]
+                np.testing.assert_allclose(target, expected)
+            done.append((target, reached))
+        assert set(passes) <= set(budget_variants.RELEVANCES)
+        assert all(len(done) <= budget.FIT_PASSES for done in passes.values())
+        most = max(most, *(len(done) for done in passes.values()))
+        for plan in plans:
+            r = plan.settings["risk"]
+            assert r["weight"] == 1.0 and r["obstacle_weights"] == "uniform" and r["obstacle_weight_factors"] is None
+            assert len(r["time_weights"]) == len(scene.obstacles)
+            assert r["time_weight_step"] == pytest.approx(float(guide.T) / planner.settings.intervals)
+            assert plan.travel_time <= 1.1 * found.nominal_travel_time
+    assert most > 1
     for start, tried in searches:
         for plan in tried:
             assert plan.settings["risk"]["time_weights"] == start.settings["risk"]["time_weights"]
     if found.time_weights is not None:  # the chosen plan's weights are reported, and kept by its settings
         assert found.report()["time_weights"] == [list(row) for row in found.time_weights]
         assert found.risk_settings(scene)["time_weights"] == found.time_weights
+
+
+def test_fits_and_factor_searches_run_in_rounds_while_one_finds_a_safer_plan(planner, scene, monkeypatch):
+    """The first factor search runs from the best plan after the first fits; then the limit search
+    without its polish runs again, seeded with the best plan so far, and a factor search from the best
+    plan of that round's fits; such rounds follow while the one before found a plan safer than the best
+    before it (or until the bound on solves). Then come the other starts' factor searches."""
+    events = []
+    safest_path, fitted, factor_search = budget._Search.safest_path, budget._Search.fitted, budget._Search.factor_search
+
+    def best(search):
+        within = [p for p in search.candidates if p.travel_time <= 1.1 * search.candidates[0].travel_time]
+        return min(within, key=lambda p: (p.collision_probability, p.travel_time))
+
+    def spy_safest(self, budget_s, seeds=(), **search):
+        if search == budget.FIT_SEARCH:
+            events.append(("path", [np.array(xy) for _t, xy in seeds], best(self)))
+        return safest_path(self, budget_s, seeds, **search)
+
+    def spy_fitted(self, guide, bounded):
+        plans = fitted(self, guide, bounded)
+        events.append(("fit", plans, best(self)))
+        return plans
+
+    def spy_factors(self, found, bounded, meets, cap):
+        got = factor_search(self, found, bounded, meets, cap)
+        events.append(("factors", found, best(self), self.spent))
+        return got
+
+    monkeypatch.setattr(budget._Search, "safest_path", spy_safest)
+    monkeypatch.setattr(budget._Search, "fitted", spy_fitted)
+    monkeypatch.setattr(budget._Search, "factor_search", spy_factors)
+    found = plan_within_budget(planner, scene, time_budget=1.1)
+    assert found.status == "solved"
+    kinds = [e[0] for e in events]
+    rounds = 0
+    while kinds[3 * rounds: 3 * rounds + 3] == ["path", "fit", "factors"]:
+        rounds += 1
+    assert rounds >= 2  # on this layout the second round finds a safer plan
+    assert "path" not in kinds[3 * rounds:] and "fit" not in kinds[3 * rounds:]
+    for k in range(rounds):
+        (_, seeds, before), (_, plans, after_fit), (_, start, after, spent) = events[3 * k: 3 * k + 3]
+        # seeded with the best plan so far
+        assert len(seeds) == 1
+        np.testing.assert_array_equal(seeds[0], before.positions)
+        if k == 0:  # from the best plan of all
+            assert start is after_fit
+        else:  # from the best plan of the round's fits
+            assert start is min([p for p in plans if p.travel_time <= 1.1 * found.nominal_travel_time],
+                                key=lambda p: (p.collision_probability, p.travel_time))
+        if k < rounds - 1:  # a round follows one that found a safer plan
+            assert after.collision_probability < before.collision_probability and not spent
+    # the last round found none, or spent the solves
+    final_before = events[3 * (rounds - 1)][2]
+    final_after, final_spent = events[3 * rounds - 1][2], events[3 * rounds - 1][3]
+    assert final_after is final_before or final_spent
+    assert found.plan.collision_probability <= events[3 * rounds - 1][2].collision_probability
 
 
 @dataclasses.dataclass
@@ -412,12 +475,12 @@ def test_the_factor_search_solves_no_trial_twice_from_the_same_plan():
 
 
 def test_the_factor_search_also_runs_from_each_other_relevance_with_the_solves_left(planner, monkeypatch):
-    """After the factor searches from the best plan (and the guided chains' best), each run until its
-    step is spent, one runs from the best plan of each other relevance (track and spread relevance),
-    within its share of the solves left; the best plan of all wins."""
+    """After the factor searches from the best plan in rounds of fits (and from the guided chains'
+    best), each run until its step is spent, one runs from the best plan of each other relevance
+    (track and spread relevance), within its share of the solves left; the best plan of all wins."""
     scene = {layout.name: layout for layout in tuning_layouts()}["fast"]
-    calls = []
-    factor_search = budget._Search.factor_search
+    calls, rounds = [], []
+    factor_search, fit_rounds = budget._Search.factor_search, budget._Search.fit_rounds
 
     def spy(self, found, bounded, meets, cap):
         calls.append({"start": found, "cap": cap, "before": self.solves,
@@ -426,23 +489,33 @@ def test_the_factor_search_also_runs_from_each_other_relevance_with_the_solves_l
         calls[-1]["after"] = self.solves
         return calls[-1]["got"]
 
+    def spy_rounds(self, *args):
+        starts = fit_rounds(self, *args)
+        rounds.append(len(calls))
+        assert [c["start"] for c in calls] == starts
+        return starts
+
     monkeypatch.setattr(budget._Search, "factor_search", spy)
+    monkeypatch.setattr(budget._Search, "fit_rounds", spy_rounds)
     found = plan_within_budget(planner, scene, time_budget=1.2)
-    assert found.status == "solved" and len(calls) >= 2
-    first = calls[0]
-    # the first search starts from the best plan of the ladder
+    (r,) = rounds
+    assert found.status == "solved" and r >= 1 and len(calls) >= r + 1
+    first, later = calls[0], calls[r:]
+    # the first search starts from the best plan of the ladder and its fits
     assert first["start"] is min(first["candidates"], key=lambda p: (p.collision_probability, p.travel_time))
     relevance = budget_variants.relevance_of(first["start"])
     last = calls[-1]
     assert budget_variants.relevance_of(last["start"]) != relevance
-    same = [p for p in first["candidates"]
+    same = [p for p in later[0]["candidates"]
             if budget_variants.relevance_of(p) == budget_variants.relevance_of(last["start"])]
     assert last["start"] is min(same, key=lambda p: (p.collision_probability, p.travel_time))
-    # the search from the best plan may spend every solve left (it runs until its step is spent), each
+    # the searches of the rounds may spend every solve left (each runs until its step is spent), each
     # later one keeps to its share of the bound, and the last one takes what the others left
-    assert first["cap"] == budget.MAX_SOLVES
+    assert all(c["cap"] == budget.MAX_SOLVES for c in calls[:r])
     assert all(c["after"] <= c["cap"] <= budget.MAX_SOLVES for c in calls)
-    assert all(c["before"] == previous["after"] for previous, c in zip(calls, calls[1:]))
+    assert all(c["before"] >= previous["after"] for previous, c in zip(calls, calls[1:r]))
+    assert all(c["before"] == previous["after"] for previous, c in zip(later, later[1:]))
+    assert later[0]["before"] >= calls[r - 1]["after"]
     assert last["cap"] == budget.MAX_SOLVES and last["before"] == calls[-2]["after"]
     assert found.solves <= budget.MAX_SOLVES
     assert found.plan.collision_probability == min(c["got"].collision_probability for c in calls)

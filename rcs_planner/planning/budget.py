@@ -15,7 +15,7 @@ one solve starts from its path with time-varying obstacle weights fitted to it
 (``risk.time_weights``, :func:`rcs_planner.planning.penalty.fit_time_weights`: the weights that make
 that path as near an RCS optimum as they can; :meth:`_Search.fitted`), and again, :data:`FIT_PASSES`
 times in all, with weights fitted to that path moved against where the last solve landed; a factor
-search from such a plan keeps its time weights. There is one set of
+search from such a plan keeps its time weights, and a safer plan it finds seeds the next round of both. There is one set of
 chains for each variant of the penalty (:func:`variants`: the scene's own first), and a chain that
 reaches the path of another of its set is dropped. The variants are each
 per-obstacle weighting (``risk.obstacle_weights``) with each of three relevances
@@ -41,7 +41,12 @@ Every solved plan is priced by its exact collision probability
   P_c falls, and the step shrinks to its square root after a pass that kept nothing (a trial
   already solved from the same plan is not solved again: the pass after a kept change would repeat
   those that followed it). It runs from the best plan until its step is spent (or the bound on
-  solves), then in the same way from the guided chains' best when that is another path; then, with
+  solves). Then the fit runs again, from the limit search seeded with the new best plan, and the
+  factor search from the best of its plans, in rounds while one finds a safer plan
+  (:meth:`_Search.fit_rounds`). (The factor searches after the first had given the final plan in 1
+  of the 15 reference and tuned-on searches that reach the bound, at +5% to +30%; the rounds gave a
+  safer plan in 7 of them, by up to 4.7e-4 in P_c (N = 5 at sigma = 0.1 and +5%), and a riskier one in
+  none.) Then it runs in the same way from the guided chains' best when that is another path; then, with
   the solves those leave, shared, from the best plan of each other relevance (the factors reshape
   the penalties differently, and the better start before the search need not be the better one
   after it). (Halving the solves left between the first two starts cut the search from the best
@@ -77,7 +82,6 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
 from typing import Callable, Sequence
 
 import numpy as np
@@ -96,6 +100,7 @@ from rcs_planner.planning.budget_chains import (
     time_first,
 )
 from rcs_planner.planning.budget_options import check_risk_budget, check_search_time, check_time_budget
+from rcs_planner.planning.budget_result import BudgetResult, budget_spec
 from rcs_planner.planning.budget_variants import (
     TIME_WEIGHT_KEYS,
     VARIANT_KEYS,
@@ -110,7 +115,7 @@ from rcs_planner.planning.limit import RiskLimit, risk_limit
 from rcs_planner.planning.penalty import fit_time_weights, precompensated
 from rcs_planner.planning.plan import Plan
 from rcs_planner.planning.planner import ScenePlanner, attach_risk
-from rcs_planner.planning.scene import TRACK_WIDTH, Scene
+from rcs_planner.planning.scene import Scene
 
 __all__ = ["INTERRUPTED", "MAX_SOLVES", "RISK_UNATTAINABLE", "BudgetResult", "budget_spec", "check_risk_budget",
            "check_search_time", "check_time_budget", "plan_within_budget"]
@@ -180,101 +185,6 @@ class _Interrupted(Exception):
     def __init__(self, time_limited: bool) -> None:
         super().__init__("time limit" if time_limited else "interrupted")
         self.time_limited = time_limited
-
-
-@dataclass
-class BudgetResult:
-    """The plan chosen for a budget, and how it was found."""
-
-    plan: Plan
-    #: ``solved``, ``risk_unattainable`` (risk budget: the safest plan found misses it),
-    #: ``interrupted`` (ended early: the best plan so far), or the status of the nominal plan when
-    #: that failed
-    status: str
-    weight_used: float
-    nominal_travel_time: float
-    #: ``{"kind": "time" | "risk", "value": F or P}``
-    budget: dict
-    solves: int
-    #: every solved (weight, t_f, P_c) tried, in order
-    tried: list[tuple[float, float, float]] = field(default_factory=list)
-    #: the per-obstacle weighting of the chosen plan (``risk.obstacle_weights``)
-    obstacle_weights: str = "uniform"
-    #: the chosen plan's factor of each obstacle's weight, in the scene's obstacle order (time
-    #: budgets); None: all 1
-    obstacle_weight_factors: tuple[float, ...] | None = None
-    #: the ids of the scene's obstacles, in the same order
-    obstacle_ids: tuple[str, ...] = ()
-    #: the bound of the travel time the chosen plan was solved with (time budgets); None: free
-    travel_time_bound: float | None = None
-    #: whether the chosen plan's penalty has the track relevance (``risk.track_relevance``)
-    track_relevance: bool = False
-    #: the chosen plan's spread relevance k (``risk.relevance_spread``; 0: none)
-    relevance_spread: float = 0.0
-    #: the bound on the search's wall time ended it (``max_time_s``): its best plan so far
-    time_limited: bool = False
-    #: the width of the chosen plan's track relevance (``risk.track_width``), in safe distances
-    track_width: float = TRACK_WIDTH
-    #: the chosen plan's time-varying obstacle weights (``risk.time_weights``, rows in the scene's
-    #: obstacle order; fitted to a path), with the time of the first and the time between two;
-    #: None: none
-    time_weights: tuple[tuple[float, ...], ...] | None = None
-    time_weight_start: float = 0.0
-    time_weight_step: float = 1.0
-
-    def report(self) -> dict:
-        """What the search reports with its plan (JSON types): the budget's kind and value, the
-        solves (and whether its time ran out), and the chosen plan's penalty variant and travel-time
-        bound."""
-        return dict(self.budget, solves=self.solves, time_limited=self.time_limited,
-                    obstacle_weight_factors=None if self.obstacle_weight_factors is None
-                    else list(self.obstacle_weight_factors),
-                    time_weights=None if self.time_weights is None else [list(row) for row in self.time_weights],
-                    time_weight_start=self.time_weight_start, time_weight_step=self.time_weight_step,
-                    travel_time_bound=self.travel_time_bound, **self.variant())
-
-    def variant(self) -> dict:
-        """The chosen plan's penalty variant, by its risk settings (:data:`VARIANT_KEYS`)."""
-        return {k: getattr(self, k) for k in VARIANT_KEYS}
-
-    def risk_settings(self, scene: Scene) -> dict:
-        """The chosen plan's risk settings for :meth:`Scene.with_risk` of ``scene``, a later scene of
-        the same obstacles. Factors and rows of time weights follow the obstacle ids when those are
-        unique (a new obstacle: factor 1, the mean row of time weights), else the obstacle order when
-        the count is the same; else they are dropped. The time weights keep their times: a later scene's caller shifts
-        ``time_weight_start`` by the time since (as it does the travel time bound)."""
-        return {"weight": self.weight_used, "obstacle_weight_factors": self._for(scene, self.obstacle_weight_factors),
-                "time_weights": self._for(scene, self.time_weights), "time_weight_start": self.time_weight_start,
-                "time_weight_step": self.time_weight_step, "travel_time_bound": self.travel_time_bound,
-                **self.variant()}
-
-    def _for(self, scene: Scene, values: tuple | None) -> tuple | None:
-        """Per-obstacle ``values`` (factors, or rows of time weights) for ``scene``'s obstacles: by id
-        when ids are unique, else in order when the count is the same; else None. A new obstacle gets
-        the factor 1, or the mean row of the time weights (fitted weights have their own scale, which
-        a row of 1 would not match)."""
-        if values is None:
-            return None
-        ids = [o.id for o in scene.obstacles]
-        if _unique_ids(self.obstacle_ids) and _unique_ids(ids):
-            by_id = dict(zip(self.obstacle_ids, values))
-            rows = bool(values) and isinstance(values[0], tuple)
-            new = tuple(float(v) for v in np.mean(np.asarray(values, float), axis=0)) if rows else 1.0
-            return tuple(by_id.get(i, new) for i in ids)
-        return tuple(values) if len(ids) == len(values) else None
-
-
-def _unique_ids(ids) -> bool:
-    """Whether obstacle ids are all given and all different."""
-    return all(ids) and len(set(ids)) == len(ids)
-
-
-def budget_spec(time_budget: float | None, risk_budget: float | None) -> dict:
-    """A budget as results and reports give it: ``{"kind": "time", "value": F}``, or without a time
-    budget ``{"kind": "risk", "value": P}``."""
-    if time_budget is not None:
-        return {"kind": "time", "value": time_budget}
-    return {"kind": "risk", "value": risk_budget}
 
 
 def plan_within_budget(planner: ScenePlanner, scene: Scene, *, time_budget: float | None = None,
@@ -484,18 +394,15 @@ class _Search:
             self.ascend(again, bounded, meets, bound)
             chains += again
             found = best(self.candidates)
-        fit_guide = None if self.spent else self.safest_path(bound, seeds=[(found.t, found.positions)], **FIT_SEARCH)
-        if fit_guide is not None:
-            self.fitted(path_guess(self.scene, self.planner.settings.intervals, fit_guide.xy), bounded)
-            found = best(self.candidates)
         guided = best([plan for chain in chains if chain.guided for _w, plan in chain.met])  # alpha >= 1
-        starts = [found, *other_paths([guided], [found])]
+        fitted = self.fit_rounds(found, bound, bounded, meets)
+        starts = [*fitted, *other_paths([guided], fitted)]
         # then, with the solves left, from the best plan of each relevance that is another path:
         # the factors reshape the penalties differently
         penalized = [plan for plan in self.candidates if plan.settings["risk"]["weight"] > 0.0]
         more = [best([plan for plan in penalized if relevance_of(plan) == relevance])
                 for relevance in budget_variants.RELEVANCES]
-        for start in starts:  # each until its step is spent, or the bound
+        for start in starts[len(fitted):]:  # each until its step is spent, or the bound
             self.factor_search(start, bounded, meets, self.max_solves)
         others = other_paths(more, starts)
         for k, start in enumerate(others):  # the solves left, shared
@@ -503,13 +410,38 @@ class _Search:
             self.factor_search(start, bounded, meets, self.solves + share)
         return best(self.candidates)
 
-    def fitted(self, guide: Guess, bounded: Scene) -> None:
+    def fit_rounds(self, found: Plan, bound: float, bounded: Scene, meets: Callable[[Plan], bool]) -> list[Plan]:
+        """Rounds of a fit and a factor search, from ``found``, the best plan of the chains: the limit
+        search without its polish (:data:`FIT_SEARCH`) seeded with the best plan, time weights fitted to
+        its path (:meth:`fitted`), and the factor search, until its step is spent (or the bound), from
+        the best plan in the first round and from the best of the round's fitted plans in each later
+        one. A round follows while the one before found a plan safer than the best before it, and
+        the bound on solves is not reached. The plans the factor searches started from, in order."""
+        starts: list[Plan] = []
+        while not self.spent:
+            path = self.safest_path(bound, seeds=[(found.t, found.positions)], **FIT_SEARCH)
+            plans = [] if path is None else self.fitted(path_guess(self.scene, self.planner.settings.intervals,
+                                                                   path.xy), bounded)
+            start = lowest([plan for plan in (plans if starts else self.candidates) if meets(plan)])
+            if start is None:
+                break
+            starts.append(start)
+            self.factor_search(start, bounded, meets, self.max_solves)
+            safer = lowest([plan for plan in self.candidates if meets(plan)])
+            if safer is found:
+                break
+            found = safer
+        return starts
+
+    def fitted(self, guide: Guess, bounded: Scene) -> list[Plan]:
         """For each relevance (:data:`budget_variants.RELEVANCES`), :data:`FIT_PASSES` times: time
         weights fitted to a target path (:func:`rcs_planner.planning.penalty.fit_time_weights`, which
         makes it as near an RCS optimum as they can), and one solve of ``bounded`` with them from the
         guide (uniform obstacle weighting, alpha 1: the weights hold the penalty's whole weight). The
         first target is the ``guide`` path, each next one that target pre-compensated by how far the
-        solve's plan landed from the guide (:func:`rcs_planner.planning.penalty.precompensated`)."""
+        solve's plan landed from the guide (:func:`rcs_planner.planning.penalty.precompensated`). The
+        plans solved, in order."""
+        plans: list[Plan] = []
         t = np.linspace(0.0, float(guide.T), self.planner.settings.intervals + 1)
         aim = np.asarray(guide.x)[:, :2]
         for track, spread, width in budget_variants.RELEVANCES:
@@ -517,13 +449,15 @@ class _Search:
             scene, target = bounded.with_risk(weight=1.0, **uniform), aim
             for _ in range(FIT_PASSES):
                 if self.spent:
-                    return
+                    return plans
                 self.check()  # a fit takes seconds on N = 10
                 fit = fit_time_weights(scene, t, target)
                 plan = None if fit is None else self.solve(scene.with_risk(**fit.settings()), uniform, guess=guide)
                 if plan is None or not plan.solved:
                     break
+                plans.append(plan)
                 target = precompensated(target, aim, plan.position_at(t * (plan.travel_time / t[-1])))
+        return plans
 
     def ascend(self, chains: list["Chain"], bounded: Scene, meets: Callable[[Plan], bool], bound: float) -> None:
         """A time budget's ``chains`` up :data:`BOUNDED_LADDER` (halved from rung :data:`HALVE_FROM`),

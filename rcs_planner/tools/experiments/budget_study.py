@@ -94,7 +94,9 @@ def held_out_layouts() -> list[Scene]:
     (its factor search from the best plan stopped at its step with solves left, which the next one
     spent without a safer plan). The passes of the fit of time weights
     (:data:`rcs_planner.planning.budget.FIT_PASSES`) were chosen on the reference and tuned-on layouts
-    alone, with no look at these."""
+    alone, with no look at these. So were the rounds of fits and factor searches
+    (:meth:`rcs_planner.planning.budget._Search.fit_rounds`), on how those layouts' searches spent
+    their solves, but with the same look at ``crowd``'s search at +10% known from before."""
     oblique = Agent(model="unicycle", start=(0.0, 0.0), goal=(24.0, -12.0), max_speed=1.0)
     speeds = (0.15, 0.4, 0.2, 0.35)
     return [
@@ -126,11 +128,11 @@ def unseen_layouts() -> list[Scene]:
     :func:`held_out_layouts` were spent (their results, ``crowd``'s below 90% among them, were known).
     Only their nominal plans had been computed when they were fixed: each was to be kept if its
     nominal plan's exact P_c lay between 0.1 and 0.9, and all four did. No setting of the search was
-    chosen with their results in view. The search changed four times since: three times in how its
+    chosen with their results in view. The search changed five times since: three times in how its
     factor searches spend their solves (no trial solved twice from the same plan; the search from the
     best plan runs until its step is spent before the others share the solves left; a finer last
-    step), and once in the passes of its fit of time weights, all chosen on the reference and
-    tuned-on layouts. Static obstacles among crossing ones; obstacles that come from
+    step), once in the passes of its fit of time weights, and once in rounds of fits and factor
+    searches, all chosen on the reference and tuned-on layouts. Static obstacles among crossing ones; obstacles that come from
     ahead across the axis, moving against the robot; five crossings, before and after the straight run
     passes; obstacles moving along the axis, which the robot overtakes, between two crossing ones."""
     oncoming = [Obstacle((1.4 * t, 0.25 * t * s), (-0.4, -0.25 * s), (0.0, 0.1), id=str(i))
