@@ -15,9 +15,9 @@ one solve starts from its path with time-varying obstacle weights fitted to it
 (``risk.time_weights``, :func:`rcs_planner.planning.penalty.fit_time_weights`: the weights that make
 that path as near an RCS optimum as they can; :meth:`_Search.fitted`), and again, :data:`FIT_PASSES`
 times in all, with weights fitted to that path moved against where the last solve landed; a factor
-search from such a plan keeps its time weights, and a safer plan it finds seeds the next round of both. There is one set of
-chains for each variant of the penalty (:func:`variants`: the scene's own first), and a chain that
-reaches the path of another of its set is dropped. The variants are each
+search from such a plan keeps its time weights, and a safer plan it finds seeds the next round of
+both. There is one set of chains for each variant of the penalty (:func:`variants`: the scene's own
+first), and a chain that reaches the path of another of its set is dropped. The variants are each
 per-obstacle weighting (``risk.obstacle_weights``) with each of three relevances
 (:data:`budget_variants.RELEVANCES`): the paper's; the track relevance (``risk.track_relevance``, which counts an
 obstacle's sensitivity where the path is near the obstacle's track, the line its uncertain speed

@@ -132,9 +132,10 @@ def unseen_layouts() -> list[Scene]:
     factor searches spend their solves (no trial solved twice from the same plan; the search from the
     best plan runs until its step is spent before the others share the solves left; a finer last
     step), once in the passes of its fit of time weights, and once in rounds of fits and factor
-    searches, all chosen on the reference and tuned-on layouts. Static obstacles among crossing ones; obstacles that come from
-    ahead across the axis, moving against the robot; five crossings, before and after the straight run
-    passes; obstacles moving along the axis, which the robot overtakes, between two crossing ones."""
+    searches, all chosen on the reference and tuned-on layouts. Static obstacles among crossing ones;
+    obstacles that come from ahead across the axis, moving against the robot; five crossings, before
+    and after the straight run passes; obstacles moving along the axis, which the robot overtakes,
+    between two crossing ones."""
     oncoming = [Obstacle((1.4 * t, 0.25 * t * s), (-0.4, -0.25 * s), (0.0, 0.1), id=str(i))
                 for i, (t, s) in enumerate(((10.0, 1), (16.0, -1), (22.0, 1)))]
     # (x, speed, how much later than the straight run it reaches the axis, s)
