@@ -336,17 +336,18 @@ def test_fits_and_factor_searches_run_in_rounds_while_one_finds_a_safer_plan(pla
     safest_path, fitted, factor_search = budget._Search.safest_path, budget._Search.fitted, budget._Search.factor_search
 
     def best(search):
-        within = [p for p in search.candidates if p.travel_time <= 1.1 * search.candidates[0].travel_time]
+        within = [p for p in search.candidates if p.travel_time <= 1.2 * search.candidates[0].travel_time]
         return min(within, key=lambda p: (p.collision_probability, p.travel_time))
 
     def spy_safest(self, budget_s, seeds=(), **search):
+        got = safest_path(self, budget_s, seeds, **search)
         if search == budget.FIT_SEARCH:
-            events.append(("path", [np.array(xy) for _t, xy in seeds], best(self)))
-        return safest_path(self, budget_s, seeds, **search)
+            events.append(("path", [np.array(xy) for _t, xy in seeds], best(self), got))
+        return got
 
     def spy_fitted(self, guide, bounded):
         plans = fitted(self, guide, bounded)
-        events.append(("fit", plans, best(self)))
+        events.append(("fit", plans, best(self), guide))
         return plans
 
     def spy_factors(self, found, bounded, meets, cap):
@@ -357,30 +358,37 @@ def test_fits_and_factor_searches_run_in_rounds_while_one_finds_a_safer_plan(pla
     monkeypatch.setattr(budget._Search, "safest_path", spy_safest)
     monkeypatch.setattr(budget._Search, "fitted", spy_fitted)
     monkeypatch.setattr(budget._Search, "factor_search", spy_factors)
-    found = plan_within_budget(planner, scene, time_budget=1.1)
+    found = plan_within_budget(planner, scene, time_budget=1.2)
     assert found.status == "solved"
     kinds = [e[0] for e in events]
     rounds = 0
     while kinds[3 * rounds: 3 * rounds + 3] == ["path", "fit", "factors"]:
         rounds += 1
-    assert rounds >= 2  # on this layout the second round finds a safer plan
-    assert "path" not in kinds[3 * rounds:] and "fit" not in kinds[3 * rounds:]
+    assert rounds >= 2  # on this layout at +20% the first rounds find safer plans
+    # after the rounds at most one more limit search, whose path is the last round's: no fits follow
+    rest = kinds[3 * rounds:]
+    assert "fit" not in rest and rest.count("path") == (rest[:1] == ["path"])
+    if rest[:1] == ["path"]:
+        np.testing.assert_array_equal(events[3 * rounds][3].xy, events[3 * rounds - 3][3].xy)
     for k in range(rounds):
-        (_, seeds, before), (_, plans, after_fit), (_, start, after, spent) = events[3 * k: 3 * k + 3]
-        # seeded with the best plan so far
+        (_, seeds, before, path), (_, plans, after_fit, guide), (_, start, after, spent) = events[3 * k: 3 * k + 3]
+        # seeded with the best plan so far, and fitted to the path it finds, another one each round
         assert len(seeds) == 1
         np.testing.assert_array_equal(seeds[0], before.positions)
+        np.testing.assert_allclose(guide.x, path_guess(scene, planner.settings.intervals, path.xy).x)
+        if k:
+            assert not np.array_equal(path.xy, events[3 * k - 3][3].xy)
         if k == 0:  # from the best plan of all
             assert start is after_fit
         else:  # from the best plan of the round's fits
-            assert start is min([p for p in plans if p.travel_time <= 1.1 * found.nominal_travel_time],
+            assert start is min([p for p in plans if p.travel_time <= 1.2 * found.nominal_travel_time],
                                 key=lambda p: (p.collision_probability, p.travel_time))
         if k < rounds - 1:  # a round follows one that found a safer plan
             assert after.collision_probability < before.collision_probability and not spent
-    # the last round found none, or spent the solves
+    # the last round found none, or spent the solves, or the next limit search found its path again
     final_before = events[3 * (rounds - 1)][2]
     final_after, final_spent = events[3 * rounds - 1][2], events[3 * rounds - 1][3]
-    assert final_after is final_before or final_spent
+    assert final_after is final_before or final_spent or rest[:1] == ["path"]
     assert found.plan.collision_probability <= events[3 * rounds - 1][2].collision_probability
 
 
@@ -397,6 +405,71 @@ class PathPlan:
     @property
     def positions(self) -> np.ndarray:
         return np.column_stack([self.t, np.zeros_like(self.t)])
+
+
+def test_the_rounds_end_when_one_finds_nothing_safer_or_the_limit_search_repeats_its_path():
+    """The rounds' loop alone (limit searches, fits and factor searches faked): a round whose factor
+    search finds a safer plan is followed by another, seeded with that plan; a round that finds none
+    ends them, and so does a limit search that returns the last round's path (its fits and factor
+    search would repeat that round's), or none."""
+    scene = Scene(agent=Agent(start=(0.0, 0.0), goal=(30.0, 0.0)), obstacles=(Obstacle((15.0, 8.0), (0.0, -0.5),
+                                                                                        (0.0, 0.01)),))
+    risk = {f.name: getattr(scene.risk, f.name) for f in dataclasses.fields(scene.risk)}
+    planner = ScenePlanner(PlannerSettings(intervals=20))
+
+    def run(paths, gains):
+        """fit_rounds from a plan of P_c 0.5; the k-th limit search returns ``paths[k]`` (a lateral
+        offset of the straight line, or None), each fit one plan 0.01 riskier than the best, and the k-th
+        factor search a plan ``gains[k]`` safer than the best. Returns the seeds' P_c, the factor
+        searches' starts' P_c, and the count of limit searches."""
+        plans = [PathPlan(0.5, {"risk": dict(risk, weight=1.0)})]
+        seeded, calls = [], []
+
+        def lowest_pc():
+            return min(p.collision_probability for p in plans)
+
+        class Search(budget._Search):
+            def safest_path(self, budget_s, seeds=(), **search):
+                assert search == budget.FIT_SEARCH
+                (t, xy), = seeds
+                seeded.append(next(p.collision_probability for p in plans
+                                   if np.array_equal(p.t, t) and np.array_equal(p.positions, xy)))
+                offset = paths[len(seeded) - 1]
+                line = np.column_stack([np.linspace(0.0, 30.0, 21), np.full(21, offset)])
+                return None if offset is None else dataclasses.replace(limit, xy=line)
+
+            def fitted(self, guide, bounded):
+                plans.append(PathPlan(lowest_pc() + 0.01, {"risk": dict(risk, weight=1.0)}))
+                self.solves += 1
+                self.candidates = plans
+                return [plans[-1]]
+
+            def factor_search(self, found, bounded, meets, cap):
+                calls.append(found.collision_probability)
+                gain = gains[len(calls) - 1]
+                if gain:
+                    plans.append(PathPlan(lowest_pc() - gain, {"risk": dict(risk, weight=1.0)},
+                                          t=np.linspace(0.0, 30.0 + len(calls), 61)))
+                self.solves += 1
+                self.candidates = plans
+                return plans[-1]
+
+        search = Search(planner, scene, max_solves=1000)
+        search.candidates = plans
+        starts = search.fit_rounds(plans[0], 33.0, scene, lambda plan: True)
+        assert [p.collision_probability for p in starts] == calls
+        return seeded, calls, len(seeded)
+
+    limit = risk_limit(scene, 33.0, offsets=3, fractions=2, waypoints=(3,), refine=1, crossings=None, trials=0)
+    # three rounds find safer plans, the fourth none: four rounds, each seeded with the best plan so far
+    seeds, calls, searches = run([0.0, 1.0, 2.0, 3.0, 4.0], [0.1, 0.1, 0.1, 0.0])
+    assert searches == 4 and seeds == pytest.approx([0.5, 0.4, 0.3, 0.2])
+    # the first round from the best plan of all (0.5), each later one from its fit's plan
+    assert calls == pytest.approx([0.5, 0.41, 0.31, 0.21])
+    # the second limit search finds the first one's path again: one round
+    assert run([0.0, 0.0, 1.0], [0.1, 0.1]) == ([0.5, 0.4], [0.5], 2)
+    # or none
+    assert run([0.0, None, 1.0], [0.1, 0.1]) == ([0.5, 0.4], [0.5], 2)
 
 
 def test_the_factor_search_visits_obstacles_by_their_own_risk_highest_first():

@@ -370,9 +370,9 @@ class _Search:
 
     def lowest_risk(self, nominal: Plan, bound: float, meets: Callable[[Plan], bool]) -> Plan | None:
         """The time budget: chains with the travel time bounded by ``bound`` (halved from rung
-        :data:`HALVE_FROM`), then a second guide, then the per-obstacle factors' coordinate search
-        from the best plan, and then from the guided chains' best when that is another path (each until
-        its step is spent, or the bound), then from the best plan of each relevance
+        :data:`HALVE_FROM`), then a second guide, then rounds of fits and the per-obstacle factors'
+        coordinate search (:meth:`fit_rounds`), and then that search from the guided chains' best when
+        that is another path (each until its step is spent, or the bound), then from the best plan of each relevance
         (:data:`budget_variants.RELEVANCES`) that is another path still, sharing the solves those leave. The second
         guide is the quick limit search again, seeded with the best plan: when it finds a safer
         path, one more guided chain per variant climbs from that path."""
@@ -415,11 +415,17 @@ class _Search:
         search without its polish (:data:`FIT_SEARCH`) seeded with the best plan, time weights fitted to
         its path (:meth:`fitted`), and the factor search, until its step is spent (or the bound), from
         the best plan in the first round and from the best of the round's fitted plans in each later
-        one. A round follows while the one before found a plan safer than the best before it, and
-        the bound on solves is not reached. The plans the factor searches started from, in order."""
+        one. A round follows while the one before found a plan safer than the best before it, the
+        bound on solves is not reached and the limit search finds another path than the round before
+        (the same path would repeat its fits and factor search). The plans the factor searches started
+        from, in order."""
         starts: list[Plan] = []
+        last = None
         while not self.spent:
             path = self.safest_path(bound, seeds=[(found.t, found.positions)], **FIT_SEARCH)
+            if starts and (path is None or np.array_equal(path.xy, last)):
+                break
+            last = None if path is None else path.xy
             plans = [] if path is None else self.fitted(path_guess(self.scene, self.planner.settings.intervals,
                                                                    path.xy), bounded)
             start = lowest([plan for plan in (plans if starts else self.candidates) if meets(plan)])
