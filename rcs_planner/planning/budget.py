@@ -45,7 +45,7 @@ Every solved plan is priced by its exact collision probability
   factor search from the best of its plans, in rounds while one finds a safer plan
   (:meth:`_Search.fit_rounds`). (The factor searches after the first had given the final plan in 1
   of the 15 reference and tuned-on searches that reach the bound, at +5% to +30%; the rounds gave a
-  safer plan in 7 of them, by up to 4.7e-4 in P_c (N = 5 at sigma = 0.1 and +5%), and a riskier one in
+  safer plan in 6 of them, by up to 4.7e-4 in P_c (N = 5 at sigma = 0.1 and +5%), and a riskier one in
   none.) Then it runs in the same way from the guided chains' best when that is another path; then, with
   the solves those leave, shared, from the best plan of each other relevance (the factors reshape
   the penalties differently, and the better start before the search need not be the better one
