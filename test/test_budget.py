@@ -441,7 +441,6 @@ def test_the_rounds_end_when_one_finds_nothing_safer_or_the_limit_search_repeats
             def fitted(self, guide, bounded):
                 plans.append(PathPlan(lowest_pc() + 0.01, {"risk": dict(risk, weight=1.0)}))
                 self.solves += 1
-                self.candidates = plans
                 return [plans[-1]]
 
             def factor_search(self, found, bounded, meets, cap):
@@ -451,7 +450,6 @@ def test_the_rounds_end_when_one_finds_nothing_safer_or_the_limit_search_repeats
                     plans.append(PathPlan(lowest_pc() - gain, {"risk": dict(risk, weight=1.0)},
                                           t=np.linspace(0.0, 30.0 + len(calls), 61)))
                 self.solves += 1
-                self.candidates = plans
                 return plans[-1]
 
         search = Search(planner, scene, max_solves=1000)

@@ -93,6 +93,7 @@ from rcs_planner.planning.budget_chains import (
     fastest,
     halve,
     lowest,
+    lowest_meeting,
     obstacles_by_risk,
     other_paths,
     risk_first,
@@ -377,7 +378,7 @@ class _Search:
         guide is the quick limit search again, seeded with the best plan: when it finds a safer
         path, one more guided chain per variant climbs from that path."""
         def best(plans: list[Plan]) -> Plan | None:
-            return lowest([plan for plan in plans if meets(plan)])
+            return lowest_meeting(plans, meets)
 
         if nominal.collision_probability <= 0.0:  # nothing to reduce
             return best(self.candidates)
@@ -395,16 +396,16 @@ class _Search:
             chains += again
             found = best(self.candidates)
         guided = best([plan for chain in chains if chain.guided for _w, plan in chain.met])  # alpha >= 1
-        fitted = self.fit_rounds(found, bound, bounded, meets)
-        starts = [*fitted, *other_paths([guided], fitted)]
+        rounds = self.fit_rounds(found, bound, bounded, meets)
+        guided_start = other_paths([guided], rounds)  # when it is another path
         # then, with the solves left, from the best plan of each relevance that is another path:
         # the factors reshape the penalties differently
         penalized = [plan for plan in self.candidates if plan.settings["risk"]["weight"] > 0.0]
         more = [best([plan for plan in penalized if relevance_of(plan) == relevance])
                 for relevance in budget_variants.RELEVANCES]
-        for start in starts[len(fitted):]:  # each until its step is spent, or the bound
+        for start in guided_start:  # until its step is spent, or the bound
             self.factor_search(start, bounded, meets, self.max_solves)
-        others = other_paths(more, starts)
+        others = other_paths(more, [*rounds, *guided_start])
         for k, start in enumerate(others):  # the solves left, shared
             share = (self.max_solves - self.solves) // (len(others) - k)
             self.factor_search(start, bounded, meets, self.solves + share)
@@ -428,12 +429,12 @@ class _Search:
             last = None if path is None else path.xy
             plans = [] if path is None else self.fitted(path_guess(self.scene, self.planner.settings.intervals,
                                                                    path.xy), bounded)
-            start = lowest([plan for plan in (plans if starts else self.candidates) if meets(plan)])
+            start = lowest_meeting(plans if starts else self.candidates, meets)
             if start is None:
                 break
             starts.append(start)
             self.factor_search(start, bounded, meets, self.max_solves)
-            safer = lowest([plan for plan in self.candidates if meets(plan)])
+            safer = lowest_meeting(self.candidates, meets)
             if safer is found:
                 break
             found = safer

@@ -33,6 +33,11 @@ def lowest(plans: Sequence[Plan]) -> Plan | None:
     return min(plans, key=risk_first, default=None)
 
 
+def lowest_meeting(plans: Sequence[Plan], meets: Callable[[Plan], bool]) -> Plan | None:
+    """The :func:`lowest` of the ``plans`` that ``meets`` the budget, or None without one."""
+    return lowest([plan for plan in plans if meets(plan)])
+
+
 def fastest(plans: Sequence[Plan]) -> Plan | None:
     """The fastest plan (then the safer), or None without plans."""
     return min(plans, key=time_first, default=None)
