@@ -394,17 +394,18 @@ def test_fits_and_factor_searches_run_in_rounds_while_one_finds_a_safer_plan(pla
 
 @dataclasses.dataclass
 class PathPlan:
-    """What a factor search reads of its start plan: a straight path along y = 0 at 1 m/s."""
+    """What a factor search reads of its start plan: a straight path along y = ``y`` at 1 m/s."""
 
     collision_probability: float
     settings: dict
     solved: bool = True
     travel_time: float = 30.0
     t: np.ndarray = dataclasses.field(default_factory=lambda: np.linspace(0.0, 30.0, 61))
+    y: float = 0.0
 
     @property
     def positions(self) -> np.ndarray:
-        return np.column_stack([self.t, np.zeros_like(self.t)])
+        return np.column_stack([self.t, np.full_like(self.t, self.y)])
 
 
 def test_the_rounds_end_when_one_finds_nothing_safer_or_the_limit_search_repeats_its_path():
@@ -501,6 +502,46 @@ def test_the_factor_search_visits_obstacles_by_their_own_risk_highest_first():
     first_pass = [int(np.flatnonzero(np.asarray(f) != 1.0)[0]) for f in tried[:10]]
     assert first_pass == [2, 2, 4, 4, 0, 0, 1, 1, 3, 3]
     assert [tried[k][first_pass[k]] for k in range(2)] == pytest.approx([step, 1.0 / step])
+
+
+def test_after_a_kept_change_the_passes_visit_obstacles_by_their_risk_along_the_kept_plan():
+    """The order of a pass is that of the plan it starts from. Along y = 0, ``down`` (on time at
+    x = 20) carries more risk than ``up``; along y = 3, ``up`` is on time at x = 10 and carries more.
+    The first pass keeps ``down``'s factor times the step, which moves the plan to y = 3: that pass
+    goes on in its own order, but the passes after it visit ``up`` first."""
+    obstacles = (Obstacle((10.0, 8.0), (0.0, -0.5), (0.0, 0.03), id="up"),  # at y = 3 at t = 10
+                 Obstacle((20.0, -10.0), (0.0, 0.5), (0.0, 0.03), id="down"),  # at y = 0 at t = 20
+                 Obstacle((60.0, 6.0), (0.0, -0.5), (0.0, 0.01), id="never"))  # beyond the goal
+    scene = Scene(agent=Agent(start=(0.0, 0.0), goal=(30.0, 0.0)), obstacles=obstacles)
+    risk = {f.name: getattr(scene.risk, f.name) for f in dataclasses.fields(scene.risk)}
+    start = PathPlan(0.5, {"risk": dict(risk, weight=1.0)})
+    moved = PathPlan(0.4, {"risk": dict(risk, weight=1.0)}, y=3.0)
+    assert budget_chains.obstacles_by_risk(scene, start) == [1, 0, 2]
+    assert budget_chains.obstacles_by_risk(scene, moved) == [0, 1, 2]
+    step = budget.FACTOR_STEP
+    solved = []
+
+    class Search(budget._Search):
+        def solve(self, scene, variant, start=None, guess=None):
+            """Only ``down``'s factor times the first step, from the start plan, pays."""
+            self.solves += 1
+            factors = scene.risk.obstacle_weight_factors
+            solved.append(factors)
+            if start is not moved and factors == (1.0, step, 1.0):
+                return moved
+            return PathPlan(0.9, {"risk": dict(risk, weight=1.0)})
+
+    search = Search(None, scene, max_solves=1000)
+    assert search.factor_search(start, scene, lambda plan: True, 1000) is moved
+
+    def changed(factors):
+        return int(np.flatnonzero(np.asarray(factors) != np.array([1.0, step, 1.0]))[0])
+
+    # pass 1 (from the start plan's order): down (kept), then up, up, never, never from the plan kept;
+    # pass 2 (up first): only down's trials are new; pass 3, at the next step: up, down, never
+    assert [changed(f) for f in solved[1:5]] == [0, 0, 2, 2]
+    assert [changed(f) for f in solved[5:7]] == [1, 1]
+    assert [changed(f) for f in solved[7:13]] == [0, 0, 1, 1, 2, 2]
 
 
 def test_the_factor_search_solves_no_trial_twice_from_the_same_plan():

@@ -55,11 +55,13 @@ Every solved plan is priced by its exact collision probability
   148 budget rows, 16 safer and one riskier, N = 10 at sigma = 0.1 and +5%.) Which obstacle
   deserves how much of the penalty depends on when and how near the path passes it, which no fixed
   weighting captures on every layout.
-  The factors are visited by each obstacle's own P_c along the start plan, highest first, so that a
-  search the bound on solves cuts short has tried the obstacles that carry the risk. (In the
-  scene's order, the reference and tuned-on layouts at +10% and +20% lost 0.39 points of the
-  limit's reduction on N = 10 at +20%, 0.06 on N = 3 at +20% and 0.02 on N = 5 at +10%, and gained
-  0.02 on N = 10 at +10%.)
+  Each pass visits the factors by each obstacle's own P_c along the plan it starts from, highest
+  first, so that a search the bound on solves cuts short has tried the obstacles that carry the
+  risk. (In the scene's order, the reference and tuned-on layouts at +10% and +20% lost 0.39 points
+  of the limit's reduction on N = 10 at +20%, 0.06 on N = 3 at +20% and 0.02 on N = 5 at +10%, and
+  gained 0.02 on N = 10 at +10%. In the order along the search's start plan for all its passes,
+  instead of along the plan of the last kept change, 3 of the 15 searches above were riskier, by up
+  to 5.7e-5 in P_c (N = 5 at sigma = 0.1 and +5%), and none safer.)
 - ``risk_budget`` P: the fastest plan with P_c <= P, or the status ``risk_unattainable`` with the
   safest plan found. Each chain climbs :data:`LADDER` with a free final time, and between the last
   rung below the budget and the first within it the weight is refined by bisection on a log scale.
@@ -484,8 +486,9 @@ class _Search:
     def factor_search(self, found: Plan, bounded: Scene, meets: Callable[[Plan], bool], cap: int) -> Plan:
         """The per-obstacle factors' coordinate search from ``found`` (a solve of ``bounded``), within
         ``cap`` solves in all; the best plan it reaches. Each pass visits the obstacles by their own
-        P_c along ``found``, highest first (:func:`rcs_planner.planning.budget_chains.obstacles_by_risk`),
-        and skips the trials already solved from the plan it now starts from."""
+        P_c along the plan it starts from (``found``, or the plan of the last kept change), highest first
+        (:func:`rcs_planner.planning.budget_chains.obstacles_by_risk`), and skips the trials already solved
+        from that plan."""
         r = found.settings["risk"]
         scene = bounded.with_risk(weight=r["weight"], **{k: r[k] for k in TIME_WEIGHT_KEYS})
         factors = np.ones(len(self.scene.obstacles))
@@ -510,6 +513,7 @@ class _Search:
                     if plan.solved and meets(plan) \
                             and plan.collision_probability < found.collision_probability * (1.0 - 1e-6):
                         found, factors, kept, tried = plan, trial, True, set()
+                        order = obstacles_by_risk(self.scene, found)  # from the next pass on
                         break
             if not kept:
                 step = math.sqrt(step)

@@ -96,7 +96,8 @@ def held_out_layouts() -> list[Scene]:
     (:data:`rcs_planner.planning.budget.FIT_PASSES`) were chosen on the reference and tuned-on layouts
     alone, with no look at these. So were the rounds of fits and factor searches
     (:meth:`rcs_planner.planning.budget._Search.fit_rounds`), on how those layouts' searches spent
-    their solves, but with the same look at ``crowd``'s search at +10% known from before."""
+    their solves, but with the same look at ``crowd``'s search at +10% known from before, and the
+    order of the factor search's passes after a kept change, with no look at these."""
     oblique = Agent(model="unicycle", start=(0.0, 0.0), goal=(24.0, -12.0), max_speed=1.0)
     speeds = (0.15, 0.4, 0.2, 0.35)
     return [
@@ -128,11 +129,12 @@ def unseen_layouts() -> list[Scene]:
     :func:`held_out_layouts` were spent (their results, ``crowd``'s below 90% among them, were known).
     Only their nominal plans had been computed when they were fixed: each was to be kept if its
     nominal plan's exact P_c lay between 0.1 and 0.9, and all four did. No setting of the search was
-    chosen with their results in view. The search changed five times since: three times in how its
+    chosen with their results in view. The search changed six times since: four times in how its
     factor searches spend their solves (no trial solved twice from the same plan; the search from the
     best plan runs until its step is spent before the others share the solves left; a finer last
-    step), once in the passes of its fit of time weights, and once in rounds of fits and factor
-    searches, all chosen on the reference and tuned-on layouts. Static obstacles among crossing ones;
+    step; each pass in the order of the plan it starts from), once in the passes of its fit of time
+    weights, and once in rounds of fits and factor searches, all chosen on the reference and tuned-on
+    layouts. Static obstacles among crossing ones;
     obstacles that come from ahead across the axis, moving against the robot; five crossings, before
     and after the straight run passes; obstacles moving along the axis, which the robot overtakes,
     between two crossing ones."""

@@ -89,7 +89,7 @@ LAYOUT_SETS = {
                 "settings; `budget_study.held_out_layouts` says when each was fixed, and what was seen of them "
                 "before a change)",
     "unseen": "layouts fixed after every setting of the budget search was chosen ({names}: no search had run on "
-              "them before; `budget_study.unseen_layouts` names the five changes since, chosen on the reference and "
+              "them before; `budget_study.unseen_layouts` names the six changes since, chosen on the reference and "
               "tuned-on layouts)",
 }
 
@@ -176,13 +176,13 @@ def prose_limits(h: dict) -> str:
         f"inexact, so that optimum misses the path; the search fits and solves {FIT_PASSES - 1} times more, "
         "each time to the last target moved by the last miss (`FIT_PASSES`, a step of iterative learning control: were "
         "the miss the same for the moved target, its optimum would be the path). From the best plan, "
-        "a coordinate search then sets a weight factor per obstacle (the variant "
-        "`risk.obstacle_weight_factors`, Q = alpha diag(w_i f_i)), visiting the obstacles by their own exact P_c "
-        "along its start plan, highest first, keeping a change when the exact P_c falls, and running until its "
-        "step is spent or the bound on solves is reached. Then the limit search and the fits run again, seeded "
-        "with the new best plan, and the coordinate search runs from the best of their plans; such rounds go on "
-        "while one finds a safer plan (`fit_rounds`). The same search runs from the best plan of the guided "
-        "chains when that is another path, and with the solves those searches leave, shared, "
+        "a coordinate search then sets a weight factor per obstacle (the variant `risk.obstacle_weight_factors`, Q = "
+        "alpha diag(w_i f_i)), each pass visiting the obstacles by their own exact P_c along the plan it starts from, "
+        "highest first, keeping a change when the exact P_c falls, and running until its step is spent or the bound on "
+        "solves is reached. Then the limit search and the fits run again, seeded with the new best plan, and the "
+        "coordinate search runs from the best of their plans; such rounds go on while one finds a safer plan "
+        "(`fit_rounds`). The same search runs from the best plan of the guided chains when that is another path, and "
+        "with the solves those searches leave, shared, "
         "from the best plan of each other relevance "
         "(below), since the better start before the search is not always the better one after it. Each "
         "weighting is searched with three relevances. The paper's; the track relevance (the variant "
