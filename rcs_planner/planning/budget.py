@@ -60,8 +60,10 @@ Every solved plan is priced by its exact collision probability
   risk. (In the scene's order, the reference and tuned-on layouts at +10% and +20% lost 0.39 points
   of the limit's reduction on N = 10 at +20%, 0.06 on N = 3 at +20% and 0.02 on N = 5 at +10%, and
   gained 0.02 on N = 10 at +10%. In the order along the search's start plan for all its passes,
-  instead of along the plan of the last kept change, 3 of the 15 searches above were riskier, by up
-  to 5.7e-5 in P_c (N = 5 at sigma = 0.1 and +5%), and none safer.)
+  instead of along the plan of the last kept change, 3 of the 15 reference and tuned-on searches
+  that reach the bound at +5% to +30% were riskier, by up to 5.7e-5 in P_c (N = 5 at sigma = 0.1
+  and +5%), and none safer; over the study's 148 budget rows, 5 were safer, by up to 2.5e-4
+  (``staggered`` at +30%), 7 riskier and 136 the same.)
 - ``risk_budget`` P: the fastest plan with P_c <= P, or the status ``risk_unattainable`` with the
   safest plan found. Each chain climbs :data:`LADDER` with a free final time, and between the last
   rung below the budget and the first within it the weight is refined by bisection on a log scale.
