@@ -515,9 +515,10 @@ class _Search:
                     if plan.solved and meets(plan) \
                             and plan.collision_probability < found.collision_probability * (1.0 - 1e-6):
                         found, factors, kept, tried = plan, trial, True, set()
-                        order = obstacles_by_risk(self.scene, found)  # from the next pass on
                         break
-            if not kept:
+            if kept:  # the next pass starts from the plan of the pass's last kept change
+                order = obstacles_by_risk(self.scene, found)
+            else:
                 step = math.sqrt(step)
         return found
 
