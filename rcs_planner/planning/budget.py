@@ -34,8 +34,11 @@ Every solved plan is priced by its exact collision probability
   spends the whole budget on risk; a chain that still leaves time unspent at the top rung climbs
   on by factors of 10, up to :data:`MAX_WEIGHT`. From rung :data:`HALVE_FROM` on, only the better
   half of the unguided chains climbs each rung (successive halving), and the solves saved go to the
-  searches that follow. (Halving from alpha = 10 on lost the best chain in 2 of 18 layouts and
-  budgets tried; from alpha = 100 on, in none.) From the best plan, a coordinate search on a log
+  searches that follow. (Halving from alpha = 10 on lost the best chain of the chains alone in 2 of
+  18 layouts and budgets tried, and from alpha = 100 on in none; but with the fit rounds and factor
+  searches that follow, from alpha = 10 on gave a safer plan than from alpha = 100 on in 5 of the
+  15 reference and tuned-on searches that reach the bound on solves at +5% to +30%, by up to
+  1.6e-4 in P_c (N = 10 at +10%), and a riskier one in none.) From the best plan, a coordinate search on a log
   scale sets one weight factor per obstacle (``risk.obstacle_weight_factors``): each factor in turn
   is multiplied and divided by a step (first :data:`FACTOR_STEP`), a change is kept when the exact
   P_c falls, and the step shrinks to its square root after a pass that kept nothing (a trial
@@ -168,10 +171,10 @@ FIT_SEARCH = {"trials": 0}
 #: sigma = 0.1 and +10%); 3 passes: 8 safer, 3 riskier; 2 passes: 6 safer, 5 riskier. On 4 of them,
 #: the last pass's miss was below the first's for 9 of the 11 relevances fitted.)
 FIT_PASSES = 4
-#: from this rung of :data:`BOUNDED_LADDER` on (alpha = 100), only the better half of a time budget's
+#: from this rung of :data:`BOUNDED_LADDER` on (alpha = 10), only the better half of a time budget's
 #: unguided chains still climbing, by exact P_c within the budget, climbs each rung (successive
 #: halving): the solves saved go to the second guide and the factor searches
-HALVE_FROM = 2
+HALVE_FROM = 1
 #: the second guide's chains run when its path's P_c is below the best plan's by this share
 REGUIDE_GAIN = 1e-3
 #: the clock of a search's wall-time bound, s

@@ -97,7 +97,8 @@ def held_out_layouts() -> list[Scene]:
     alone, with no look at these. So were the rounds of fits and factor searches
     (:meth:`rcs_planner.planning.budget._Search.fit_rounds`), on how those layouts' searches spent
     their solves, but with the same look at ``crowd``'s search at +10% known from before, and the
-    order of the factor search's passes after a kept change, with no look at these."""
+    order of the factor search's passes after a kept change, and the halving of the chains from
+    alpha = 10 on, both with no look at these."""
     oblique = Agent(model="unicycle", start=(0.0, 0.0), goal=(24.0, -12.0), max_speed=1.0)
     speeds = (0.15, 0.4, 0.2, 0.35)
     return [
@@ -129,15 +130,15 @@ def unseen_layouts() -> list[Scene]:
     :func:`held_out_layouts` were spent (their results, ``crowd``'s below 90% among them, were known).
     Only their nominal plans had been computed when they were fixed: each was to be kept if its
     nominal plan's exact P_c lay between 0.1 and 0.9, and all four did. No setting of the search was
-    chosen with their results in view. The search changed six times since: four times in how its
+    chosen with their results in view. The search changed seven times since: four times in how its
     factor searches spend their solves (no trial solved twice from the same plan; the search from the
     best plan runs until its step is spent before the others share the solves left; a finer last
     step; each pass in the order of the plan it starts from), once in the passes of its fit of time
-    weights, and once in rounds of fits and factor searches, all chosen on the reference and tuned-on
-    layouts. Static obstacles among crossing ones;
-    obstacles that come from ahead across the axis, moving against the robot; five crossings, before
-    and after the straight run passes; obstacles moving along the axis, which the robot overtakes,
-    between two crossing ones."""
+    weights, once in rounds of fits and factor searches, and once in the halving of its chains (from
+    alpha = 10 on), all chosen on the reference and tuned-on layouts. Static obstacles among
+    crossing ones; obstacles that come from ahead across the axis, moving against the robot; five
+    crossings, before and after the straight run passes; obstacles moving along the axis, which the
+    robot overtakes, between two crossing ones."""
     oncoming = [Obstacle((1.4 * t, 0.25 * t * s), (-0.4, -0.25 * s), (0.0, 0.1), id=str(i))
                 for i, (t, s) in enumerate(((10.0, 1), (16.0, -1), (22.0, 1)))]
     # (x, speed, how much later than the straight run it reaches the axis, s)

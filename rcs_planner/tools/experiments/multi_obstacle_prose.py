@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import math
 
-from rcs_planner.planning.budget import FIT_PASSES
+from rcs_planner.planning.budget import BOUNDED_LADDER, FIT_PASSES, HALVE_FROM
 from rcs_planner.planning.budget_variants import SEARCH_SPREAD, SEARCH_TRACK_WIDTH
 from rcs_planner.planning.limit import polish_stages
 from rcs_planner.planning.scene import TRACK_WIDTH
@@ -89,7 +89,7 @@ LAYOUT_SETS = {
                 "settings; `budget_study.held_out_layouts` says when each was fixed, and what was seen of them "
                 "before a change)",
     "unseen": "layouts fixed after every setting of the budget search was chosen ({names}: no search had run on "
-              "them before; `budget_study.unseen_layouts` names the six changes since, chosen on the reference and "
+              "them before; `budget_study.unseen_layouts` names the seven changes since, chosen on the reference and "
               "tuned-on layouts)",
 }
 
@@ -163,7 +163,7 @@ def prose_limits(h: dict) -> str:
         "chains start from the planner's multi-start, from swings to either side, and from a guide: the safest "
         "open-loop path of a quick limit search within the budget (the search above on a coarse grid, without "
         "the strip crossings and the evolution strategy, `GUIDE_SEARCH`), which puts a chain in the homotopy "
-        "class the exact P_c favours. From alpha = 100 on, "
+        f"class the exact P_c favours. From alpha = {BOUNDED_LADDER[HALVE_FROM]:g} on, "
         "only the better half of the unguided chains (by exact P_c) climbs each rung. The quick search then runs "
         "again, seeded with the best plan, and when it finds a safer path one more guided chain per weighting "
         "starts from it. Then the limit search above without its evolution strategy runs, seeded with the best "
