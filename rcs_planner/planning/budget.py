@@ -38,9 +38,11 @@ Every solved plan is priced by its exact collision probability
   18 layouts and budgets tried, and from alpha = 100 on in none; but with the fit rounds and factor
   searches that follow, from alpha = 10 on gave a safer plan than from alpha = 100 on in 5 of the
   15 reference and tuned-on searches that reach the bound on solves at +5% to +30%, by up to
-  1.6e-4 in P_c (N = 10 at +10%), and a riskier one in none.) From the best plan, a coordinate search on a log
-  scale sets one weight factor per obstacle (``risk.obstacle_weight_factors``): each factor in turn
-  is multiplied and divided by a step (first :data:`FACTOR_STEP`), a change is kept when the exact
+  1.6e-4 in P_c (N = 10 at +10%), and a riskier one in none; over the study's 148 budget rows, 22
+  safer, by up to 1.6e-4, and one riskier, by 2.2e-7, N = 3 at +24%.) From the best plan, a
+  coordinate search on a log scale sets one weight factor per obstacle
+  (``risk.obstacle_weight_factors``): each factor in turn is multiplied and divided by a step
+  (first :data:`FACTOR_STEP`), a change is kept when the exact
   P_c falls, and the step shrinks to its square root after a pass that kept nothing (a trial
   already solved from the same plan is not solved again: the pass after a kept change would repeat
   those that followed it). It runs from the best plan until its step is spent (or the bound on
