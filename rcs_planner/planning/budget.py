@@ -42,8 +42,8 @@ Every solved plan is priced by its exact collision probability
   safer, by up to 1.6e-4, and one riskier, by 2.2e-7, N = 3 at +24%.) From the best plan, a
   coordinate search on a log scale sets one weight factor per obstacle
   (``risk.obstacle_weight_factors``): each factor in turn is multiplied and divided by a step
-  (first :data:`FACTOR_STEP`), a change is kept when the exact
-  P_c falls, and the step shrinks to its square root after a pass that kept nothing (a trial
+  (first :data:`FACTOR_STEP`), a change is kept when the exact P_c falls, and the step shrinks to
+  its square root after a pass that kept nothing (a trial
   already solved from the same plan is not solved again: the pass after a kept change would repeat
   those that followed it). It runs from the best plan until its step is spent (or the bound on
   solves). Then the fit runs again, from the limit search seeded with the new best plan, and the
@@ -175,7 +175,7 @@ FIT_SEARCH = {"trials": 0}
 FIT_PASSES = 4
 #: from this rung of :data:`BOUNDED_LADDER` on (alpha = 10), only the better half of a time budget's
 #: unguided chains still climbing, by exact P_c within the budget, climbs each rung (successive
-#: halving): the solves saved go to the second guide and the factor searches
+#: halving): the solves saved go to the second guide, the fit rounds and the factor searches
 HALVE_FROM = 1
 #: the second guide's chains run when its path's P_c is below the best plan's by this share
 REGUIDE_GAIN = 1e-3
