@@ -29,46 +29,43 @@ Every solved plan is priced by its exact collision probability
 (:func:`rcs_planner.planning.planner.plan_risk_estimate`). The number of solves is bounded
 (``max_solves``, :data:`MAX_SOLVES` by default) and reported.
 
-- ``time_budget`` F: the plan of lowest P_c with t_f <= F * T_nominal. The budget is a constraint
-  of the problem (``risk.travel_time_bound``), so each chain climbs :data:`BOUNDED_LADDER` and
-  spends the whole budget on risk; a chain that still leaves time unspent at the top rung climbs
-  on by factors of 10, up to :data:`MAX_WEIGHT`. From rung :data:`HALVE_FROM` on, only the better
-  half of the unguided chains climbs each rung (successive halving), and the solves saved go to the
-  searches that follow. (Halving from alpha = 10 on lost the best chain of the chains alone in 2 of
-  18 layouts and budgets tried, and from alpha = 100 on in none; but with the fit rounds and factor
-  searches that follow, from alpha = 10 on gave a safer plan than from alpha = 100 on in 5 of the
-  15 reference and tuned-on searches that reach the bound on solves at +5% to +30%, by up to
-  1.6e-4 in P_c (N = 10 at +10%), and a riskier one in none; over the study's 148 budget rows, 22
-  safer, by up to 1.6e-4, and one riskier, by 2.2e-7, N = 3 at +24%.) From the best plan, a
-  coordinate search on a log scale sets one weight factor per obstacle
-  (``risk.obstacle_weight_factors``): each factor in turn is multiplied and divided by a step
-  (first :data:`FACTOR_STEP`), a change is kept when the exact P_c falls, and the step shrinks to
-  its square root after a pass that kept nothing (a trial
-  already solved from the same plan is not solved again: the pass after a kept change would repeat
-  those that followed it). It runs from the best plan until its step is spent (or the bound on
-  solves). Then the fit runs again, from the limit search seeded with the new best plan, and the
-  factor search from the best of its plans, in rounds while one finds a safer plan
-  (:meth:`_Search.fit_rounds`). (The factor searches after the first had given the final plan in 1
-  of the 15 reference and tuned-on searches that reach the bound, at +5% to +30%; the rounds gave a
-  safer plan in 6 of them, by up to 4.7e-4 in P_c (N = 5 at sigma = 0.1 and +5%), and a riskier one in
-  none.) Then it runs in the same way from the guided chains' best when that is another path; then, with
-  the solves those leave, shared, from the best plan of each other relevance (the factors reshape
-  the penalties differently, and the better start before the search need not be the better one
-  after it). (Halving the solves left between the first two starts cut the search from the best
-  plan short on N = 10: finishing it first gave a safer plan in 6 of the 12 reference and tuned-on
-  searches tried that reach the bound, at +5% to +30%, and a riskier one in none; over the study's
-  148 budget rows, 16 safer and one riskier, N = 10 at sigma = 0.1 and +5%.) Which obstacle
-  deserves how much of the penalty depends on when and how near the path passes it, which no fixed
-  weighting captures on every layout.
-  Each pass visits the factors by each obstacle's own P_c along the plan it starts from, highest
-  first, so that a search the bound on solves cuts short has tried the obstacles that carry the
-  risk. (In the scene's order, the reference and tuned-on layouts at +10% and +20% lost 0.39 points
-  of the limit's reduction on N = 10 at +20%, 0.06 on N = 3 at +20% and 0.02 on N = 5 at +10%, and
-  gained 0.02 on N = 10 at +10%. In the order along the search's start plan for all its passes,
-  instead of along the plan of the last kept change, 3 of the 15 reference and tuned-on searches
-  that reach the bound at +5% to +30% were riskier, by up to 5.7e-5 in P_c (N = 5 at sigma = 0.1
-  and +5%), and none safer; over the study's 148 budget rows, 5 were safer, by up to 2.5e-4
-  (``staggered`` at +30%), 7 riskier and 136 the same.)
+- ``time_budget`` F: the plan of lowest P_c with t_f <= F * T_nominal. The budget is a constraint of
+  the problem (``risk.travel_time_bound``), so each chain climbs :data:`BOUNDED_LADDER` and spends the
+  whole budget on risk; a chain that still leaves time unspent at the top rung climbs on by factors of
+  10, up to :data:`MAX_WEIGHT`. From rung :data:`HALVE_FROM` on, only the better half of the unguided
+  chains climbs each rung (successive halving), and the solves saved go to the searches that follow.
+  (Halving from alpha = 10 on lost the best chain of the chains alone in 2 of 18 layouts and budgets
+  tried, and from alpha = 100 on in none; but with the fit rounds and factor searches that follow,
+  from alpha = 10 on gave a safer plan than from alpha = 100 on in 5 of the 15 reference and tuned-on
+  searches that reach the bound on solves at +5% to +30%, by up to 1.6e-4 in P_c (N = 10 at +10%), and
+  a riskier one in none; over the study's 148 budget rows, 22 safer, by up to 1.6e-4, and one riskier,
+  by 2.2e-7, N = 3 at +24%.) From the best plan, a coordinate search on a log scale sets one weight
+  factor per obstacle (``risk.obstacle_weight_factors``): each factor in turn is multiplied and
+  divided by a step (first :data:`FACTOR_STEP`), a change is kept when the exact P_c falls, and the
+  step shrinks to its square root after a pass that kept nothing (a trial already solved from the same
+  plan is not solved again: the pass after a kept change would repeat those that followed it). It runs
+  from the best plan until its step is spent (or the bound on solves). Then the fit runs again, from
+  the limit search seeded with the new best plan, and the factor search from the best of its plans, in
+  rounds while one finds a safer plan (:meth:`_Search.fit_rounds`). (The factor searches after the
+  first had given the final plan in 1 of the 15 reference and tuned-on searches that reach the bound,
+  at +5% to +30%; the rounds gave a safer plan in 6 of them, by up to 4.7e-4 in P_c (N = 5 at sigma =
+  0.1 and +5%), and a riskier one in none.) Then it runs in the same way from the guided chains' best
+  when that is another path; then, with the solves those leave, shared, from the best plan of each
+  other relevance (the factors reshape the penalties differently, and the better start before the
+  search need not be the better one after it). (Halving the solves left between the first two starts
+  cut the search from the best plan short on N = 10: finishing it first gave a safer plan in 6 of the
+  12 reference and tuned-on searches tried that reach the bound, at +5% to +30%, and a riskier one in
+  none; over the study's 148 budget rows, 16 safer and one riskier, N = 10 at sigma = 0.1 and +5%.)
+  Which obstacle deserves how much of the penalty depends on when and how near the path passes it,
+  which no fixed weighting captures on every layout. Each pass visits the factors by each obstacle's
+  own P_c along the plan it starts from, highest first, so that a search the bound on solves cuts
+  short has tried the obstacles that carry the risk. (In the scene's order, the reference and tuned-on
+  layouts at +10% and +20% lost 0.39 points of the limit's reduction on N = 10 at +20%, 0.06 on N = 3
+  at +20% and 0.02 on N = 5 at +10%, and gained 0.02 on N = 10 at +10%. In the order along the
+  search's start plan for all its passes, instead of along the plan of the last kept change, 3 of the
+  15 reference and tuned-on searches that reach the bound at +5% to +30% were riskier, by up to 5.7e-5
+  in P_c (N = 5 at sigma = 0.1 and +5%), and none safer; over the study's 148 budget rows, 5 were
+  safer, by up to 2.5e-4 (``staggered`` at +30%), 7 riskier and 136 the same.)
 - ``risk_budget`` P: the fastest plan with P_c <= P, or the status ``risk_unattainable`` with the
   safest plan found. Each chain climbs :data:`LADDER` with a free final time, and between the last
   rung below the budget and the first within it the weight is refined by bisection on a log scale.
