@@ -76,6 +76,7 @@ from rcs_planner.planning.risk import min_clearance
 from rcs_planner.planning.scene import TRACK_WIDTH, Obstacle, Scene, load_scene, resolve_scenario
 from rcs_planner.ros.fake_obstacles import FakeObstaclePublisher, draw_true_velocities
 from rcs_planner.ros.node import PARAMETERS, RcsPlannerNode, check_parameter
+from rcs_planner.ros.planning_loop import BUSY_HOUSEKEEPING_S
 from rcs_planner.ros.runtime import spin_until_shutdown
 from rcs_planner.ros.scheduler import Ticket
 from rcs_planner.ros.tracks import CloudSnapshot, TrackTable
@@ -1067,6 +1068,42 @@ def test_a_new_goal_stops_a_running_budget_search(static: Static, monkeypatch: p
         probe.goal_pub.publish(goal_message(*NS2_GOAL))
         assert spin_until(static.executor, lambda: any(np.allclose(path_xy(p)[1][-1], NS2_GOAL, atol=1e-3)
                                                        for p in probe.plans[count:]), FIRST_PLAN_S)
+
+
+def test_housekeeping_runs_less_often_while_a_plan_runs(static: Static, monkeypatch: pytest.MonkeyPatch):
+    """While a plan runs, when no plan can start, housekeeping runs every BUSY_HOUSEKEEPING_S instead of
+    every 1 / replan_rate_hz (each wake-up of the executor takes the GIL from the planning worker), and
+    at the rate again once the plan has ended."""
+    planner = static.planners["ns1"]
+    release = threading.Event()
+    real_plan = planner.planner.plan
+    rate = 50.0
+
+    def held(scene, *args, **kwargs):
+        release.wait(WAIT_S)  # the plan runs until the checks below are done (bounded)
+        return real_plan(scene, *args, **kwargs)
+
+    def period_s() -> float:
+        return planner._housekeeping.timer_period_ns * 1e-9
+
+    try:
+        with restored(planner, "replan_rate_hz", "risk.weight"):
+            assert spin_until(static.executor, lambda: static.plans("ns1") > 0, FIRST_PLAN_S)
+            assert spin_until(static.executor, lambda: not planner._scheduler.busy, WAIT_S)
+            assert planner.set_parameters([Parameter("replan_rate_hz", value=rate)])[0].successful
+            assert period_s() == pytest.approx(1.0 / rate)
+            monkeypatch.setattr(planner.planner, "plan", held)
+            count = static.plans("ns1")
+            assert planner.set_parameters([Parameter("risk.weight", value=1.0)])[0].successful
+            assert spin_until(static.executor, lambda: planner._worker.busy, WAIT_S), "no plan started"
+            assert period_s() == pytest.approx(BUSY_HOUSEKEEPING_S)
+            release.set()
+            assert static.wait_new_plan("ns1", count) is not None
+            assert spin_until(static.executor, lambda: not planner._scheduler.busy, WAIT_S)
+            assert period_s() == pytest.approx(1.0 / rate)
+    finally:
+        release.set()
+        monkeypatch.undo()
 
 
 def within_budget(planner: RcsPlannerNode, values: dict[str, str], budget: float) -> None:

@@ -264,8 +264,7 @@ class RcsPlannerNode(InputCallbacks, MakePlanService, PlanningLoop, LifecycleNod
                 self._scheduler.changed(f"parameter {p.name}", complete=True)
             elif p.name == "replan_rate_hz":
                 self._scheduler.configure(rate_hz=p.value)
-                self._housekeeping.timer_period_ns = int(1e9 / p.value)
-                self._housekeeping.reset()
+                self._pace_housekeeping()
             elif p.name == "replan.settle_s":
                 self._scheduler.configure(settle_s=p.value)
             elif p.name == "startup.wait_for_obstacles_s":

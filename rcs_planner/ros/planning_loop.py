@@ -31,10 +31,14 @@ from rcs_planner.ros.reporting import ERROR, OK, WARN, NodeStatus, budget_label
 from rcs_planner.ros.scheduler import Ticket
 from rcs_planner.ros.worker import PlanEvent, PlanJob
 
-__all__ = ["MIN_WAKE_S", "PlanningLoop"]
+__all__ = ["BUSY_HOUSEKEEPING_S", "MIN_WAKE_S", "PlanningLoop"]
 
 #: the shortest wake-up of the scheduling timer, s
 MIN_WAKE_S = 1e-4
+#: while a plan runs, housekeeping runs at most this often, s: it can start no plan then, and each
+#: wake-up of the executor takes the GIL from the planning worker (at replan_rate_hz 200 the executor
+#: thread used 15% to 30% of a core, and a budget search made fewer solves)
+BUSY_HOUSEKEEPING_S = 0.1
 
 
 class PlanningLoop:
@@ -58,7 +62,26 @@ class PlanningLoop:
                      risk=s.risk())
 
     # ------------------------------------------------------------------ scheduling
+    def _pace_housekeeping(self) -> None:
+        """Run housekeeping every 1 / ``replan_rate_hz``, or every :data:`BUSY_HOUSEKEEPING_S` at the
+        most often while a plan runs (the period restarts when it changes)."""
+        period = self._scheduler.period
+        if self._scheduler.busy:
+            period = max(period, BUSY_HOUSEKEEPING_S)
+        period_ns = int(1e9 * period)
+        if self._housekeeping.timer_period_ns != period_ns:
+            self._housekeeping.timer_period_ns = period_ns
+            self._housekeeping.reset()
+
     def _kick(self) -> None:
+        """Start the due plan, or arm the wake-up timer for when it is due (only while active), and pace
+        housekeeping to whether a plan runs."""
+        try:
+            self._start_due()
+        finally:
+            self._pace_housekeeping()
+
+    def _start_due(self) -> None:
         """Start the due plan, or arm the wake-up timer for when it is due (only while active)."""
         while self._active:
             due = self._scheduler.due()
