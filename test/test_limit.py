@@ -143,6 +143,71 @@ def test_the_floor_skips_pricings_but_not_a_step_of_the_search(monkeypatch, limi
     np.testing.assert_array_equal(found.t, every.t)
 
 
+def _plain_bisection(fits, *_args) -> float:
+    """The scale bisection that :func:`rcs_planner.planning.limit._bisected_scale` reproduces."""
+    lo, hi = 0.0, 1.0
+    while fits(hi) and hi < 1e6:
+        lo, hi = hi, 2.0 * hi
+    for _ in range(40):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if fits(mid) else (lo, mid)
+    return lo
+
+
+def _length_test(base: np.ndarray, normal: np.ndarray, shape: np.ndarray, room: float, calls: list[int]):
+    """Whether the polyline through ``base`` moved by a scale of ``shape`` along ``normal`` is no longer
+    than ``room``, computed as the limit search does; each call counted in ``calls[0]``."""
+    offsets = np.zeros(base.shape[0])
+
+    def fits(scale: float) -> bool:
+        calls[0] += 1
+        offsets[1:-1] = scale * shape
+        pts = base + offsets[:, None] * normal
+        step = pts[1:] - pts[:-1]
+        return float(np.add.reduce(np.hypot(step[:, 0], step[:, 1]))) <= room
+
+    return fits
+
+
+def test_the_scale_to_the_budget_is_the_plain_bisections_to_the_last_bit():
+    """On polylines of 1 to 120 corners anywhere in the plane, moved sideways by random profiles, with
+    rooms from below the straight line's length (nothing fits) to three times it: the same scale as the
+    plain bisection, from fewer than half the length tests."""
+    rng = np.random.default_rng(7)
+    tests, plain_tests = [0], [0]
+    for case in range(400):
+        corners = int(rng.integers(1, 121))
+        start = rng.uniform(-1e3, 1e3, 2) * (case % 2)
+        axis = rng.normal(size=2) * rng.uniform(1.0, 100.0)
+        length = float(np.hypot(*axis))
+        normal = np.array([-axis[1], axis[0]]) / length
+        fractions = np.sort(rng.uniform(0.0, 1.0, corners))
+        shape = rng.normal(size=corners) * (rng.random(corners) < 0.7)
+        if not np.any(shape):
+            continue
+        shape /= np.max(np.abs(shape))
+        base = np.vstack([start, start + fractions[:, None] * axis, start + axis])
+        room = length * rng.choice([0.999, 1.0 + 1e-9, 1.001, 1.1, 3.0])
+        along = np.diff(np.concatenate(([0.0], fractions, [1.0]))) * length
+        rise = np.diff(np.concatenate(([0.0], shape, [0.0])))
+        found = limit_module._bisected_scale(_length_test(base, normal, shape, room, tests), along, rise, room,
+                                             limit_module._length_rounding(base, room))
+        assert found == _plain_bisection(_length_test(base, normal, shape, room, plain_tests)), case
+    assert tests[0] < plain_tests[0] / 2
+
+
+def test_the_limit_search_takes_the_same_steps_as_with_the_plain_bisection(monkeypatch):
+    """The scale bisection's shortcut changes nothing of the search: the same path, to the last bit."""
+    scene = load_scene(scenario_dir() / "multi_n3.yaml")
+    quick = {"offsets": 9, "fractions": 3, "waypoints": (5, 9), "refine": 5, "trials": 300}
+    found = risk_limit(scene, 33.0, **quick)
+    monkeypatch.setattr(limit_module, "_bisected_scale", _plain_bisection)
+    plain = risk_limit(scene, 33.0, **quick)
+    assert found.collision_probability == plain.collision_probability
+    np.testing.assert_array_equal(found.xy, plain.xy)
+    np.testing.assert_array_equal(found.t, plain.t)
+
+
 def crossing_scene() -> Scene:
     """Obstacles crossing the axis from (0, 0) to (20, 0) on tracks across it, as in the reference
     layouts: the strip-crossing search applies."""

@@ -76,6 +76,62 @@ def _swing_path(start: np.ndarray, goal: np.ndarray, speed: float, offset: float
     return full_speed_path(pts, speed, knots)
 
 
+def _length_rounding(corners: np.ndarray, room: float) -> float:
+    """A bound on the rounding of a polyline's length, as :func:`risk_limit` computes it, through
+    ``corners`` moved sideways (no farther than ``room``, the longest length that matters): each
+    coordinate of a corner is rounded by at most 4 eps (|coordinate| + room), each segment's length then
+    by 12 times that and 3 eps of itself, and their sum by eps per segment of the total; twice that."""
+    eps = float(np.finfo(float).eps)
+    segments = corners.shape[0] - 1
+    return 2.0 * eps * (48.0 * segments * (float(np.max(np.abs(corners))) + room) + (segments + 5) * room)
+
+
+def _bisected_scale(fits: Callable[[float], bool], along: np.ndarray, rise: np.ndarray, room: float,
+                    rounding: float) -> float:
+    """The scale that the bisection "hi = 1, doubled while ``fits(hi)`` (up to 2^20); then 40 halvings of
+    [hi / 2, hi] (of [0, 1] when 1 does not fit)" returns, the same to the last bit, at a fraction of the
+    calls of ``fits``: the test that a polyline of segments (``along``_i, scale ``rise``_i) is no longer
+    than ``room``, on its length rounded within ``rounding``. The length, sum_i hypot(along_i, scale
+    rise_i), grows with the scale: a scale whose length in closed form is more than 3 ``rounding`` from
+    ``room`` is decided without ``fits``, which runs only on the scales near the root."""
+    straight, total = float(np.sum(along)), float(np.sum(np.abs(rise)))
+
+    def root(target: float, scale: float) -> float:
+        """The scale of length ``target`` (-1 when even 0 is longer): Newton from ``scale`` above it,
+        where the convex length keeps each step above the root."""
+        if straight >= target:
+            return -1.0
+        for _ in range(100):
+            lengths = np.hypot(along, scale * rise)
+            excess = float(np.sum(lengths)) - target
+            if excess <= 0.0:
+                break
+            step = excess / float(np.sum(scale * rise * rise / lengths))
+            scale -= step
+            if step <= 1e-15 * scale:
+                break
+        return scale
+
+    # the length is at least hypot(sum_i along_i, scale sum_i |rise_i|): a start above the root
+    never = root(room + 3.0 * rounding, math.sqrt(max((room + 3.0 * rounding) ** 2 - straight**2, 0.0)) / total)
+    surely = root(room - 3.0 * rounding, never)
+
+    def decide(scale: float) -> bool:
+        if scale < surely:
+            return True
+        if never >= 0.0 and scale > never:
+            return False
+        return fits(scale)
+
+    lo, hi = 0.0, 1.0
+    while decide(hi) and hi < 1e6:
+        lo, hi = hi, 2.0 * hi
+    for _ in range(40):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if decide(mid) else (lo, mid)
+    return lo
+
+
 def risk_limit(scene: Scene, budget_s: float, offsets: int = 41, fractions: int = 9,
                seeds: Sequence[tuple[np.ndarray, np.ndarray]] = (), waypoints: Sequence[int] = _WAYPOINTS,
                refine: int = _REFINE, memo: dict | None = None,
@@ -205,13 +261,11 @@ def risk_limit(scene: Scene, budget_s: float, offsets: int = 41, fractions: int 
             offsets[1:-1] = scale * shape
             return polyline(base, offsets)[1]
 
-        lo, hi = 0.0, 1.0
-        while fits(hi) and hi < 1e6:
-            lo, hi = hi, 2.0 * hi
-        for _ in range(40):
-            mid = 0.5 * (lo + hi)
-            lo, hi = (mid, hi) if fits(mid) else (lo, mid)
-        return waypoint_path(fractions_w, lo * shape)
+        along = np.diff(np.concatenate(([0.0], fractions_w, [1.0]))) * length
+        rise = np.diff(np.concatenate(([0.0], shape, [0.0])))
+        room = budget_s * (1 + 1e-12) * speed
+        return waypoint_path(fractions_w, _bisected_scale(fits, along, rise, room, _length_rounding(base, room))
+                             * shape)
 
     def lateral(xy: np.ndarray, fractions_w: np.ndarray) -> np.ndarray:
         """The lateral offsets of the path ``xy`` at the fractions of the way."""
