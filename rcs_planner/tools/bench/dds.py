@@ -213,6 +213,10 @@ def choose_domain(candidates: list[int]) -> tuple[int, Any]:
     raise RuntimeError(f"no free ROS domain id among {candidates}: {last_error}")
 
 
+#: the ``obstacle_timeout_s`` of a benchmark's node processes: the benchmarks publish some obstacles once
+NODE_OBSTACLE_TIMEOUT_S = 86400.0
+
+
 class NodeProcess:
     """One ``rcs_planner.ros.node`` subprocess and the benchmark's harness node talking to it."""
 
@@ -222,7 +226,8 @@ class NodeProcess:
 
         self.logfile = folder / f"{name}.log"
         cmd = node_command("rcs_planner.ros.node", ["-p", f"replan_rate_hz:={rate}", "-p", f"start:=[{start[0]}, "
-                                                    f"{start[1]}]", "-p", "obstacle_timeout_s:=86400.0", *extra,
+                                                    f"{start[1]}]", "-p",
+                                                    f"obstacle_timeout_s:={NODE_OBSTACLE_TIMEOUT_S}", *extra,
                                                     "--log-level", "warn"])
         self.harness = Harness(context, f"rcs_bench_{name}")
         with open(self.logfile, "w") as out:

@@ -9,6 +9,7 @@ from rcs_planner.planning.exact_risk import plan_collision_risk
 from rcs_planner.planning.limit import reduction_share, risk_limit
 from rcs_planner.ros.parameters import PLANNER_PARAMETERS
 from rcs_planner.tools.bench.config import SectionOutput
+from rcs_planner.tools.bench.dds import NODE_OBSTACLE_TIMEOUT_S, node_rate
 from rcs_planner.tools.bench.measure import Bench
 from rcs_planner.tools.bench.node_budget import node_budget_runs
 from rcs_planner.tools.bench.scenes import multi_scene
@@ -101,7 +102,9 @@ def section_risk(bench: Bench) -> SectionOutput:
         "`python -m rcs_planner.ros.node` in a subprocess per N, on a private ROS domain limited to localhost, "
         f"with `risk.time_budget:={BUDGET:g}` and `risk.max_search_time_s:={bound_s:g}`"
         f"{f' and `risk.max_solves:={cfg.risk_max_solves}`' if cfg.risk_max_solves else ''}, the `start` "
-        f"parameter and otherwise its defaults{' (but interpreted functions)' if cfg.quick else ''}. The "
+        f"parameter, `replan_rate_hz:={node_rate(cfg):g}` and `obstacle_timeout_s:={NODE_OBSTACLE_TIMEOUT_S:g}` "
+        f"(the obstacles are published once), and otherwise its defaults"
+        f"{' (but interpreted functions)' if cfg.quick else ''}. The "
         "benchmark process publishes the reference scene's obstacles as one `obstacles_cloud` PointCloud2 and "
         "then the goal. *First plan*: publishing the obstacles to receiving the first plan (the search "
         "publishes the nominal plan at once); *chosen plan*: to the `/diagnostics` status that reports the "
