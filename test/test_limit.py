@@ -144,14 +144,9 @@ def test_the_floor_skips_pricings_but_not_a_step_of_the_search(monkeypatch, limi
 
 
 def _plain_bisection(fits, *_args) -> float:
-    """The scale bisection that :func:`rcs_planner.planning.limit._bisected_scale` reproduces."""
-    lo, hi = 0.0, 1.0
-    while fits(hi) and hi < 1e6:
-        lo, hi = hi, 2.0 * hi
-    for _ in range(40):
-        mid = 0.5 * (lo + hi)
-        lo, hi = (mid, hi) if fits(mid) else (lo, mid)
-    return lo
+    """The scale bisection that :func:`rcs_planner.planning.limit._bisected_scale` reproduces: every scale
+    tested with ``fits``."""
+    return limit_module._bisect(fits)
 
 
 def _length_test(base: np.ndarray, normal: np.ndarray, shape: np.ndarray, room: float, calls: list[int]):

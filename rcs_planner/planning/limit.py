@@ -88,8 +88,7 @@ def _length_rounding(corners: np.ndarray, room: float) -> float:
 
 def _bisected_scale(fits: Callable[[float], bool], along: np.ndarray, rise: np.ndarray, room: float,
                     rounding: float) -> float:
-    """The scale that the bisection "hi = 1, doubled while ``fits(hi)`` (up to 2^20); then 40 halvings of
-    [hi / 2, hi] (of [0, 1] when 1 does not fit)" returns, the same to the last bit, at a fraction of the
+    """The scale that :func:`_bisect` returns for ``fits``, the same to the last bit, at a fraction of the
     calls of ``fits``: the test that a polyline of segments (``along``_i, scale ``rise``_i) is no longer
     than ``room``, on its length rounded within ``rounding``. The length, sum_i hypot(along_i, scale
     rise_i), grows with the scale: a scale whose length in closed form is more than 3 ``rounding`` from
@@ -123,12 +122,18 @@ def _bisected_scale(fits: Callable[[float], bool], along: np.ndarray, rise: np.n
             return False
         return fits(scale)
 
+    return _bisect(decide)
+
+
+def _bisect(fits: Callable[[float], bool]) -> float:
+    """The largest scale that ``fits``, bisected: hi = 1, doubled while ``fits(hi)`` (up to 2^20), then 40
+    halvings of [hi / 2, hi] (of [0, 1] when 1 does not fit)."""
     lo, hi = 0.0, 1.0
-    while decide(hi) and hi < 1e6:
+    while fits(hi) and hi < 1e6:
         lo, hi = hi, 2.0 * hi
     for _ in range(40):
         mid = 0.5 * (lo + hi)
-        lo, hi = (mid, hi) if decide(mid) else (lo, mid)
+        lo, hi = (mid, hi) if fits(mid) else (lo, mid)
     return lo
 
 
