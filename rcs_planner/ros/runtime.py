@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import faulthandler
 import signal
+import sys
 import time
 from collections.abc import Callable
 
@@ -21,8 +23,12 @@ def run_node(make: Callable[[], Node], name: str, args: list[str] | None = None)
     shut down. A bad parameter at start-up ends the process with status 1 and the reason, without
     a traceback. SIGINT, like SIGTERM, only shuts the context down: Python's own handler would raise
     KeyboardInterrupt wherever the main thread is, even halfway through building an rclpy object,
-    which then fails when it is collected and prints a traceback at exit."""
-    signal.signal(signal.SIGINT, _ignore_signal)  # rclpy's handler, installed by init, chains to it
+    which then fails when it is collected and prints a traceback at exit.
+
+    A process still running :data:`SHUTDOWN_DUMP_S` after the signal, or after it began to shut
+    down, prints the stack of every thread to stderr and goes on: what a hang at exit was doing."""
+    for signum in (signal.SIGINT, signal.SIGTERM):  # rclpy's handler, installed by init, chains to it
+        signal.signal(signum, _on_stop_signal)
     rclpy.init(args=args)
     node = None
     failed = False
@@ -38,6 +44,7 @@ def run_node(make: Callable[[], Node], name: str, args: list[str] | None = None)
         get_logger(name).fatal(f"invalid parameters: {exc}")
         failed = True
     finally:
+        _dump_stacks_later()
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
@@ -45,6 +52,9 @@ def run_node(make: Callable[[], Node], name: str, args: list[str] | None = None)
         raise SystemExit(1)
 
 
+#: how long after SIGINT or SIGTERM, or after it began to shut down, a node process that is still
+#: running prints every thread's stack to stderr, s
+SHUTDOWN_DUMP_S = 10.0
 #: how long an error in spin may wait for the context to read as shut down before it is raised
 SHUTDOWN_GRACE_S = 1.0
 #: the longest the executor waits in one go before it looks at the context again, s (steady time)
@@ -81,8 +91,16 @@ def spin_until_shutdown(node: Node, period_s: float = SPIN_PERIOD_S) -> None:
         executor.shutdown()
 
 
-def _ignore_signal(signum: int, frame: object) -> None:
-    """A Python-level signal handler that does nothing (rclpy's own handler acts on the signal)."""
+def _on_stop_signal(signum: int, frame: object) -> None:
+    """The Python-level handler of SIGINT and SIGTERM: rclpy's own handler acts on the signal; this one
+    only arms the stack dump of a process that then fails to exit (:func:`_dump_stacks_later`)."""
+    _dump_stacks_later()
+
+
+def _dump_stacks_later() -> None:
+    """Print every thread's stack to stderr if the process still runs :data:`SHUTDOWN_DUMP_S` from now
+    (a watchdog thread of :mod:`faulthandler`, which works while the main thread is stuck in C code)."""
+    faulthandler.dump_traceback_later(SHUTDOWN_DUMP_S, file=sys.stderr)
 
 
 def _shut_down_within(seconds: float, context: Context | None = None) -> bool:
