@@ -1,8 +1,11 @@
 """``rcs-plan``: plan one scenario from the command line.
 
     rcs-plan --scenario FILE [--weight A] [--mode none|rcs|constraint_sensitivity|doc]
-             [--relevance NAME] [--constraint-power L] [--samples N] [--seed S]
-             [--intervals K] [--max-starts M] [--solver auto|sqp|ipopt] [--codegen]
+             [--relevance NAME] [--constraint-power L] [--obstacle-weights uniform|crossing_time]
+             [--track-relevance | --no-track-relevance] [--relevance-spread K] [--track-width W]
+             [--samples N] [--seed S] [--intervals K] [--max-starts M]
+             [--transcription multiple_shooting|collocation] [--solver auto|sqp|ipopt]
+             [--max-time S] [--workers W] [--codegen]
              [--time-budget F | --risk-budget P] [--max-solves N] [--max-search-time S]
              [--json OUT] [--plot OUT.png]
 
