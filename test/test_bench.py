@@ -190,6 +190,7 @@ def test_quick_run_writes_the_report(tmp_path, capsys):
     assert merged.count("## 1. Our planner") == 1
 
 
+@pytest.mark.slow  # a whole budget search
 def test_quick_risk_section_prices_a_budget_plan_between_the_nominal_and_the_limit(tmp_path):
     """The risk section's row: the budget search kept to its bound on solves, its plan no riskier than
     the nominal one, the limit (seeded with that plan) no riskier than the plan, and the share their

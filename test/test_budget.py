@@ -74,6 +74,7 @@ def test_bad_factors_and_bounds_name_the_key(scene, changes, key):
         scene.with_risk(**changes)
 
 
+@pytest.mark.slow  # a whole budget search
 def test_time_budget_plan_is_the_rcs_optimum_of_its_settings(planner, scene):
     """The chosen plan meets the budget, prices as the exact P_c of its path, never beats the lower
     bound of any path, and is what the RCS problem of the settings it reports solves to."""
@@ -218,6 +219,7 @@ def test_halving_climbs_on_with_the_better_half_of_the_unguided_chains():
     assert not any(chain.merged for chain in chains)
 
 
+@pytest.mark.slow  # a whole budget search
 def test_a_second_guide_is_seeded_with_the_best_plan_of_the_ladder(planner, scene, monkeypatch):
     """After the ladder the quick limit search runs again, seeded with the best plan so far, and is
     never worse than it; when it finds a safer path, one more guided chain per variant climbs from it."""
@@ -251,6 +253,7 @@ def test_a_second_guide_is_seeded_with_the_best_plan_of_the_ladder(planner, scen
     assert found.plan.collision_probability <= best.collision_probability
 
 
+@pytest.mark.slow  # a whole budget search
 def test_time_weights_are_fitted_to_the_limit_path_from_the_best_plan(planner, scene, monkeypatch):
     """After the chains, the limit search without its polish runs from the best plan; time weights fitted
     to its path give up to FIT_PASSES solves per relevance from it, the first fitted to the path and
@@ -327,6 +330,7 @@ def test_time_weights_are_fitted_to_the_limit_path_from_the_best_plan(planner, s
         assert found.risk_settings(scene)["time_weights"] == found.time_weights
 
 
+@pytest.mark.slow  # a whole budget search
 def test_fits_and_factor_searches_run_in_rounds_while_one_finds_a_safer_plan(planner, scene, monkeypatch):
     """The first factor search runs from the best plan after the first fits; then the limit search
     without its polish runs again, seeded with the best plan so far, and a factor search from the best
@@ -586,6 +590,7 @@ def test_the_factor_search_solves_no_trial_twice_from_the_same_plan():
     assert [int(np.flatnonzero(np.asarray(f) != np.array([step, 1, 1, 1, 1]))[0]) for f in second] == [2, 2, 4, 4, 0, 0]
 
 
+@pytest.mark.slow  # a whole budget search
 def test_the_factor_search_also_runs_from_each_other_relevance_with_the_solves_left(planner, monkeypatch):
     """After the factor searches from the best plan in rounds of fits (and from the guided chains'
     best), each run until its step is spent, one runs from the best plan of each other relevance

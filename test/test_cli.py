@@ -104,6 +104,7 @@ def test_bad_arguments_exit_2():
         assert "usage" in proc.stderr or "error" in proc.stderr
 
 
+@pytest.mark.slow  # a whole budget search
 def test_time_budget_gives_the_lowest_risk_plan_within_it(tmp_path):
     out = tmp_path / "budget.json"
     assert main(["--scenario", "multi_n2", "--time-budget", "1.1", "--json", str(out)]) == 0
@@ -133,6 +134,7 @@ def test_time_budget_gives_the_lowest_risk_plan_within_it(tmp_path):
     assert data["collision_probability"] < exact_collision_probability(t, straight, list(scene.obstacles), [1.0, 1.0])
 
 
+@pytest.mark.slow  # a whole budget search
 def test_risk_budget_is_met_or_reported_unattainable(tmp_path):
     out = tmp_path / "risk.json"
     assert main(["--scenario", "multi_n2", "--risk-budget", "0.2", "--json", str(out)]) == 0

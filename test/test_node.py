@@ -1025,6 +1025,7 @@ def test_one_update_of_many_tracks_makes_one_plan_and_plans_follow_the_rate_limi
         assert planner.set_parameters([Parameter("replan.settle_s", value=0.005)])[0].successful
 
 
+@pytest.mark.slow  # a whole budget search
 def test_a_new_goal_stops_a_running_budget_search(static: Static, monkeypatch: pytest.MonkeyPatch):
     """A budget search that a new goal supersedes stops before its next solve (the node logs it to
     /rosout): no plan to the old goal comes from it, and the next plan is the new goal's budget plan."""
