@@ -171,6 +171,23 @@ def test_each_set_of_layouts_gets_its_sentence_computed_from_its_rows():
     assert "reach 89.97-93% of the limit's reduction" in near and "below it: c at +10%: 89.97%;" in near
 
 
+def test_the_single_obstacle_clearance_trend_is_read_from_the_rows():
+    """The RCS plans' clearance is said to grow with Q only when no weight lowers it by more than 1 mm,
+    and otherwise the weights where it falls are named."""
+    from rcs_planner.tools.experiments.single_obstacle import _clearance_trend
+
+    nominal = {"alpha": 0.0, "min_clearance": 0.13}
+
+    def plans(clearances):
+        return [{"alpha": a, "min_clearance": c} for a, c in zip((1.0, 10.0, 100.0), clearances)]
+
+    steady = _clearance_trend(nominal, plans([0.1295, 2.0, 3.5]))  # a fall within 1 mm does not count
+    assert "moves away from the obstacle as Q grows" in steady and "3.50 m at alpha = 100" in steady
+    falls = _clearance_trend(nominal, plans([-0.001, 4.1, 3.9])[::-1])  # in any order
+    assert "does not grow steadily with Q: it falls at alpha = 1, 100" in falls
+    assert "3.90 m at alpha = 100" in falls
+
+
 def test_every_set_of_layouts_the_study_runs_has_its_sentence(tmp_path):
     """The sets of layouts the budget study runs (their keys in the results) are the sets the prose
     has a sentence for, in the same order: a new set needs both, and a missing one would drop silently."""

@@ -109,6 +109,20 @@ def run(ctx: Context) -> dict:
 
 
 # ----------------------------------------------------------------------------- prose
+def _clearance_trend(nom: dict, rcs: list[dict]) -> str:
+    """Whether the RCS plans' clearance grows with the weight (nominal first), as a sentence without its
+    full stop: steadily (within 1 mm), or only at the largest weights, with the weights where it falls."""
+    rows = sorted(rcs, key=lambda r: r["alpha"])
+    last = rows[-1]
+    falls = [b["alpha"] for a, b in zip([nom, *rows], rows) if b["min_clearance"] < a["min_clearance"] - 1e-3]
+    if not falls:
+        return ("With the RCS penalty the plan moves away from the obstacle as Q grows, as in the paper's "
+                f"Fig. 3 (clearance {last['min_clearance']:.2f} m at alpha = {last['alpha']:g})")
+    return ("With the RCS penalty the largest weights keep the plan away from the obstacle, as in the "
+            f"paper's Fig. 3 (clearance {last['min_clearance']:.2f} m at alpha = {last['alpha']:g}), but the "
+            "clearance does not grow steadily with Q: it falls at alpha = " + ", ".join(f"{a:g}" for a in falls))
+
+
 def prose(h: dict) -> str:
     """The RESULTS.md text of the single obstacle, from its headline numbers."""
     nom = h["nominal"]
@@ -125,9 +139,8 @@ def prose(h: dict) -> str:
     text = (
         f"The nominal time-optimal path (alpha = 0) is the straight line, T = {nom['T']:.2f} s, passing "
         f"{nom['min_clearance']:.3f} m outside the safe distance, with P_c = {nom['P_c']:.3f} "
-        f"({h.get('P_c_basis', str(h['samples']) + ' samples')}). With the RCS penalty the plan moves away "
-        "from the obstacle as Q grows, as in "
-        f"the paper's Fig. 3: the lowest P_c is {best['P_c']:.3f} at alpha = {best['alpha']:g} "
+        f"({h.get('P_c_basis', str(h['samples']) + ' samples')}). {_clearance_trend(nom, rcs)}. "
+        f"The lowest P_c is {best['P_c']:.3f} at alpha = {best['alpha']:g} "
         f"(T = {best['T']:.2f} s, clearance {best['min_clearance']:.2f} m, "
         f"{pct(1 - best['P_c'] / nom['P_c'])} below nominal), and int S_r^2 drops from {nom['int_Sr2']:.3f} to "
         f"{min(r['int_Sr2'] for r in rcs):.3g}. "
@@ -138,10 +151,14 @@ def prose(h: dict) -> str:
             f"The change is not gradual: for alpha = {small} the plan stays next to the straight line and touches "
             f"the constraint (clearance {metres(min(r['min_clearance'] for r in rcs_low))} m, P_c "
             f"{min(r['P_c'] for r in rcs_low):.3f}-{max(r['P_c'] for r in rcs_low):.3f}); its int S_r^2 "
-            f"({min(r['int_Sr2'] for r in rcs_low):.2f}-{max(r['int_Sr2'] for r in rcs_low):.2f}) is lower than "
-            f"nominal because the sensitivity dies out sooner after the crossing, not because the plan keeps "
-            f"away. The larger weights switch to a wide detour. "
+            f"({min(r['int_Sr2'] for r in rcs_low):.2f}-{max(r['int_Sr2'] for r in rcs_low):.2f}) is "
+            + ("lower than nominal although the plan does not keep away. "
+               if max(r["int_Sr2"] for r in rcs_low) < nom["int_Sr2"] else "not lower than nominal. ")
         )
+        wide = [r for r in rcs if r["alpha"] > max(x["alpha"] for x in rcs_low)]
+        if wide and all(r["min_clearance"] >= 0.05 for r in wide):
+            text += (f"Every larger weight detours: clearance {min(r['min_clearance'] for r in wide):.2f}-"
+                     f"{max(r['min_clearance'] for r in wide):.2f} m. ")
     cs_clear = max(r["min_clearance"] for r in cs)
     cs_sorted = sorted(cs, key=lambda r: r["alpha"])
     levels = len(cs_sorted) > 1 and abs(cs_sorted[-1]["T"] - cs_sorted[-2]["T"]) < 0.01 * cs_sorted[-1]["T"]
