@@ -86,8 +86,9 @@ LAYOUT_SETS = {
     "tuned": "layouts the budget search was tuned on beyond the reference ones ({names}; made as layouts it had "
              "never seen, but the search's settings were since chosen with them in view)",
     "held_out": "layouts held out from the budget search's design ({names}: used to choose none of its "
-                "settings; `budget_study.held_out_layouts` says when each was fixed, and what was seen of them "
-                "before a change)",
+                "settings, though some settings were tried after a look at their results; "
+                "`budget_study.held_out_layouts` says when each was fixed, and what was seen of them before a "
+                "change)",
     "unseen": "layouts fixed after every setting of the budget search was chosen ({names}: no search had run on "
               "them before; `budget_study.unseen_layouts` names the seven changes since, chosen on the reference and "
               "tuned-on layouts)",
