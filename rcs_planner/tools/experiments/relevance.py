@@ -112,7 +112,9 @@ def prose(h: dict) -> str:
     )
     hat = next((r for r in rows if r["relevance"] == "hat"), None)
     if hat is not None:
-        text += (f"The hat is zero for g <= -1, so its penalty vanishes once the plan is 1 m outside the safe "
-                 f"distance: its plan stops there (clearance {hat['min_clearance']:.2f} m). ")
-    text += "At a fixed weight the choice of relevance function changes the plan as much as the weight does."
+        text += ("The hat is zero for g <= -1, so its penalty vanishes once the plan is 1 m outside the safe "
+                 "distance: " + ("its plan stops there" if abs(hat["min_clearance"] - 1.0) < 0.05 else "its plan")
+                 + f" (clearance {hat['min_clearance']:.2f} m). ")
+    text += (f"At this one weight, the choice of relevance function spans T = {order[0]['T']:.2f}-"
+             f"{order[-1]['T']:.2f} s and P_c = {low:.3f}-{max(r['P_c'] for r in rows):.3f}.")
     return text
