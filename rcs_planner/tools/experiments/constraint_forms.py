@@ -107,16 +107,21 @@ def prose(h: dict) -> str:
     top_weight = max(r["alpha"] for r in rows)
     tops = [r for r in rows if r["alpha"] == top_weight and r["status"] == "solved" and top_weight > 0]
     farthest = max(tops, key=lambda r: r["min_clearance"]) if tops else None
+    # the forms change the plan when their clearances at the largest weight differ by 5 cm or more
+    spread = (farthest["min_clearance"] - min(r["min_clearance"] for r in tops)) if tops else 0.0
+    changes = spread >= 0.05
     text = (
         "With g = r^lambda - d^lambda the relevance rho(g) is taken of a quantity whose scale depends on lambda: "
         "for lambda > 1, g falls off faster with distance, so the relevance fades closer to the obstacle, while "
-        "S_g = -lambda d^(lambda - 1) dd/dv grows with the distance; for lambda < 1 the opposite. As in the paper's "
-        f"Fig. 4, the form changes the desensitized path; at the largest weight, alpha = {top_weight:g}: "
+        "S_g = -lambda d^(lambda - 1) dd/dv grows with the distance; for lambda < 1 the opposite. "
+        + ("As in the paper's Fig. 4, the form changes the desensitized path" if changes else
+           "Unlike the paper's Fig. 4, the form barely changes the desensitized path")
+        + f"; at the largest weight, alpha = {top_weight:g}: "
         + "; ".join(lines)
         + (f" (nominal P_c = {nominal[0]['P_c']:.3f})" if nominal else "") + ". "
-        + (f"lambda = {farthest['constraint_power']:g} moves the plan farthest; " if farthest else "")
-        + "the weight needed for a given detour depends on lambda, so Q has to be re-tuned when the constraint "
-        "form changes. "
+        + (f"lambda = {farthest['constraint_power']:g} moves the plan farthest, {spread:.2f} m farther than the "
+           "nearest form, so the weight needed for a given detour depends on lambda and Q has to be re-tuned "
+           "when the constraint form changes. " if changes else "")
     )
     for lam, n_bad, n_all in failed:
         text += (f"With lambda = {lam:g}, {n_bad} of {n_all} solves did not converge (see the table for their "
