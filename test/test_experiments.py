@@ -188,6 +188,31 @@ def test_the_single_obstacle_clearance_trend_is_read_from_the_rows():
     assert "3.90 m at alpha = 100" in falls
 
 
+def test_the_car_vs_train_verdicts_are_read_from_the_rows():
+    """The car is said to wait, the switch to be abrupt and the naive penalty to barely change the plan
+    only when the rows show it."""
+    from rcs_planner.tools.experiments.car_vs_train import prose
+
+    def row(mode, alpha, T, P_c, constraint="track"):
+        return {"mode": mode, "constraint": constraint, "alpha": alpha, "T": T, "P_c": P_c, "crossing_distance": 1.0}
+
+    nominal = row("rcs", 0.0, 10.0, 0.3)
+    abrupt = {"gamma": 20, "v_max": 1.0, "rows": [nominal, row("rcs", 1.0, 10.1, 0.29), row("rcs", 10.0, 25.0, 0.1),
+                                                   row("rcs", 100.0, 26.0, 0.07), row("constraint_sensitivity", 1.0,
+                                                                                      10.1, 0.29)]}
+    text = prose(abrupt)
+    assert "the car slows down and lets the train pass" in text
+    assert "The switch is abrupt: for alpha < 10 the car still goes first" in text
+    assert "The naive penalty with the track constraint barely changes the plan" in text
+    # a weight after the first that waits goes first again; the naive penalty halves P_c
+    mixed = {"gamma": 20, "v_max": 1.0, "rows": [nominal, row("rcs", 1.0, 10.1, 0.29), row("rcs", 10.0, 25.0, 0.1),
+                                                  row("rcs", 100.0, 10.5, 0.2), row("constraint_sensitivity", 1.0,
+                                                                                     10.2, 0.15)]}
+    text = prose(mixed)
+    assert "abrupt" not in text and "The car waits (T more than 1.5 times nominal) for alpha = 10 and goes" in text
+    assert "The naive penalty with the track constraint changes the plan" in text
+
+
 def test_every_set_of_layouts_the_study_runs_has_its_sentence(tmp_path):
     """The sets of layouts the budget study runs (their keys in the results) are the sets the prose
     has a sentence for, in the same order: a new set needs both, and a missing one would drop silently."""

@@ -135,26 +135,33 @@ def prose(h: dict) -> str:
     dist = [r for r in select_rows(h, mode="rcs", constraint="distance") if r["alpha"] > 0]
     text = (
         f"Super-Gaussian track indicator with gamma = {h['gamma']:g}, v_max = {h['v_max']:g} m/s. The nominal "
-        f"car drives through at full speed (T = {nom['T']:.2f} s) and crosses {nom['crossing_distance']:.3f} m "
+        f"car drives through (T = {nom['T']:.2f} s) and crosses {nom['crossing_distance']:.3f} m "
         f"from the nominal train centre, P_c = {nom['P_c']:.3f}. "
     )
     if rcs:
         best = min(rcs, key=lambda r: r["P_c"])
         waits = [r for r in rcs if r["T"] > 1.5 * nom["T"]]
         text += (
-            f"With RCS the car slows down and lets the train pass: the lowest P_c is {best['P_c']:.3f} at alpha = "
+            ("With RCS the car slows down and lets the train pass: " if best["T"] > 1.5 * nom["T"] else "With RCS ")
+            + f"the lowest P_c is {best['P_c']:.3f} at alpha = "
             f"{best['alpha']:g} (T = {best['T']:.2f} s, crossing {best['crossing_distance']:.2f} m from the "
             f"train, {pct(1 - best['P_c'] / nom['P_c'])} below nominal; compare the paper's Fig. 6). "
         )
         first = min(waits, key=lambda r: r["alpha"]) if waits else None
         goes = [r for r in rcs if first is None or r["alpha"] < first["alpha"]]
-        if first is not None and goes:
+        later = [r for r in rcs if first is not None and r["alpha"] >= first["alpha"]]
+        if first is not None and goes and len(later) == len(waits):  # every weight from the first that waits
             text += (f"The switch is abrupt: for alpha < {first['alpha']:g} the car still goes first (T at most "
                      f"{max(r['T'] for r in goes):.2f} s), from alpha = {first['alpha']:g} on it waits "
                      f"(T >= {min(r['T'] for r in waits):.2f} s). ")
+        elif first is not None and goes:
+            text += ("The car waits (T more than 1.5 times nominal) for alpha = "
+                     + ", ".join(f"{r['alpha']:g}" for r in sorted(waits, key=lambda r: r["alpha"]))
+                     + " and goes first for the other weights. ")
     if cs:
-        text += (f"The naive penalty with the track constraint barely changes the plan (T "
-                 f"{span([r['T'] for r in cs], 2)} s, P_c {span([r['P_c'] for r in cs])}). ")
+        barely = all(abs(r["T"] - nom["T"]) < 0.05 * nom["T"] and r["P_c"] > 0.9 * nom["P_c"] for r in cs)
+        text += (f"The naive penalty with the track constraint {'barely changes' if barely else 'changes'} the plan "
+                 f"(T {span([r['T'] for r in cs], 2)} s, P_c {span([r['P_c'] for r in cs])}). ")
     if dist:
         same = all(abs(r["T"] - nom["T"]) < 1e-3 for r in dist)
         text += (
