@@ -59,14 +59,20 @@ def prose(h: dict) -> str:
     naive_text = ""
     if naive:
         above = sum(r["P_c"] > head[str(r["N"])]["nominal"]["P_c"] for r in naive)
+        clearance = max(r["min_clearance"] for r in naive)
         naive_text = (
-            f"The naive S_g penalty saturates as on the single obstacle: all its plans touch the constraint "
-            f"(largest clearance {metres(max(r['min_clearance'] for r in naive))} m), and {above} of its "
+            ("The naive S_g penalty saturates as on the single obstacle: all its plans touch the constraint "
+             if clearance < 0.05 else "The naive S_g penalty's plans ")
+            + f"(largest clearance {metres(clearance)} m), and {above} of its "
             f"{len(naive)} plans have a higher P_c than the nominal one. "
         )
-    doc_note = ("DOC penalises S, which is identically zero here (the agent's dynamics do not involve the "
-                f"obstacle speeds; largest |S| found {h['doc_S_max']:.1g}), so it returns the nominal plan for "
-                "every weight and reduces nothing.")
+    doc = [r for r in h["rows"] if r["method"] == "doc" and r["status"] == "solved"]
+    nominal_doc = all(abs(r["T"] - head[str(r["N"])]["nominal"]["T"]) < 1e-6 and
+                      abs(r["P_c"] - head[str(r["N"])]["nominal"]["P_c"]) < 1e-9 for r in doc)
+    doc_note = (f"DOC penalises S, the state's sensitivity (largest |S| found {h['doc_S_max']:.1g}; the agent's "
+                "dynamics do not involve the obstacle speeds), "
+                + ("so it returns the nominal plan for every weight and reduces nothing." if nominal_doc else
+                   "and its plans differ from the nominal ones; see the table."))
     return (
         "P_c exact (obstacle speed variance 0.1, see below); plans "
         f"with max_starts = {h['max_starts']}; RCS alpha in {{{', '.join(f'{w:g}' for w in h['weights'])}}}, "
