@@ -137,16 +137,21 @@ def prose(h: dict) -> str:
     cuts = [c for c in (1.0, 2.0, 3.0) if c in d]
     sg = ", ".join(f"{d[c]['max_abs_Sg']:.2f} beyond {c:g} m" for c in cuts)
     sr = ", ".join(f"{d[c]['max_abs_Sr']:.3f} beyond {c:g} m" for c in cuts)
+    # fades: each cut's largest value below 90% of the one before
+    sg_fades = any(d[b]["max_abs_Sg"] < 0.9 * d[a]["max_abs_Sg"] for a, b in zip(cuts, cuts[1:]))
+    sr_fades = all(d[b]["max_abs_Sr"] < 0.9 * d[a]["max_abs_Sr"] for a, b in zip(cuts, cuts[1:]))
     return (
         f"Both maps come from the core's `SensitivityModel` (mesh {h['mesh'][0]} x {h['mesh'][1]}); S_g agrees "
         f"with the closed form -(y_a - y_o) t / d to {h['closed_form_error']:.1e} and S_r with rho(g) S_g to "
         f"{h['relevance_error']:.0e}. |S_g| = t |sin(bearing)| "
         f"depends only on the direction from the obstacle, largest above and below it (along its uncertain "
-        f"motion) and zero level with it, and it does not fade with distance: its largest value is {sg} of "
-        f"clearance (peak "
-        f"{h['max_abs_Sg']:.2f}). |S_r| has the same two lobes but fades with the clearance, with the logistic "
-        f"derivative's slow tail: {sr} (peak {h['max_abs_Sr']:.3f}, on the disc). The largest ratio "
+        f"motion) and zero level with it, and it {'fades' if sg_fades else 'does not fade'} with distance: its "
+        f"largest value is {sg} of clearance (peak "
+        f"{h['max_abs_Sg']:.2f}). |S_r| has the same two lobes but "
+        + ("fades with the clearance, with the logistic derivative's slow tail" if sr_fades else
+           "does not fade steadily with the clearance")
+        + f": {sr} (peak {h['max_abs_Sr']:.3f}). The largest ratio "
         f"|S_r| / |S_g| on the mesh is {h['max_ratio_Sr_Sg']:.4f}"
-        + (f", which is rho(0) = {rho0:.4f}: it is reached inside the disc, where the piecewise rule holds rho at "
-           "rho(0)." if abs(h["max_ratio_Sr_Sg"] - rho0) < 1e-3 else f" (rho(0) = {rho0:.4f}).")
+        + (f", which is rho(0) = {rho0:.4f}, the value the piecewise rule holds rho at inside the disc."
+           if abs(h["max_ratio_Sr_Sg"] - rho0) < 1e-3 else f" (rho(0) = {rho0:.4f}).")
     )
