@@ -35,7 +35,7 @@ TIME_BUDGET = 0.10
 PAPER_REDUCTION = 0.95
 #: time budgets (factors of the nominal travel time) of the budget plans and the risk limit
 BUDGET_FACTORS = (1.05, 1.1, 1.2, 1.3)
-#: the budgets of the front-against-inflation comparison: a time-budget plan at each
+#: the budgets of the front-against-inflation comparison beyond +0% (the nominal plan): a time-budget plan at each
 FRONT_FACTORS = tuple(round(1.0 + 0.02 * k, 2) for k in range(1, 16))
 #: the weights of the paper's Fig. 8 (0: the nominal plan)
 PAPER_ALPHAS = (0.0, 0.1, 0.33, 1.0)

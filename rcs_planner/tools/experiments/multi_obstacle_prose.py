@@ -9,7 +9,7 @@ from rcs_planner.planning.budget import BOUNDED_LADDER, FIT_PASSES, HALVE_FROM
 from rcs_planner.planning.budget_variants import SEARCH_SPREAD, SEARCH_TRACK_WIDTH
 from rcs_planner.planning.limit import polish_stages
 from rcs_planner.planning.scene import TRACK_WIDTH
-from rcs_planner.tools.experiments.common import PAPER_REDUCTION, TIME_BUDGET, metres, pct, span
+from rcs_planner.tools.experiments.common import FRONT_FACTORS, PAPER_REDUCTION, TIME_BUDGET, metres, pct, span
 
 
 def _track(budget: dict) -> str:
@@ -228,7 +228,9 @@ def prose_limits(h: dict) -> str:
     rest = [n for n in head if n not in dom]
     gaps = "; ".join(f"N = {n} at +" + ", +".join(f"{(f - 1) * 100:.0f}" for f in head[n].get("front_gaps", []))
                      + "%" for n in rest if head[n].get("front_gaps"))
-    budgets = "within every budget from +0% to +30% in steps of 2% (a time-budget plan at each)"
+    steps = [round((f - 1.0) * 100) for f in FRONT_FACTORS]
+    budgets = (f"within every budget from +0% to +{steps[-1]}% in steps of {steps[1] - steps[0]}% (a time-budget "
+               f"plan at each from +{steps[0]}% on)")
     if dom:
         out.append("The RCS front (the weight sweep and the budget plans) reaches a P_c at most that of the radius "
                    f"inflation {budgets} for N = {', '.join(dom)}"
