@@ -44,8 +44,8 @@ from rcs_planner.ros.processes import (
 )
 
 __all__ = ["LATCHED", "PARAMS_FILE", "RELIABLE", "REPO", "Probe", "call_service", "finite", "goal_message", "path_xy",
-           "private_context", "process_stderr", "spin_for", "spin_until", "start_ros_process", "status_values",
-           "stop_ros_process"]
+           "private_context", "process_stderr", "repo_env", "spin_for", "spin_until", "start_ros_process",
+           "status_values", "stop_ros_process"]
 
 REPO = Path(__file__).resolve().parent.parent
 PARAMS_FILE = REPO / "config" / "rcs_planner.yaml"
@@ -159,12 +159,17 @@ class Probe(ClientNode):
 
 
 # ----------------------------------------------------------------------------- subprocesses
+def repo_env(env: dict[str, str]) -> dict[str, str]:
+    """A copy of ``env`` whose PYTHONPATH starts with the repository, so a subprocess imports this checkout."""
+    return dict(env, PYTHONPATH=os.pathsep.join([str(REPO)] + [p for p in env.get("PYTHONPATH", "").split(os.pathsep)
+                                                                if p]))
+
+
 def start_ros_process(module: str, ros_args: list[str], env: dict[str, str], log_dir: Path,
                       name: str) -> subprocess.Popen:
     """``python -m module --ros-args ...`` from the repository, in a process group of its own, with
     stdout/stderr in ``log_dir/name.{out,err}``."""
-    env = dict(env)
-    env["PYTHONPATH"] = os.pathsep.join([str(REPO)] + [p for p in env.get("PYTHONPATH", "").split(os.pathsep) if p])
+    env = repo_env(env)
     log_dir.mkdir(parents=True, exist_ok=True)
     out = open(log_dir / f"{name}.out", "wb")
     err = open(log_dir / f"{name}.err", "wb")

@@ -7,7 +7,6 @@ wait on the pipe), then releases it. Every wait is bounded.
 
 from __future__ import annotations
 
-import os
 import queue
 import signal
 import subprocess
@@ -16,7 +15,7 @@ import threading
 from pathlib import Path
 
 import pytest
-from ros_helpers import REPO
+from ros_helpers import repo_env
 
 #: every test here starts a ROS process
 pytestmark = pytest.mark.slow
@@ -78,8 +77,7 @@ def _read_until(lines: queue.Queue, seen: list[str], predicate, timeout_s: float
 def test_a_node_stuck_in_shutdown_prints_its_stacks_and_exits(ros_env: dict[str, str], tmp_path: Path, sig: int):
     script = tmp_path / "stuck.py"
     script.write_text(SCRIPT)
-    env = dict(ros_env, PYTHONPATH=os.pathsep.join([str(REPO), ros_env.get("PYTHONPATH", "")]))
-    proc = subprocess.Popen([sys.executable, str(script)], env=env, cwd=tmp_path, text=True,
+    proc = subprocess.Popen([sys.executable, str(script)], env=repo_env(ros_env), cwd=tmp_path, text=True,
                             stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     out_lines: queue.Queue = queue.Queue()
     err_lines: queue.Queue = queue.Queue()
