@@ -142,15 +142,16 @@ def prose(h: dict) -> str:
         best = min(rcs, key=lambda r: r["P_c"])
         waits = [r for r in rcs if r["T"] > 1.5 * nom["T"]]
         text += (
-            ("With RCS the car slows down and lets the train pass: " if best["T"] > 1.5 * nom["T"] else "With RCS ")
+            ("With RCS the car slows down and lets the train pass: " if best in waits else "With RCS ")
             + f"the lowest P_c is {best['P_c']:.3f} at alpha = "
             f"{best['alpha']:g} (T = {best['T']:.2f} s, crossing {best['crossing_distance']:.2f} m from the "
             f"train, {pct(1 - best['P_c'] / nom['P_c'])} below nominal; compare the paper's Fig. 6). "
         )
         first = min(waits, key=lambda r: r["alpha"]) if waits else None
         goes = [r for r in rcs if first is None or r["alpha"] < first["alpha"]]
-        later = [r for r in rcs if first is not None and r["alpha"] >= first["alpha"]]
-        if first is not None and goes and len(later) == len(waits):  # every weight from the first that waits
+        # abrupt: every weight from the first that waits also waits
+        abrupt = first is not None and all(r in waits for r in rcs if r["alpha"] >= first["alpha"])
+        if abrupt and goes:
             text += (f"The switch is abrupt: for alpha < {first['alpha']:g} the car still goes first (T at most "
                      f"{max(r['T'] for r in goes):.2f} s), from alpha = {first['alpha']:g} on it waits "
                      f"(T >= {min(r['T'] for r in waits):.2f} s). ")

@@ -33,6 +33,8 @@ MULTI_MAX_STARTS = 4
 TIME_BUDGET = 0.10
 #: the P_c reduction the paper reports for N = 2 and 3 within that budget
 PAPER_REDUCTION = 0.95
+#: the clearance below which the prose says a plan touches the constraint, m
+TOUCHING_M = 0.05
 #: time budgets (factors of the nominal travel time) of the budget plans and the risk limit
 BUDGET_FACTORS = (1.05, 1.1, 1.2, 1.3)
 #: the budgets of the front-against-inflation comparison beyond +0% (the nominal plan): a time-budget plan at each
@@ -278,3 +280,8 @@ def span(values: Sequence[float], digits: int = 3) -> str:
 def select_rows(h: dict, **match: Any) -> list[dict]:
     """The rows of headline ``h`` whose fields equal ``match``."""
     return [r for r in h["rows"] if all(r.get(k) == v for k, v in match.items())]
+
+
+def same_as_nominal(row: dict, nominal: dict) -> bool:
+    """Whether a plan's row has the nominal plan's T (to 1e-6 s) and P_c (to 1e-9)."""
+    return abs(row["T"] - nominal["T"]) < 1e-6 and abs(row["P_c"] - nominal["P_c"]) < 1e-9

@@ -9,7 +9,16 @@ from rcs_planner.planning.budget import BOUNDED_LADDER, FIT_PASSES, HALVE_FROM
 from rcs_planner.planning.budget_variants import SEARCH_SPREAD, SEARCH_TRACK_WIDTH
 from rcs_planner.planning.limit import polish_stages
 from rcs_planner.planning.scene import TRACK_WIDTH
-from rcs_planner.tools.experiments.common import FRONT_FACTORS, PAPER_REDUCTION, TIME_BUDGET, metres, pct, span
+from rcs_planner.tools.experiments.common import (
+    FRONT_FACTORS,
+    PAPER_REDUCTION,
+    TIME_BUDGET,
+    TOUCHING_M,
+    metres,
+    pct,
+    same_as_nominal,
+    span,
+)
 
 
 def _track(budget: dict) -> str:
@@ -62,13 +71,12 @@ def prose(h: dict) -> str:
         clearance = max(r["min_clearance"] for r in naive)
         naive_text = (
             ("The naive S_g penalty saturates as on the single obstacle: all its plans touch the constraint "
-             if clearance < 0.05 else "The naive S_g penalty's plans ")
+             if clearance < TOUCHING_M else "The naive S_g penalty's plans ")
             + f"(largest clearance {metres(clearance)} m), and {above} of its "
             f"{len(naive)} plans have a higher P_c than the nominal one. "
         )
     doc = [r for r in h["rows"] if r["method"] == "doc" and r["status"] == "solved"]
-    nominal_doc = all(abs(r["T"] - head[str(r["N"])]["nominal"]["T"]) < 1e-6 and
-                      abs(r["P_c"] - head[str(r["N"])]["nominal"]["P_c"]) < 1e-9 for r in doc)
+    nominal_doc = all(same_as_nominal(r, head[str(r["N"])]["nominal"]) for r in doc)
     doc_note = (f"DOC penalises S, the state's sensitivity (largest |S| found {h['doc_S_max']:.1g}; the agent's "
                 "dynamics do not involve the obstacle speeds), "
                 + ("so it returns the nominal plan for every weight and reduces nothing." if nominal_doc else

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 from rcs_planner.tools.experiments.common import (
     PLAN_HEADERS,
+    TOUCHING_M,
     Context,
     Progress,
     closest_time,
@@ -12,6 +13,7 @@ from rcs_planner.tools.experiments.common import (
     pc_basis,
     pct,
     plan_row,
+    same_as_nominal,
     scenario,
     select_rows,
     write_table,
@@ -132,10 +134,10 @@ def prose(h: dict) -> str:
     if not rcs or not cs:
         return "Quick run: too few weights for a comparison."
     best = min(rcs, key=lambda r: r["P_c"])
-    rcs_low = [r for r in rcs if r["min_clearance"] < 0.05]
+    rcs_low = [r for r in rcs if r["min_clearance"] < TOUCHING_M]
     cs_best = min(cs, key=lambda r: r["P_c"])
     cs_max = max(cs, key=lambda r: r["alpha"])
-    doc_same = all(abs(r["T"] - nom["T"]) < 1e-6 and abs(r["P_c"] - nom["P_c"]) < 1e-9 for r in doc)
+    doc_same = all(same_as_nominal(r, nom) for r in doc)
     text = (
         f"The nominal time-optimal path (alpha = 0) is the straight line, T = {nom['T']:.2f} s, passing "
         f"{nom['min_clearance']:.3f} m outside the safe distance, with P_c = {nom['P_c']:.3f} "
@@ -156,7 +158,7 @@ def prose(h: dict) -> str:
                if max(r["int_Sr2"] for r in rcs_low) < nom["int_Sr2"] else "not lower than nominal. ")
         )
         wide = [r for r in rcs if r["alpha"] > max(x["alpha"] for x in rcs_low)]
-        if wide and all(r["min_clearance"] >= 0.05 for r in wide):
+        if wide and all(r["min_clearance"] >= TOUCHING_M for r in wide):
             text += (f"Every larger weight detours: clearance {min(r['min_clearance'] for r in wide):.2f}-"
                      f"{max(r['min_clearance'] for r in wide):.2f} m. ")
     cs_clear = max(r["min_clearance"] for r in cs)
@@ -168,13 +170,13 @@ def prose(h: dict) -> str:
         "The naive penalty on S_g: since |S_g| = t |sin(bearing)| does not shrink with distance, moving away does "
         "not reduce it; "
         + (f"the plan stays on the constraint boundary (clearance at most {metres(cs_clear)} m for every weight), "
-           if cs_clear < 0.05 else f"its clearance reaches {cs_clear:.2f} m, ")
+           if cs_clear < TOUCHING_M else f"its clearance reaches {cs_clear:.2f} m, ")
         + f"its T {'levels off' if levels else 'rises'} at {cs_max['T']:.2f} s "
         f"for alpha = {cs_max['alpha']:g}, int S_g^2 falls from {nom['int_Sg2']:.1f} to "
         f"{min(r['int_Sg2'] for r in cs):.1f}, and its best P_c is {cs_best['P_c']:.3f} "
         f"({pct(cs_gain)} below nominal, against {pct(rcs_gain)} for RCS). "
         + ("That agrees with the paper, which says this penalty cannot obtain conservative trajectories. "
-           if cs_clear < 0.05 and cs_gain < 0.5 * rcs_gain else
+           if cs_clear < TOUCHING_M and cs_gain < 0.5 * rcs_gain else
            "Here it does move the plan away; see the table for how far. ")
     )
     if doc:
